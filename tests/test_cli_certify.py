@@ -166,6 +166,22 @@ def test_pwq_quadratic_and_p_control():
     assert all(len(cell["A"]) == 4 for cell in doc["cells"])
 
 
+def test_pwq_decay_rate_and_its_search():
+    # The contact cell holds the equilibrium in its interior; its slowest eigenvalue
+    # -0.530 bounds any certified rate by 2 x 0.530 = 1.06 1/s.
+    doc = ok_json(invoke("certify", "pwq", *THESIS_PI, "--decay-rate", "0.5", "--json"))
+    assert doc["status"] == "certified" and doc["decay_rate"] == 0.5
+    assert doc["verified"]["decay_rate"] == 0.5
+    r = invoke("certify", "pwq", *THESIS_PI, "--decay-rate", "1.1", "--json")
+    assert r.exit_code == 1 and json.loads(r.stdout)["status"] == "not certified"
+    doc = ok_json(invoke("certify", "pwq", *THESIS_PI, "--max-decay-rate", "--json"))
+    search = doc["decay_rate_search"]
+    assert 1.0 <= search["alpha"] < search["alpha_failed"] <= 1.061
+    assert doc["decay_rate"] == search["alpha"] and doc["status"] == "certified"
+    r = invoke("certify", "pwq", *THESIS_PI, "--max-decay-rate")
+    assert r.exit_code == 0 and "largest certified decay rate" in r.stdout
+
+
 @pytest.mark.parametrize("args, text", [
     (THESIS_PI[:4] + THESIS_PI[6:], "--Ti"),                                   # PI without Ti
     (["--controller", "pid", *THESIS_PI[2:]], "--controller"),
@@ -175,6 +191,8 @@ def test_pwq_quadratic_and_p_control():
     ([*THESIS_PI, "--system", "x.toml"], "--system"),
     (["--system", "/nonexistent/system.toml"], "system"),
     ([*THESIS_PI[:-2]], "--xr"),
+    ([*THESIS_PI, "--decay-rate", "-1"], "decay_rate"),
+    ([*THESIS_PI, "--decay-rate", "0.5", "--max-decay-rate"], "--max-decay-rate"),
 ])
 def test_pwq_bad_input_exits_2(args, text):
     r = invoke("certify", "pwq", *args, "--json")

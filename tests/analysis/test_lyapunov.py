@@ -19,6 +19,7 @@ from forcekit.analysis import (
     Verification,
     certify,
     impedance_pwa,
+    max_decay_rate,
 )
 from forcekit.analysis import _lmi_problem
 from forcekit.analysis._lmi_matrices import lmi_structure
@@ -265,6 +266,56 @@ def test_non_hurwitz_contact_cell_is_never_certified(Kc, K, D, k, Ti):
         c = certify(s, method, verify_samples=500)
         assert c.status in ("not certified", "numerical trouble"), (method, c.status)
         assert not c.certified
+
+
+# --- decay rates -----------------------------------------------------------------------
+
+def test_decay_rate_of_the_worked_example_is_below_the_contact_cells_bound(pi_example):
+    # The contact cell holds the equilibrium in its interior: near it V is one quadratic
+    # form, so dV/dt <= -alpha V needs alpha < -2 max Re eig(A_contact).
+    bound = -2 * np.linalg.eigvals(pi_example.cells[1].A).real.max()
+    r = max_decay_rate(pi_example)
+    assert r.certified and r.certificate.decay_rate == r.alpha
+    assert 0.97 * bound <= r.alpha < r.alpha_failed <= bound * (1 + 1e-12)
+    assert r.certificate.verification.passed and r.certificate.verification.decay_rate == r.alpha
+    c = certify(pi_example, decay_rate=1.001 * bound)
+    assert c.status == "not certified" and c.solver["status"] == "not solved"
+    assert "no such Lyapunov function" in c.notes[0]
+    assert json.loads(json.dumps(r.to_dict()))["alpha"] == r.alpha
+
+
+def test_decay_rate_is_verified_not_trusted(pi_example):
+    c = certify(pi_example, decay_rate=0.5)
+    assert c.certified
+    P, U, W, E, d = list(c.P), list(c.U), list(c.W), list(c.E), c.scaling
+    assert verify(pi_example, P, U, W, E, d, decay_rate=0.5).passed
+    v = verify(pi_example, P, U, W, E, d, decay_rate=1.2)     # beyond the provable bound
+    assert not v.passed
+    assert any("dV/dt < -1.2 V" in k and not r["passed"] for k, r in v.lmi_eigenvalues.items())
+
+
+def test_search_without_a_certificate_at_zero():
+    unstable, *_ = _spiral(A_SP, B_SP, -0.05)             # V' = +0.1 V (see below)
+    r = max_decay_rate(unstable)
+    assert not r.certified and np.isnan(r.alpha) and r.solves == 1
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    ({"decay_rate": -0.1}, "decay_rate"), ({"decay_rate": float("nan")}, "decay_rate"),
+    ({"decay_rate": True}, "decay_rate"), ({"decay_rate": "1"}, "decay_rate"),
+])
+def test_bad_decay_rate_is_a_parameter_error(pi_example, kwargs, text):
+    with pytest.raises(ParameterError, match=text):
+        certify(pi_example, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    ({"rtol": 0}, "rtol"), ({"rtol": 1.5}, "rtol"), ({"max_solves": 1}, "max_solves"),
+    ({"decay_rate": 0.1}, "decay_rate"),
+])
+def test_bad_decay_rate_search_is_a_parameter_error(pi_example, kwargs, text):
+    with pytest.raises(ParameterError, match=text):
+        max_decay_rate(pi_example, **kwargs)
 
 
 # --- the verifier catches bad certificates --------------------------------------------

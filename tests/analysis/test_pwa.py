@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import tomli_w
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from forcekit import ParameterError
@@ -99,6 +99,8 @@ def _loop_field(model, x_abs, *, Kc, K, D, k, xc, xr, Ti):
 @given(Kc=st.floats(1e-3, 1.0), K=st.floats(0.1, 100), D=st.floats(0, 10), k=st.floats(0.1, 100),
        xc=st.floats(-10, 10), dx=st.floats(-5, 5), Ti=st.one_of(st.none(), st.floats(0.1, 10)),
        seed=st.integers(0, 2**31))
+# the equilibrium a subnormal distance from the surface: both cells contain it
+@example(Kc=1.0, K=1.0, D=0.0, k=1.0, xc=0.0, dx=2.2250738585e-313, Ti=None, seed=0)
 def test_builder_agrees_with_the_loop_equations(Kc, K, D, k, xc, dx, Ti, seed):
     # two implementations: the builder's (A_i, a_i) against the loop equations evaluated directly
     model = irb2000_joint1()

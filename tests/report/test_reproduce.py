@@ -78,7 +78,8 @@ def test_results_json_records_every_check(report):
         for key in ("id", "scenario", "quantity", "value", "thesis", "tolerance", "passed", "source"):
             assert key in c, key
         assert isinstance(c["value"], float) and c["tolerance"]
-        assert c["thesis"] is not None or "bound" in c["tolerance"]
+        assert (c["thesis"] is not None or "bound" in c["tolerance"]
+                or {"min", "max"} <= c["tolerance"].keys())
     fig54 = [c for c in doc["checks"] if c["scenario"] == "fig5.4"]
     # Henriksson 2000, eqs. (5.5)-(5.6): x_inf = 8.5 / 7.5 rad, F_inf = 7.5 / 2.5 N
     assert sorted(c["thesis"] for c in fig54) == [2.5, 2.5, 7.5, 7.5, 7.5, 8.5]

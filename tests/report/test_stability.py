@@ -71,6 +71,15 @@ def test_certificate_found_and_verified(pwq):
     assert pwq.passed
 
 
+def test_decay_rate_checks(pwq):
+    by_id = {c.id: c for c in pwq.checks}
+    ratio = by_id["certified decay rate near its bound"]
+    assert ratio.passed and 0.97 <= ratio.value <= 1.0
+    along = by_id["V(t) <= exp(-alpha t) V(0) along the trajectory from rest"]
+    assert along.passed and along.value <= 1e-6
+    assert "Largest certified decay rate" in pwq.notes
+
+
 def test_cells_table_and_figure(pwq):
     rows = pwq.table()
     assert len(rows) == 2

@@ -1,7 +1,7 @@
 """Analysis of the closed loops: stationary points and certificates."""
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
-from ._lyapunov import Certificate, certify
+from ._lyapunov import Certificate, DecayRate, certify, max_decay_rate
 from ._observer_pwa import observer_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
@@ -11,7 +11,8 @@ from ._verify import Verification
 
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificate",
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
-           "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify"]
+           "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
+           "DecayRate", "max_decay_rate"]
 
 from ._popov import (  # noqa: E402
     CircleMargin,

@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import _validate as v
 from .._errors import ParameterError
-from ._pwa import PiecewiseAffineSystem
+from ._pwa import ORIGIN_RTOL, PiecewiseAffineSystem
 
 __all__ = ["impedance_pwa", "contact_equilibrium"]
 
@@ -133,8 +133,15 @@ def impedance_pwa(model: Any, *, controller: str, Kc: float, K: float, D: float,
         a2[:4] += bK * k * (xc - x_inf)
         if controller == "pi":
             a2[4] += k * (xc - x_inf)
+    offset = xc - x_inf
+    if abs(offset) <= ORIGIN_RTOL:
+        # The equilibrium lies on the surface to within the partition's tolerance, so both
+        # cells contain it and both must have a = 0: drop the rounding-level remainders.
+        offset = 0.0
+        a1[:] = 0.0
+        a2[:] = 0.0
     H = np.zeros((1, n + 1))
-    H[0, 2], H[0, n] = 1.0, -(xc - x_inf)        # addhp([C -(xc-xinf)]), C = e3
+    H[0, 2], H[0, n] = 1.0, -offset              # addhp([C -(xc-xinf)]), C = e3
     names = ("x1-x_inf", "x2", "x3-x_inf", "x4") + (("x5",) if n == 5 else ())
     law = "P" if controller == "p" else f"PI (Ti = {Ti:g})"
     eq = "(5.8)" if controller == "p" else "(5.9)"

@@ -7,6 +7,9 @@ symmetric T and symmetric U_i, W_i with nonnegative entries such that
     P_i - E_i^T W_i E_i >= I                       (V > 0 on the cell)
     A_i^T P_i + P_i A_i + E_i^T U_i E_i <= -I      (dV/dt < 0 on the cell)
 
+and, with a decay rate alpha > 0, ``A_i^T P_i + P_i A_i + alpha P_i + ...``
+(dV/dt < -alpha V: V decays at least like exp(-alpha t)).
+
 (barred, augmented matrices for cells without the origin; the origin cells'
 ``P_bar_i`` is constrained to have a zero last row and column, so V is
 homogeneous there).  The strict inequalities of the theorem are homogeneous in
@@ -103,10 +106,16 @@ class LMIProblem:
     rF: np.ndarray | None              # row normalisation of F diag(d)
     n: int
     origin: tuple = field(default=())
+    decay_rate: float = 0.0
 
 
-def build_problem(struct: LMIStructure, method: str, d: np.ndarray) -> LMIProblem:
-    """Assemble the LMIs of ``method`` ('quadratic' or 'piecewise') for the scaled system."""
+def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
+                  decay_rate: float = 0.0) -> LMIProblem:
+    """Assemble the LMIs of ``method`` ('quadratic' or 'piecewise') for the scaled system.
+
+    ``decay_rate`` alpha >= 0 adds ``alpha P_i`` to every decrease LMI; the
+    diagonal scaling is a congruence, so the term scales like P itself.
+    """
     n = d.size - 1
     dn = d[:n]
     cells = range(len(struct.Abar))
@@ -182,7 +191,7 @@ def build_problem(struct: LMIStructure, method: str, d: np.ndarray) -> LMIProble
         lmis.append(("P <= t I", n, C, c))
     for i in cells:
         N = As[i].shape[0]
-        L = _lyap_op(As[i])
+        L = _lyap_op(As[i]) + decay_rate * np.eye(N * N)
         if method == "piecewise":
             C, c = block(N, Y[i], w=(w_sl[i], -Bs[i]), const=-1.0)
             lmis.append((f"cell {i}: V > 0", N, C, c))
@@ -193,7 +202,8 @@ def build_problem(struct: LMIStructure, method: str, d: np.ndarray) -> LMIProble
     nonneg = slice(ny, it)
     return LMIProblem(method=method, d=d, lmis=tuple(lmis), nz=nz, nonneg=nonneg, ny=ny,
                       Y=tuple(Y), u_slices=tuple(u_sl), w_slices=tuple(w_sl), E_scaled=tuple(Es),
-                      rE=tuple(rE), T_map=T_map, rF=rF, n=n, origin=tuple(struct.origin))
+                      rE=tuple(rE), T_map=T_map, rF=rF, n=n, origin=tuple(struct.origin),
+                      decay_rate=float(decay_rate))
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,10 @@ partition is refined (cells cut by hyperplanes through the equilibrium) up to
 Outcomes:
 
 * ``"certified"``: the verification passed; every trajectory in the union of
-  the cells tends to the origin exponentially (Theorem A.1).
+  the cells tends to the origin exponentially (Theorem A.1).  With
+  ``decay_rate=alpha`` the certificate also proves ``dV/dt <= -alpha V``, so
+  ``V(x(t)) <= exp(-alpha t) V(x(0))``; :func:`max_decay_rate` searches for
+  the largest alpha the LMIs certify.
 * ``"not certified"``: the LMIs are infeasible for the final partition (a
   solver reported infeasibility, possibly at reduced accuracy, and no solver
   returned matrices that verify).  This is inconclusive, never a proof of
@@ -48,7 +51,7 @@ from ._lmi_problem import build_problem, cvxpy_module, decode, solve
 from ._pwa import PiecewiseAffineSystem
 from ._verify import Verification, verify
 
-__all__ = ["Certificate", "certify", "STATUSES", "METHODS"]
+__all__ = ["Certificate", "certify", "DecayRate", "max_decay_rate", "STATUSES", "METHODS"]
 
 STATUSES = ("certified", "not certified", "numerical trouble")
 METHODS = ("quadratic", "piecewise")
@@ -99,6 +102,9 @@ class Certificate:
         Diagonal state scaling ``x_bar = diag(scaling) z_bar`` of the LMIs.
     notes : tuple of str
         Refinement steps and anything noteworthy.
+    decay_rate : float
+        The rate alpha (1/s) the LMIs were posed with: a certificate proves
+        ``dV/dt <= -alpha V`` (0: plain decrease).
     """
 
     status: str
@@ -117,6 +123,7 @@ class Certificate:
     F: tuple = ()
     scaling: np.ndarray | None = None
     notes: tuple[str, ...] = ()
+    decay_rate: float = 0.0
 
     @property
     def certified(self) -> bool:
@@ -147,12 +154,13 @@ class Certificate:
                 "solver": self.solver,
                 "verification": None if self.verification is None else self.verification.to_dict(),
                 "solve_seconds": self.solve_seconds, "refinements": self.refinements,
-                "margin": self.margin, "notes": list(self.notes)}
+                "margin": self.margin, "decay_rate": self.decay_rate, "notes": list(self.notes)}
 
 
 # --- input checks ------------------------------------------------------------------
 
-def _check_args(system, method, solver, refine, scaling, verify_samples, seed) -> str:
+def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
+                decay_rate=0.0) -> str:
     if not isinstance(system, PiecewiseAffineSystem):
         raise ParameterError(f"system = {system!r}: expected a PiecewiseAffineSystem")
     if method not in METHODS:
@@ -166,6 +174,9 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed) -
         raise ParameterError(f"seed = {seed!r}: expected an integer")
     if not isinstance(scaling, bool):
         raise ParameterError(f"scaling = {scaling!r}: expected True or False")
+    if (isinstance(decay_rate, bool) or not isinstance(decay_rate, (int, float, np.number))
+            or not math.isfinite(decay_rate) or decay_rate < 0):
+        raise ParameterError(f"decay_rate = {decay_rate!r}: expected a finite number >= 0 (1/s)")
     installed = cvxpy_module().installed_solvers()
     name = solver.upper()
     if name not in installed:
@@ -188,11 +199,15 @@ def _check_equilibrium(system: PiecewiseAffineSystem) -> None:
 
 # --- refinement ----------------------------------------------------------------------
 
-def _interior_unstable(system: PiecewiseAffineSystem) -> int | None:
-    """A cell with the origin in its interior and a non-Hurwitz A (no V can exist), if any."""
+def _interior_unstable(system: PiecewiseAffineSystem, decay_rate: float = 0.0) -> int | None:
+    """A cell with the origin in its interior whose A + alpha/2 I is not Hurwitz, if any.
+
+    Near the origin V is then one quadratic form of that cell, and
+    ``dV/dt <= -alpha V`` there needs every eigenvalue of A left of -alpha/2.
+    """
     for i, c in enumerate(system.cells):
         if c.contains_origin and not np.any(c.homogeneous_rows):
-            if np.max(np.linalg.eigvals(c.A).real) >= 0:
+            if np.max(np.linalg.eigvals(c.A).real) >= -0.5 * decay_rate:
                 return i
     return None
 
@@ -241,6 +256,12 @@ def _refined(system: PiecewiseAffineSystem, d: np.ndarray) -> tuple[PiecewiseAff
     return None
 
 
+def _impossible_note(cell: int, alpha: float) -> str:
+    what = "is not Hurwitz" if alpha == 0 else f"has an eigenvalue right of -{alpha / 2:g}"
+    return (f"cell {cell} contains the origin in its interior and its matrix {what}, so no "
+            "such Lyapunov function exists")
+
+
 # --- the search ------------------------------------------------------------------------
 
 def _margin(ver: Verification) -> float:
@@ -252,11 +273,11 @@ def _margin(ver: Verification) -> float:
     return float(m) if math.isfinite(m) else math.nan
 
 
-def _attempt(system, method, solvers, scaling, verify_samples, seed):
+def _attempt(system, method, solvers, scaling, verify_samples, seed, decay_rate=0.0):
     """One partition: solve (with fallback) and verify.  Returns (status, parts)."""
     struct = lmi_structure(system)
     d = state_scaling(system, struct.hyperplanes) if scaling else np.ones(system.n + 1)
-    problem = build_problem(struct, method, d)
+    problem = build_problem(struct, method, d, decay_rate)
     base = {"d": d, "struct": struct}
     attempts, unverified, infeasible = [], None, None
     for name in solvers:
@@ -267,7 +288,7 @@ def _attempt(system, method, solvers, scaling, verify_samples, seed):
         if res.outcome == "feasible":
             m = decode(problem, res.z)
             ver = verify(system, m["P"], m["U"], m["W"], struct.E, d, samples=verify_samples,
-                         seed=seed)
+                         seed=seed, decay_rate=decay_rate)
             parts = dict(base, report=res.report, attempts=attempts, mats=m, verification=ver)
             if ver.passed:
                 return "certified", parts
@@ -286,7 +307,7 @@ def _attempt(system, method, solvers, scaling, verify_samples, seed):
 
 def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver: str = "CLARABEL",
             refine: int = 2, scaling: bool = True, verify_samples: int = 2000,
-            seed: int = 0) -> Certificate:
+            seed: int = 0, decay_rate: float = 0.0) -> Certificate:
     """Search for a quadratic or piecewise quadratic Lyapunov function and verify it.
 
     Parameters
@@ -305,9 +326,10 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
         How many times the partition may be refined when the LMIs are
         infeasible: each time every cell is cut by one more hyperplane through
         the equilibrium (state directions by decreasing spread, then diagonals
-        of pairs of states, in scaled coordinates).  Not done when a cell with
-        the origin in its interior has a non-Hurwitz matrix (no Lyapunov
-        function can exist then).
+        of pairs of states, in scaled coordinates).  A cell with the origin in
+        its interior whose matrix has an eigenvalue at or right of -alpha/2
+        (alpha the decay rate; non-Hurwitz for alpha = 0) rules out any such V:
+        the result is then 'not certified' without solving.
     scaling : bool
         Solve in diagonally scaled coordinates (recommended; the matrices are
         mapped back).
@@ -315,6 +337,9 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
         Number of sample points of the verification (spread over the cells).
     seed : int
         Seed of the verification's sampling.
+    decay_rate : float
+        alpha >= 0 (1/s): require ``dV/dt <= -alpha V`` on every cell, i.e.
+        ``V(x(t)) <= exp(-alpha t) V(x(0))`` (Boyd et al. 1994, sec. 5.1.1).
 
     Returns
     -------
@@ -332,22 +357,28 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
     Johansson 1999, Thm 4.1; Johansson and Rantzer 1998;
     Henriksson 2000, sec. 5.4 and Appendix B.3 (``qstab``, ``pqstab``).
     """
-    name = _check_args(system, method, solver, refine, scaling, verify_samples, seed)
+    name = _check_args(system, method, solver, refine, scaling, verify_samples, seed, decay_rate)
+    alpha = float(decay_rate)
     _check_equilibrium(system)
     solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
                         and FALLBACK_SOLVER in cvxpy_module().installed_solvers() else [])
     t0 = time.perf_counter()
+    bad = _interior_unstable(system, alpha)
+    if bad is not None:
+        # proved impossible before any LMI: near the origin V is one quadratic form
+        return Certificate(
+            status="not certified", method=method, system=system,
+            solver={"name": name, "status": "not solved", "iterations": 0, "time": 0.0,
+                    "attempts": []},
+            solve_seconds=time.perf_counter() - t0, decay_rate=alpha,
+            notes=(_impossible_note(bad, alpha) + "; the LMIs were not solved",))
     current, notes, rounds = system, [], 0
     all_attempts: list = []
     while True:
-        status, parts = _attempt(current, method, solvers, scaling, int(verify_samples), int(seed))
+        status, parts = _attempt(current, method, solvers, scaling, int(verify_samples), int(seed),
+                                 alpha)
         all_attempts += parts["attempts"]
         if status != "not certified" or rounds >= refine:
-            break
-        bad = _interior_unstable(current)
-        if bad is not None:
-            notes.append(f"not refined: cell {bad} contains the origin in its interior and its "
-                         "matrix is not Hurwitz, so no Lyapunov function exists")
             break
         step = _refined(current, parts["d"])
         if step is None:
@@ -373,4 +404,103 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
         refinements=rounds, margin=_margin(ver) if ver is not None else math.nan,
         U=tuple(mats["U"]) if keep and mats else (), W=tuple(mats["W"]) if keep and mats else (),
         E=tuple(struct.E), F=tuple(struct.F) if method == "piecewise" else (),
-        scaling=parts["d"], notes=tuple(notes) + (ver.notes if ver is not None else ()))
+        scaling=parts["d"], notes=tuple(notes) + (ver.notes if ver is not None else ()),
+        decay_rate=alpha)
+
+
+# --- the largest certified decay rate ------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class DecayRate:
+    """Outcome of :func:`max_decay_rate`.
+
+    Attributes
+    ----------
+    alpha : float
+        Largest decay rate (1/s) certified: ``dV/dt <= -alpha V`` holds for
+        ``certificate``'s V; 0 if only plain decrease was certified, nan if not
+        even that.
+    alpha_failed : float
+        Smallest rate tried that was not certified (inf if none failed).  The
+        search brackets the LMIs' limit between ``alpha`` and this; it is not a
+        bound on the system's true decay rate (failure is inconclusive).
+    certificate : Certificate
+        The verified certificate at ``alpha`` (or the failed one at 0).
+    solves : int
+        Number of certificate searches made.
+    """
+
+    alpha: float
+    alpha_failed: float
+    certificate: Certificate
+    solves: int
+
+    @property
+    def certified(self) -> bool:
+        """True if a certificate (at least for alpha = 0) was found."""
+        return self.certificate.certified
+
+    def to_dict(self) -> dict:
+        """JSON-friendly mapping."""
+        return {"alpha": self.alpha, "alpha_failed": self.alpha_failed, "solves": self.solves,
+                "certificate": self.certificate.to_dict()}
+
+
+def max_decay_rate(system: PiecewiseAffineSystem, method: str = "piecewise", *,
+                   rtol: float = 1e-2, max_solves: int = 40, **options) -> DecayRate:
+    """The largest decay rate alpha for which :func:`certify` finds a certificate.
+
+    Certifies at alpha = 0 first (with the refinements ``options`` allow), then
+    brackets and bisects alpha on that partition (no further refinement) until
+    the bracket is narrower than ``rtol`` times alpha.
+
+    Parameters
+    ----------
+    system, method
+        As :func:`certify`.
+    rtol : float
+        Relative width of the final bracket, in (0, 1).
+    max_solves : int
+        Upper limit on certificate searches.
+    **options
+        Passed to :func:`certify` (``solver``, ``refine``, ``scaling``, ...).
+
+    Returns
+    -------
+    DecayRate
+
+    References
+    ----------
+    S. Boyd, L. El Ghaoui, E. Feron and V. Balakrishnan, *Linear Matrix
+    Inequalities in System and Control Theory*, SIAM 1994, sec. 5.1.1 (decay
+    rate as a generalized eigenvalue problem, solved here by bisection).
+    """
+    if "decay_rate" in options:
+        raise ParameterError("decay_rate is what max_decay_rate searches for: do not pass it")
+    if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
+        raise ParameterError(f"rtol = {rtol!r}: expected a number in (0, 1)")
+    if isinstance(max_solves, bool) or not isinstance(max_solves, int) or max_solves < 2:
+        raise ParameterError(f"max_solves = {max_solves!r}: expected an integer >= 2")
+    base = certify(system, method, **options)
+    solves = 1
+    if not base.certified:
+        return DecayRate(math.nan, 0.0, base, solves)
+    opts = dict(options, refine=0)
+    part = base.system
+    best, lo, hi = base, 0.0, math.inf
+    # initial step: twice the slowest decay of the cells at the origin, at least 1e-3
+    rates = [-np.max(np.linalg.eigvals(c.A).real) for c in part.cells if c.contains_origin]
+    step = max(1e-3, 2.0 * min(rates)) if rates and min(rates) > 0 else 1.0
+    while solves < max_solves:
+        alpha = step if math.isinf(hi) else 0.5 * (lo + hi)
+        if not math.isinf(hi) and hi - lo <= rtol * max(lo, 1e-12):
+            break
+        c = certify(part, method, decay_rate=alpha, **opts)
+        solves += 1
+        if c.certified:
+            best, lo = c, alpha
+            if math.isinf(hi):
+                step *= 2.0
+        else:
+            hi = alpha
+    return DecayRate(lo, hi, best, solves)

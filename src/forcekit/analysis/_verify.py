@@ -12,7 +12,8 @@ NumPy only:
 2. **Cell boundings**: ``E_i x_bar >= 0`` on points sampled in cell i (the
    S-procedure is only valid if it holds).
 3. **Continuity**: ``V_i = V_j`` on points sampled in every shared facet.
-4. **Sampling**: ``V > 0`` and ``dV/dt < 0`` on points sampled in every cell
+4. **Sampling**: ``V > 0`` and ``dV/dt < 0`` (``dV/dt + alpha V < 0`` with a
+   decay rate alpha) on points sampled in every cell
    (rejection sampling in a box scaled to the system, at radii from 1e-2 to
    1e2 times the distance of the switching surfaces; hit-and-run from the
    cell's Chebyshev centre for cells the box barely meets; the origin excluded).
@@ -62,11 +63,14 @@ class Verification:
     sampled_V_min : float
         Smallest ``V(x) / |z_bar|^2`` over the samples (z_bar: scaled x_bar).
     sampled_dV_max : float
-        Largest ``dV/dt / |z_bar|^2`` over the samples.
+        Largest ``(dV/dt + alpha V) / |z_bar|^2`` over the samples (alpha the
+        decay rate, 0 by default).
     samples : int
         Number of sampled points (cells and facets).
     tolerance : float
         Relative LMI tolerance used.
+    decay_rate : float
+        The rate alpha verified: ``dV/dt <= -alpha V`` (0: plain decrease).
     notes : tuple of str
         What failed or was noteworthy.
     seconds : float
@@ -82,13 +86,15 @@ class Verification:
     tolerance: float
     notes: tuple[str, ...] = ()
     seconds: float = 0.0
+    decay_rate: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-friendly mapping."""
         return {"passed": self.passed, "lmi_eigenvalues": self.lmi_eigenvalues,
                 "continuity_error": self.continuity_error, "sampled_V_min": self.sampled_V_min,
                 "sampled_dV_max": self.sampled_dV_max, "samples": self.samples,
-                "tolerance": self.tolerance, "notes": list(self.notes), "seconds": self.seconds}
+                "tolerance": self.tolerance, "decay_rate": self.decay_rate,
+                "notes": list(self.notes), "seconds": self.seconds}
 
 
 def _augment(X: np.ndarray) -> np.ndarray:
@@ -189,7 +195,8 @@ def _lmi_check(name: str, M: np.ndarray, scale: float, sense: str, tol: float, o
 
 
 def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples: int = 2000,
-           seed: int = 0, tolerance: float = DEFAULT_TOLERANCE) -> Verification:
+           seed: int = 0, tolerance: float = DEFAULT_TOLERANCE,
+           decay_rate: float = 0.0) -> Verification:
     """Check a certificate without the solver (see the module docstring).
 
     Parameters
@@ -206,6 +213,10 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
         Diagonal scaling used for the eigenvalue checks (congruence).
     samples : int
         Total number of sample points over the cells (at least 20 per cell).
+    tolerance : float
+        Relative margin the LMIs' eigenvalues must clear.
+    decay_rate : float
+        alpha >= 0: check ``dV/dt < -alpha V`` instead of ``dV/dt < 0``.
     """
     t0 = time.perf_counter()
     n = system.n
@@ -213,6 +224,8 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
     lmis: dict = {}
     ok = True
     rng = np.random.default_rng(seed)
+    alpha = float(decay_rate)
+    decrease = "dV/dt < 0" if alpha == 0 else f"dV/dt < -{alpha:g} V"
     for i, c in enumerate(system.cells):
         lab = f"cell {i}" + (f" ({c.label})" if c.label else "")
         Pi = np.asarray(P[i], float)
@@ -232,10 +245,10 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
         Ei = np.asarray(E[i], float).reshape(-1, N)
         Ui = _clipped(U[i], Ei.shape[0], f"{lab}: U", notes)
         EUE = Ei.T @ Ui @ Ei if Ei.size else np.zeros((N, N))
-        APPA = Ab.T @ Pi + Pi @ Ab
-        ok &= _lmi_check(f"{lab}: dV/dt < 0", (APPA + EUE) * Ss,
-                         2 * np.linalg.norm((Ab.T @ Pi) * Ss, 2) + np.linalg.norm(EUE * Ss, 2),
-                         "< 0", tolerance, lmis)
+        APPA = Ab.T @ Pi + Pi @ Ab + alpha * Pi
+        ok &= _lmi_check(f"{lab}: {decrease}", (APPA + EUE) * Ss,
+                         2 * np.linalg.norm((Ab.T @ Pi) * Ss, 2) + np.linalg.norm(EUE * Ss, 2)
+                         + alpha * np.linalg.norm(Pi * Ss, 2), "< 0", tolerance, lmis)
         if W[i] is None:
             if i == 0 or not np.array_equal(P[i][:n, :n], P[0][:n, :n]):
                 ok &= _lmi_check(f"{lab}: V > 0", Pi[:n, :n] * Ss[:n, :n],
@@ -279,13 +292,14 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
                              "not a cell bounding")
         V, dV = values(Pi, c.A, c.a, X)
         vmin = min(vmin, float(np.min(V / nz2)))
-        dvmax = max(dvmax, float(np.max(dV / nz2)))
+        dvmax = max(dvmax, float(np.max((dV + alpha * V) / nz2)))
     if not vmin > 0:
         ok = False
         notes.append(f"V <= 0 at a sampled point (min V/|z|^2 = {vmin:.3g})")
     if not dvmax < 0:
         ok = False
-        notes.append(f"dV/dt >= 0 at a sampled point (max dV/dt/|z|^2 = {dvmax:.3g})")
+        what = "dV/dt" if alpha == 0 else f"dV/dt + {alpha:g} V"
+        notes.append(f"{what} >= 0 at a sampled point (max {what}/|z|^2 = {dvmax:.3g})")
     # continuity on shared facets
     cont = 0.0
     facets = shared_facets(system, H, S)
@@ -308,4 +322,5 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
         notes.append(f"V is discontinuous across a shared facet (relative error {cont:.3g})")
     return Verification(passed=bool(ok), lmi_eigenvalues=lmis, continuity_error=cont,
                         sampled_V_min=vmin, sampled_dV_max=dvmax, samples=int(total),
-                        tolerance=tolerance, notes=tuple(notes), seconds=time.perf_counter() - t0)
+                        tolerance=tolerance, notes=tuple(notes), seconds=time.perf_counter() - t0,
+                        decay_rate=alpha)

@@ -100,7 +100,7 @@ def pwq_document(cert) -> dict[str, Any]:
         "verified": verified,
         "solve_seconds": _finite(getattr(cert, "solve_seconds", float("nan"))),
     }
-    for name in ("refinements", "margin", "solver"):
+    for name in ("refinements", "margin", "decay_rate", "solver"):
         if hasattr(cert, name):
             doc[name] = _plain(getattr(cert, name))
     if getattr(cert, "P", None) is not None:
@@ -134,6 +134,11 @@ def certify_pwq_command(
              "(Johansson 1999, Thm 4.1).")] = "piecewise",
     solver: _SolverOption = "CLARABEL",
     refine: Annotated[int, typer.Option("--refine", help="Cell refinements tried when the LMIs fail.")] = 2,
+    decay_rate: Annotated[float, typer.Option(
+        "--decay-rate", metavar="ALPHA",
+        help="Require dV/dt <= -ALPHA V (1/s): V decays at least like exp(-ALPHA t).")] = 0.0,
+    max_rate: Annotated[bool, typer.Option(
+        "--max-decay-rate", help="Search for the largest ALPHA the LMIs certify (bisection).")] = False,
     model: _ModelOption = None,
     as_json: _JsonOption = False,
 ) -> None:
@@ -146,6 +151,8 @@ def certify_pwq_command(
         solver = check_solver(solver)
         if refine < 0:
             raise ParameterError(f"--refine = {refine}: expected an integer >= 0")
+        if max_rate and decay_rate != 0:
+            raise ParameterError(f"--decay-rate = {decay_rate} and --max-decay-rate: give one of them")
         from .. import analysis
 
         loop = {"--controller": controller, "--Kc": Kc, "--Ti": Ti, "--K": K, "--D": D, "--k": k,
@@ -168,8 +175,17 @@ def certify_pwq_command(
                 raise ParameterError(f"--Ti = {Ti}: P control has no integral time (use --controller pi)")
             pwa = analysis.impedance_pwa(_model(model), controller=controller, Kc=Kc, K=K, D=D, k=k,
                                          xc=xc, xr=xr, Ti=Ti)
-        cert = analysis.certify(pwa, method=method, solver=solver, refine=refine)
-        doc = pwq_document(cert)
+        if max_rate:
+            search = analysis.max_decay_rate(pwa, method, solver=solver, refine=refine)
+            cert = search.certificate
+            doc = pwq_document(cert)
+            doc["decay_rate_search"] = {"alpha": _finite(search.alpha),
+                                        "alpha_failed": _finite(search.alpha_failed),
+                                        "solves": search.solves}
+        else:
+            cert = analysis.certify(pwa, method=method, solver=solver, refine=refine,
+                                    decay_rate=decay_rate)
+            doc = pwq_document(cert)
     ok = _pwq_certified(cert)
     if as_json:
         typer.echo(json.dumps(doc, allow_nan=False))
@@ -198,6 +214,12 @@ def _print_pwq(doc: dict[str, Any]) -> None:
     console.print(escape("; ".join(summary) + (f" (failed: {', '.join(failed)})" if failed else "")))
     console.print(f"margin {_fmt(doc.get('margin'))}; refinements {doc.get('refinements', 0)}; "
                   f"solve time {_fmt(doc['solve_seconds'])} s")
+    search = doc.get("decay_rate_search")
+    if search:
+        console.print(f"largest certified decay rate {_fmt(search['alpha'])} 1/s "
+                      f"(not certified at {_fmt(search['alpha_failed'])}; {search['solves']} searches)")
+    elif doc.get("decay_rate"):
+        console.print(f"decay rate {_fmt(doc['decay_rate'])} 1/s: V(t) <= exp(-{_fmt(doc['decay_rate'])} t) V(0)")
 
 
 @certify_app.command("popov")

@@ -47,6 +47,9 @@ def _tolerance(tolerance: Mapping[str, Any], after: Any = None) -> str:
         parts.append(f"atol {float(tolerance['atol']):g}")
     if "bound" in tolerance:
         parts.append(f"&le; {escape(format(float(tolerance['bound']), 'g'))}")
+    if "min" in tolerance and "max" in tolerance:
+        parts.append(f"in [{escape(format(float(tolerance['min']), 'g'))}, "
+                     f"{escape(format(float(tolerance['max']), 'g'))}]")
     if after is not None:
         parts.append(f"for t &ge; {escape(format(float(after), 'g'))} s")
     return ", ".join(parts) or "&ndash;"

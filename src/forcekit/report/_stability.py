@@ -189,12 +189,15 @@ class PiecewiseQuadraticStudy:
                 value=rise, thesis=None, tolerance={"bound": 1e-6}, passed=bool(rise <= 1e-6),
                 source="Theorem A.1 (a second check of the certificate: the flow of (5.9) from rest "
                        "at x = 0, integrated by LSODA, as Fig 5.4's start)"))
+        rate = self._decay_rate_checks(system, contact, checks) if ok else None
         if progress is not None:
             progress(1)
         notes = (f"Cells of (5.9): {len(rows)}; certificate {cert.status} by the {cert.method} method "
                  f"in {getattr(cert, 'solve_seconds', float('nan')):.3g} s"
                  + (f", {cert.refinements} refinement(s)" if getattr(cert, "refinements", None) else "")
-                 + ". The thesis' P1, P2 are one feasible point of the LMIs and are not compared.")
+                 + ". The thesis' P1, P2 are one feasible point of the LMIs and are not compared."
+                 + (f" Largest certified decay rate: dV/dt <= -{rate:.4g} V (V halves every "
+                    f"{np.log(2) / rate:.3g} s); the thesis gives no rate." if rate else ""))
         return StabilityOutcome(
             name=self.name, title=self.title, source=self.source, runs=(), checks=tuple(checks),
             figures=((self.name, lambda: plot_cells(
@@ -202,6 +205,34 @@ class PiecewiseQuadraticStudy:
                                   f"D = {self.D:g}, k = {self.k:g}; certificate: {cert.status}",
                 names=system.state_names)),),
             notes=notes, rows=rows, details=cert)
+
+
+    def _decay_rate_checks(self, system, contact, checks: list) -> float | None:
+        """The largest certified decay rate against the contact cell's bound, and along the flow."""
+        from ..analysis import max_decay_rate
+
+        bound = -2.0 * float(np.linalg.eigvals(np.asarray(contact.A, float)).real.max())
+        search = max_decay_rate(system, self.method, solver=self.solver)
+        if not search.certified:
+            return None
+        ratio = search.alpha / bound
+        checks.append(CheckResult(
+            id="certified decay rate near its bound", scenario=self.name,
+            quantity="largest certified alpha (dV/dt <= -alpha V) over -2 max Re eig(A2)",
+            value=float(ratio), thesis=None, tolerance={"min": 0.97, "max": 1.0},
+            passed=bool(0.97 <= ratio <= 1.0),
+            source="The contact cell holds the equilibrium in its interior, so no V can decay "
+                   "faster than its slowest mode allows; bisection on the LMIs' decay rate "
+                   "(Boyd et al. 1994, sec. 5.1.1)"))
+        traj = self.trajectory(system, search.certificate)
+        V, t = traj["V"], traj["t"]
+        excess = float(np.max(np.log(V / V[0]) + search.alpha * t))
+        checks.append(CheckResult(
+            id="V(t) <= exp(-alpha t) V(0) along the trajectory from rest", scenario=self.name,
+            quantity="largest log(V(t) / V(0)) + alpha t on the PWA flow",
+            value=excess, thesis=None, tolerance={"bound": 1e-6}, passed=bool(excess <= 1e-6),
+            source="The decay-rate certificate checked on the flow of (5.9), integrated by LSODA"))
+        return float(search.alpha)
 
 
 def _cell_row(cell) -> dict[str, Any]:
