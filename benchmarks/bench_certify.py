@@ -51,14 +51,6 @@ from _harness import best_of, python_peak, ratio_text, rss_mib  # noqa: E402
 console = Console(width=120, highlight=False, markup=False)
 
 
-
-
-
-
-
-
-
-
 def header():
     try:
         with open("/proc/cpuinfo") as f:

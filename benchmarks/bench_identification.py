@@ -60,14 +60,6 @@ from _harness import best_of, cold_run, cpu_name, python_peak, ratio_text, rss_m
 console = Console(width=150, highlight=False, markup=False)
 
 
-
-
-
-
-
-
-
-
 def slope(sizes, times):
     """Exponent p of time ~ N^p: least-squares line through (log N, log t)."""
     return float(np.polyfit(np.log(np.asarray(sizes, float)), np.log(np.asarray(times, float)), 1)[0])

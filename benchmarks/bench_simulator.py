@@ -52,14 +52,6 @@ from _harness import best_of, cold_run, cpu_name, python_peak, ratio_text, rss_m
 console = Console(width=120, highlight=False, markup=False)
 
 
-
-
-
-
-
-
-
-
 def header():
     """Machine, versions and date."""
     cpu = cpu_name()

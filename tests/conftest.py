@@ -1,8 +1,20 @@
-"""Shared fixtures: the thesis' plant and contact."""
+"""Shared fixtures: the thesis' plant and contact; Hypothesis profiles.
+
+Property tests run derandomized by default, so a run is reproducible and a
+failure is the same on every machine.  ``HYPOTHESIS_PROFILE=explore`` draws new
+examples on every run (and more of them), to look for counterexamples.
+"""
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
+
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False, max_examples=200)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 from forcekit.models import ContactSpring, irb2000_joint1
 

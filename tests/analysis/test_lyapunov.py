@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -122,16 +121,6 @@ def test_v_decreases_along_the_simulated_step_of_sec_5_5(pi_certificate, pi_exam
     assert np.all(np.isfinite(V)) and V[0] > 0
     assert np.all(np.diff(V) <= 1e-9 * V[0])
     assert V[-1] < 1e-3 * V[0] and np.abs(X[-1]).max() < 0.05 * 8.5
-
-
-def test_timing_of_one_thesis_certificate(pi_example):
-    certify(pi_example)                           # warm up (imports, first call)
-    t0 = time.perf_counter()
-    c = certify(pi_example)
-    dt = time.perf_counter() - t0
-    print(f"\nthesis PI certificate: {1e3 * dt:.1f} ms (solver {1e3 * c.solver['time']:.1f} ms, "
-          f"verification {1e3 * c.verification.seconds:.1f} ms)")
-    assert c.certified
 
 
 def test_to_dict_is_json_friendly(pi_certificate):

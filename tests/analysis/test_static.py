@@ -121,7 +121,7 @@ def test_with_load_torque_the_equilibrium_leaves_5_6(preset, ob):
     assert eq.in_contact
     x_56, F_56 = impedance_equilibrium(15, 5, 0, -3)
     assert abs(eq.x[2] - x_56) > 0.1 and abs(eq.force - F_56) > 1.0  # about -1.16 rad and 9.19 N
-    A, B, Bl, C = preset.A, preset.B, preset.B_load, preset.C
+    A, B, Bl = preset.A, preset.B, preset.B_load
     F = eq.force
     assert F == pytest.approx(5.0 * (eq.x[2] + 3.0), rel=1e-12)
     # the plant at rest: A x + B u + Bl g F = 0, the spring holding the load

@@ -6,7 +6,6 @@ flexible robot arm (measured)."""
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -158,22 +157,12 @@ def test_nc_zero_is_the_arx_estimate():
                                rtol=1e-10)
 
 
-def _best_time(estimator, data, repeats=3):
-    best = np.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        estimator.fit(data)
-        best = min(best, time.perf_counter() - t)
-    return best
-
-
-def test_ten_thousand_samples_in_under_half_a_second():
+def test_ten_thousand_samples_converge():
     """Two cases: data of a true ARMAX model (the start is nearly the optimum) and the
-    preset (4.7) under PRBS, 100 s at 10 ms, where [4 2 2 1] needs ~50 iterations."""
+    preset (4.7) under PRBS, 100 s at 10 ms, where [4 2 2 1] needs many iterations.
+    (Their speed is measured in benchmarks/bench_identification.py.)"""
     d = armax_data(N=10000, noise=0.3, seed=7)
-    ARMAX(3, 3, 2, 1).fit(d)                                  # warm caches
-    m = ARMAX(4, 4, 2, 1)
-    t_easy = _best_time(m, d)
+    m = ARMAX(4, 4, 2, 1).fit(d)
     model = irb2000_joint1()
     sysd = signal.cont2discrete((model.A, model.B.reshape(4, 1), model.C.reshape(1, 4),
                                  np.zeros((1, 1))), 0.005, method="zoh")
@@ -182,12 +171,8 @@ def test_ten_thousand_samples_in_under_half_a_second():
     y = signal.lfilter(b[0], a, u) + 1e-3 * np.random.default_rng(8).standard_normal(u.size)
     prbs = IODataset(u, y, 0.005).decimate(2).detrend("constant").detrend("linear")
     assert prbs.N == 10000
-    hard = ARMAX(4, 2, 2, 1)
-    t_hard = _best_time(hard, prbs)
-    print(f"ARMAX on 10,000 samples: [4 4 2 1] {t_easy * 1e3:.1f} ms ({m.n_iter_} iterations), "
-          f"[4 2 2 1] on PRBS data {t_hard * 1e3:.1f} ms ({hard.n_iter_} iterations)")
+    hard = ARMAX(4, 2, 2, 1).fit(prbs)
     assert m.converged_ and hard.converged_ and hard.n_iter_ > 10
-    assert t_easy < 0.5 and t_hard < 0.5
 
 
 def test_unfitted_bad_settings_and_bad_data():

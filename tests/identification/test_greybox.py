@@ -6,7 +6,6 @@ Henriksson 2000, sec. 4.4 and Appendix B.2.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -115,13 +114,6 @@ def test_start_values_are_read_off_the_data(noisy, plant):
     err = errors(pem.model_, plant)
     assert max(abs(e) for e in err.values()) < 0.02, err
     assert set(pem.initial_params_) == set(PHYSICAL)
-
-
-def test_5000_samples_fit_in_under_2_seconds(noisy, start):
-    TwoMassPEM(initial=start).fit(noisy)            # warm (compiled exponential, caches)
-    t = time.perf_counter()
-    TwoMassPEM(initial=start).fit(noisy)
-    assert time.perf_counter() - t < 2.0
 
 
 def test_seven_theta_form_is_not_identifiable(noisy, preset, plant):

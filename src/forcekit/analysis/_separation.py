@@ -41,7 +41,6 @@ DEFAULT_RTOL = 1e-12
 RESIDUAL_FACTOR = 10.0
 
 
-
 def _sym(M: np.ndarray) -> np.ndarray:
     return 0.5 * (M + M.T)
 

@@ -7,7 +7,7 @@ stderr as ``error: ...``, print nothing on stdout and leave ``--out`` untouched.
 
 from __future__ import annotations
 
-from . import _scenarios, _design, _certify, _identify  # noqa: F401,I001  (register the commands, in this order)
+from . import _scenarios, _design, _certify, _identify, _runtime  # noqa: F401,I001  (register the commands, in this order)
 from ._base import app
 
 __all__ = ["app", "main"]

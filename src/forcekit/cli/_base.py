@@ -3,22 +3,16 @@
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 import re
 import sys
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
 
 from .. import __version__
-from .._errors import ForcekitError, ParameterError
-
+from .._errors import ForcekitError
 
 
 app = typer.Typer(

@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
-import re
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from .. import __version__
-from .._errors import ForcekitError, ParameterError
+from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, _progress_bar, app, slug
+from ._base import _console, _errors_exit_2, _fmt, app
 from ._design import (_OBSERVER_SYNTAX, _WeightD, _WeightK, _WeightQ3, _WeightQ4, _WeightR, _finite,
                       _pairs, parse_observer)
 

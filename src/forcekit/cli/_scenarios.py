@@ -2,22 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
-import re
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
-
-from .. import __version__
-from .._errors import ForcekitError, ParameterError
 
 from ._base import _console, _errors_exit_2, _fmt, _progress_bar, app, slug
 

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from .._errors import ParameterError
 from . import _kernels as k
 from ._controller import Controller, VelocitySource, check_limits
 

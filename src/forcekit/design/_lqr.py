@@ -24,8 +24,6 @@ from .._errors import ParameterError
 __all__ = ["StateFeedbackDesign", "lqr_design", "check_weights"]
 
 
-
-
 @dataclass(frozen=True, eq=False)
 class StateFeedbackDesign:
     """An LQR state feedback for the two-mass joint.

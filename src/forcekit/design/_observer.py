@@ -33,7 +33,6 @@ Henriksson 2000, eq. (6.3) and Appendix B.4 (``polybutt(4, 110)``, ``place``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import control
@@ -45,8 +44,6 @@ from .._errors import ParameterError
 
 __all__ = ["ObserverDesign", "butterworth_poles", "place_observer", "butterworth_observer",
            "kalman_observer"]
-
-
 
 
 @dataclass(frozen=True, eq=False)

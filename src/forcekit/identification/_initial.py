@@ -47,7 +47,6 @@ __all__ = ["StepResponseEstimate", "FrequencyResponseEstimate", "ResonanceEstima
            "solve_coefficient_equations", "coefficient_equations_residual", "initial_model"]
 
 
-
 # --- step response ---------------------------------------------------------------
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from typing import ClassVar, Sequence
 import control
 import numpy as np
 
-from .._errors import ModelConsistencyWarning, ParameterError
+from .._errors import ModelConsistencyWarning
 from .._validate import _fail, nonnegative, positive, real
 
 __all__ = ["PhysicalParameters", "TransferParameters", "TwoMassJoint"]

@@ -16,7 +16,6 @@ from .._io import atomic_path
 __all__ = ["SimulationResult"]
 
 
-
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Signals of one sampled-data run, on the controller's sample grid.

@@ -19,11 +19,9 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.optimize import brentq
 
 from .. import _validate as v
-from .._errors import DivergenceError, ParameterError, SamplingError
+from .._errors import DivergenceError, ParameterError
 from ..design._controller import Controller
 from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
@@ -32,6 +30,7 @@ from ..signals import Signal, as_signal
 from . import _kernel
 from ._plan import Grid, augmented, discretise, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
+from ._stepper import PlantStepper
 
 __all__ = ["simulate", "Engine"]
 
@@ -275,68 +274,29 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
 # --- the Python engine: the same semantics, written plainly -----------------
 
 def _run_python(run: _Run, controller, max_events: int) -> dict[str, np.ndarray]:
-    g, c = run.grid, run.contact
+    g = run.grid
     n, N = run.x0.size, g.n_samples
-    at = lambda a, i: a[i] if a.size > 1 else a[0]  # noqa: E731
-    c_over_k = c.damping / c.k
-
-    def guard(x, xc, xcd):
-        pen = x[2] - xc
-        return min(pen, pen + c_over_k * (x[3] - xcd))
-
+    plant = PlantStepper(run)
     X, U, F, QM, FM = np.empty((N + 1, n)), np.empty(N), np.empty(N + 1), np.empty(N + 1), np.empty(N + 1)
-    events: list[tuple[float, float]] = []
     x = run.x0.copy()
     state = controller.initial_state(float(x[0]), float(run.ref[0]))
     m = np.empty(M_SIZE)
     q_sensor = run.position_sensor.start(g.Ts, N + 1)
     f_sensor = run.force_sensor.start(g.Ts, N + 1)
     for kk in range(N + 1):
-        j0 = kk * g.n_sub
-        t = j0 * g.h
-        xc, xcd = at(run.xc, j0), at(run.xcd, j0)
+        t = kk * g.n_sub * g.h
         if not np.all(np.abs(x) <= run.divergence_limit):
             _raise_status(_kernel.DIVERGED, t, run)
-        force = float(c.force(x[2], x[3], xc, xcd)) + at(run.fext, j0)
+        force = plant.force(x, kk)
         qm = q_sensor.measure(float(x[0]), kk)
         fm = f_sensor.measure(force, kk)
         X[kk], F[kk], QM[kk], FM[kk] = x, force, qm, fm
         if kk == N:
             break
-        m[M_T], m[M_Q], m[M_F], m[M_R] = t, qm, fm, at(run.ref, kk)
+        m[M_T], m[M_Q], m[M_F], m[M_R] = t, qm, fm, run.ref[kk] if run.ref.size > 1 else run.ref[0]
         m[M_X:M_X + 4] = x[:4] if run.allow_true_state else math.nan
         u = float(np.clip(controller.step(state, m), -run.torque_limit, run.torque_limit))
         U[kk] = u
-        for jj in range(g.n_sub):
-            j = j0 + jj
-            xc, xcd = at(run.xc, j), at(run.xcd, j)
-            tau_left = g.h
-            while True:
-                mode = 1 if guard(x, xc, xcd) > 0 else 0
-                w = np.array([u, -(c.k * xc + c.damping * xcd) if mode else 0.0, at(run.fext, j)])
-                if tau_left == g.h:  # a whole step: the precomputed matrices
-                    xe = run.Phi[mode] @ x + run.Gam[mode] @ w
-                else:
-                    T = expm(run.Maug[mode] * tau_left)
-                    xe = T[:n, :n] @ x + T[:n, n:] @ w
-                if c.load_gain == 0 or (1 if guard(xe, xc, xcd) > 0 else 0) == mode:
-                    x = xe
-                    break
-
-                def along(tau, x=x, w=w, mode=mode):
-                    T = expm(run.Maug[mode] * tau)
-                    return T[:n, :n] @ x + T[:n, n:] @ w
-
-                tau = brentq(lambda s: guard(along(s), xc, xcd), 0.0, tau_left, xtol=1e-15, rtol=1e-15)
-                events.append((j * g.h + (g.h - tau_left) + tau, 1.0 - mode))
-                # step just past the root, so the new mode is seen from there on
-                x_new = along(tau)
-                while (1 if guard(x_new, xc, xcd) > 0 else 0) == mode and tau < tau_left:
-                    tau = min(tau_left, np.nextafter(tau, np.inf) + 1e-15 * g.h)
-                    x_new = along(tau)
-                x = x_new
-                tau_left -= tau
-                if tau_left <= 1e-14 * g.h:
-                    break
+        x = plant.advance(x, u, kk)
     return {"x": X, "u": U, "f": F, "qm": QM, "fm": FM,
-            "events": np.array(events[:max_events], dtype=float).reshape(-1, 2)}
+            "events": np.array(plant.events[:max_events], dtype=float).reshape(-1, 2)}

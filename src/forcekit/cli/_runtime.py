@@ -1,0 +1,174 @@
+"""Runtime commands: run a scenario's controller in the fixed-rate loop; read a flight log."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from .._errors import ParameterError
+from ._base import _console, _errors_exit_2, _fmt, app
+
+
+def _limits_range(text: str | None) -> tuple[float, float]:
+    if text is None:
+        return (-math.inf, math.inf)
+    try:
+        lo, hi = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ParameterError(f"--position-limits = {text!r}: expected LOW:HIGH in rad, e.g. -1:12") from None
+    return lo, hi
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+@app.command("run")
+def run_command(
+    scenario: Annotated[str, typer.Argument(metavar="NAME_OR_FILE",
+                                            help="A registered scenario name or a .toml file.")],
+    run: Annotated[Optional[str], typer.Option("--run", help="The run's label (default: the first).")] = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the run's).")] = None,
+    clock: Annotated[str, typer.Option(
+        "--clock", metavar="{realtime,simulated}",
+        help="Keep the wall-clock schedule, or step as fast as possible.")] = "realtime",
+    log: Annotated[Optional[Path], typer.Option("--log", help="Write a flight log (a new file).")] = None,
+    torque: Annotated[float, typer.Option("--torque-limit", help="Torque saturation (Nm).")] = math.inf,
+    torque_rate: Annotated[float, typer.Option("--torque-rate", help="Torque slew limit (Nm/s).")] = math.inf,
+    force: Annotated[float, typer.Option("--force-limit", help="Protective stop above this force (N).")] = math.inf,
+    position: Annotated[Optional[str], typer.Option(
+        "--position-limits", metavar="LOW:HIGH", help="Allowed motor position window (rad).")] = None,
+    velocity: Annotated[float, typer.Option(
+        "--velocity-limit", help="Protective stop above this motor speed (rad/s).")] = math.inf,
+    stale: Annotated[int, typer.Option("--stale-cycles", help="Tolerated cycles without a measurement.")] = 3,
+    missed: Annotated[int, typer.Option("--missed-deadlines", help="Tolerated consecutive late cycles.")] = 5,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+) -> None:
+    """Run a scenario's controller in the fixed-rate loop against the simulated joint.
+
+    The same controller object the simulator steps, behind the safety supervisor;
+    exit status 0 when the run completes, 1 after a protective stop, 2 on bad input.
+    """
+    from ..runtime import SafetyLimits, SimulatedJoint, run_loop
+    from ..simulation import load_scenario
+
+    with _errors_exit_2():
+        if clock not in ("realtime", "simulated"):
+            raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
+        limits = SafetyLimits(torque=torque, torque_rate=torque_rate, force=force,
+                              position=_limits_range(position), velocity=velocity,
+                              stale_cycles=stale, missed_deadlines=missed)
+        sc = load_scenario(scenario)
+        runs = {r.label: r for r in getattr(sc, "runs", ())}
+        if not runs:
+            raise ParameterError(f"scenario {scenario!r} has no simulation runs to execute")
+        if run is not None and run not in runs:
+            raise ParameterError(f"--run = {run!r}: expected one of {', '.join(map(repr, runs))}")
+        spec = runs[run] if run is not None else next(iter(runs.values()))
+        joint = SimulatedJoint(sc.model, contact=spec.contact, surface=spec.surface, x0=sc.x0,
+                               position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
+                               external_force=spec.external_force, dt=sc.dt)
+        T = spec.duration if duration is None else duration
+        report = _run_with_bar(run_loop, spec.controller, joint, T, spec.reference, limits, log,
+                               clock, {"scenario": sc.name, "run": spec.label})
+    doc = report.to_dict()
+    doc["final"] = {"position": report.position[-1], "force": report.force[-1]}
+    if as_json:
+        typer.echo(json.dumps(_plain(doc), allow_nan=False))
+    else:
+        _print_run(doc)
+    raise typer.Exit(code=0 if report.completed else 1)
+
+
+def _run_with_bar(run_loop, controller, joint, duration, reference, limits, log, clock, meta):
+    if not sys.stderr.isatty():
+        return run_loop(controller, joint, duration=duration, reference=reference, limits=limits,
+                        log=log, clock=clock, meta=meta)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    n = math.ceil(duration / controller.Ts - 1e-9)
+    with Progress(console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task(f"{clock} loop at {1 / controller.Ts:g} Hz", total=n)
+        return run_loop(controller, joint, duration=duration, reference=reference, limits=limits,
+                        log=log, clock=clock, meta=meta,
+                        progress=lambda k: bar.advance(task, k))
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, float) or hasattr(obj, "dtype"):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    return obj
+
+
+def _print_run(doc: dict) -> None:
+    console = _console()
+    meta = doc.get("meta", {})
+    table = Table("quantity", "value", title=escape(
+        f"forcekit run {meta.get('scenario', '')} / {meta.get('run', '')}: {doc['status']}"))
+    timing = doc["timing"]
+    rows = [("cycles", f"{doc['cycles']} at {1 / doc['Ts']:g} Hz ({doc['clock']} clock)"),
+            ("wall time", f"{_fmt(doc['wall_seconds'])} s"),
+            ("late start", f"median {timing['median'] * 1e6:.3g} us, p99 {timing['p99'] * 1e6:.3g} us, "
+                           f"max {timing['max'] * 1e6:.3g} us, {timing['missed']} missed"),
+            ("final position", f"{_fmt(doc['final']['position'])} rad"),
+            ("final force", f"{_fmt(doc['final']['force'])} N")]
+    if doc["fault"]:
+        rows.append(("fault", f"{doc['fault']['kind']} at t = {_fmt(doc['fault']['t'])} s: "
+                              f"{doc['fault']['message']}"))
+    if doc["log"]:
+        rows.append(("log", doc["log"]))
+    for name, value in rows:
+        table.add_row(escape(name), escape(str(value)))
+    console.print(table)
+
+
+@app.command("log")
+def log_command(
+    path: Annotated[Path, typer.Argument(metavar="LOG", help="A flight log written by forcekit run.")],
+    csv: Annotated[Optional[Path], typer.Option("--csv", help="Export the rows as CSV.")] = None,
+    parquet: Annotated[Optional[Path], typer.Option("--parquet", help="Export the rows as Parquet.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+) -> None:
+    """Summarise a flight log (also one cut short by a crash) and export its rows."""
+    from ..runtime import read_log
+
+    with _errors_exit_2():
+        log = read_log(path)
+        if csv is not None:
+            log.to_csv(csv)
+        if parquet is not None:
+            log.to_parquet(parquet)
+    doc = dict(log.summary(), path=str(path), meta=log.meta)
+    if as_json:
+        typer.echo(json.dumps(_plain(doc), allow_nan=False))
+        return
+    table = Table("quantity", "value", title=escape(f"flight log {path}"))
+    state = "complete" if doc["complete"] else ("cut mid-write (crash)" if doc["truncated"]
+                                                else "not closed (crash)")
+    for name, value in (("rows", doc["rows"]), ("state", state),
+                        ("duration", f"{_fmt(doc.get('duration_s'))} s"),
+                        ("events", ", ".join(doc.get("events") or []) or "-"),
+                        ("fault", _fault_text(doc.get("fault")))):
+        table.add_row(escape(name), escape(str(value)))
+    _console().print(table)
+
+
+def _fault_text(event: dict | None) -> str:
+    """The fault event's message (the loop records ``{"event": "fault", "fault": {...}}``)."""
+    if not event:
+        return "-"
+    fault = event.get("fault") if isinstance(event.get("fault"), dict) else event
+    return str(fault.get("message") or fault.get("kind") or "-")

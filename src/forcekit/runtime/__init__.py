@@ -1,0 +1,17 @@
+"""The real-time runtime: a fixed-rate loop, a safety supervisor, robot backends, flight logs.
+
+The controller objects of :mod:`forcekit.design` run here unchanged: the loop
+calls the same ``step()`` the simulator calls, against a :class:`RobotBackend`
+(the in-process :class:`SimulatedJoint`, or your robot's driver), behind a
+:class:`Supervisor` enforcing :class:`SafetyLimits`, and writes every cycle to
+a flight log that survives a crash (:func:`read_log`).
+"""
+
+from ._backend import RobotBackend, SimulatedJoint
+from ._log import FlightLog, FlightRecorder, read_log
+from ._loop import LOG_COLUMNS, LoopReport, run_loop
+from ._safety import FAULT_CODES, Fault, SafetyLimits, Supervisor
+
+__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "RobotBackend", "SimulatedJoint",
+           "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "FlightRecorder", "FlightLog",
+           "read_log"]

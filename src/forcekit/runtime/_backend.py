@@ -1,0 +1,148 @@
+"""Robot backends of the runtime: what the fixed-rate loop reads from and writes to.
+
+A backend is an object with four methods (:class:`RobotBackend`)::
+
+    backend.start(Ts, n_cycles)       # before the first cycle
+    fresh = backend.read(m)           # fill m[M_Q], m[M_F] (and m[M_X:] if allowed)
+    backend.write(torque)             # the command of this cycle (Nm), held until the next
+    backend.stop()                    # protective stop or end: no torque, brakes if any
+
+:class:`SimulatedJoint` is the in-process backend: the two-mass joint with
+contact and sensor models, advanced exactly over one period per ``write`` by the
+same propagation as the Python simulator (:class:`~forcekit.simulation._stepper.PlantStepper`),
+so a loop over it reproduces :func:`~forcekit.simulation.simulate`.  A
+networked robot implements the same four methods.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from types import SimpleNamespace
+
+import numpy as np
+
+from .._errors import DivergenceError, ParameterError
+from ..design._measurement import M_F, M_Q, M_X
+from ..simulation._simulator import prepare
+from ..simulation._stepper import PlantStepper
+
+__all__ = ["RobotBackend", "SimulatedJoint"]
+
+
+class RobotBackend(ABC):
+    """The interface between the loop and a robot (simulated or real)."""
+
+    #: True if ``read`` may fill the true state (simulated backends, analysis only).
+    provides_true_state: bool = False
+
+    @abstractmethod
+    def start(self, Ts: float, n_cycles: int) -> None:
+        """Prepare for ``n_cycles`` cycles of period ``Ts`` (s)."""
+
+    @abstractmethod
+    def read(self, m: np.ndarray) -> bool:
+        """Fill this cycle's measurement into ``m``; False if no fresh one arrived."""
+
+    @abstractmethod
+    def write(self, torque: float) -> None:
+        """Apply the motor torque (Nm) until the next cycle."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Remove the torque (and engage brakes): called once, at the end or on a fault."""
+
+
+class SimulatedJoint(RobotBackend):
+    """The joint of :func:`~forcekit.simulation.simulate` as a robot backend.
+
+    Parameters are those of :func:`~forcekit.simulation.simulate` that describe
+    the robot and its world (not the controller): ``model``, ``contact``,
+    ``surface``, ``x0``, ``position_sensor``, ``force_sensor``,
+    ``external_force``, ``dt`` and ``divergence_limit``.  ``allow_true_state``
+    lets ``read`` fill the true state (for laws with ``velocity='true'``; a
+    real robot cannot).
+
+    Attributes
+    ----------
+    states : ndarray (cycles + 1, 4)
+        True plant states at every cycle read so far (after :meth:`start`).
+    events : list of (float, float)
+        Located contact switches (time s, new mode).
+    """
+
+    def __init__(self, model, *, contact=None, surface=math.inf, x0=None, position_sensor=None,
+                 force_sensor=None, external_force=0.0, dt=None, divergence_limit=1e6,
+                 allow_true_state: bool = False) -> None:
+        if not isinstance(allow_true_state, bool):
+            raise ParameterError(f"allow_true_state = {allow_true_state!r}: expected True or False")
+        self._world = dict(contact=contact, surface=surface, x0=x0, position_sensor=position_sensor,
+                           force_sensor=force_sensor, external_force=external_force, dt=dt,
+                           divergence_limit=divergence_limit)
+        self.model = model
+        self.provides_true_state = allow_true_state
+        self._run = None
+        # validate now, with a nominal period, so a bad world fails before any loop starts
+        prepare(model, SimpleNamespace(Ts=1.0 if dt is None else dt, uses_true_state=False),
+                duration=1.0 if dt is None else dt, allow_true_state=False, **self._world)
+
+    def start(self, Ts: float, n_cycles: int) -> None:
+        self._run = prepare(self.model, SimpleNamespace(Ts=Ts, uses_true_state=False),
+                            duration=n_cycles * Ts, allow_true_state=self.provides_true_state,
+                            **self._world)
+        self._plant = PlantStepper(self._run)
+        n = self._run.grid.n_samples + 1
+        self._q_sensor = self._run.position_sensor.start(Ts, n)
+        self._f_sensor = self._run.force_sensor.start(Ts, n)
+        self._x = self._run.x0.copy()
+        self._k = 0
+        self._states = np.full((n, self._x.size), np.nan)
+        self._forces = np.full(n, np.nan)
+        self.stopped = False
+
+    def _started(self):
+        if self._run is None:
+            raise ParameterError("SimulatedJoint: start(Ts, n_cycles) must come before read/write")
+        return self._run
+
+    def read(self, m: np.ndarray) -> bool:
+        run = self._started()
+        x, k = self._x, self._k
+        if k >= self._states.shape[0]:
+            raise ParameterError(f"SimulatedJoint: read beyond the {self._states.shape[0]} "
+                                 "cycles it was started for")
+        force = self._plant.force(x, k)
+        m[M_Q] = self._q_sensor.measure(float(x[0]), k)
+        m[M_F] = self._f_sensor.measure(force, k)
+        m[M_X:M_X + 4] = x[:4] if run.allow_true_state else math.nan
+        self._states[k], self._forces[k] = x, force
+        return True
+
+    def write(self, torque: float) -> None:
+        run = self._started()
+        x = self._plant.advance(self._x, float(torque), self._k)
+        self._k += 1
+        if not np.all(np.abs(x) <= run.divergence_limit):
+            raise DivergenceError(f"the simulated joint diverged at t = {self._k * run.grid.Ts:.6g} s "
+                                  f"(a state exceeded {run.divergence_limit:g})",
+                                  time=self._k * run.grid.Ts)
+        self._x = x
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    @property
+    def states(self) -> np.ndarray:
+        self._started()
+        return self._states[: self._k + 1].copy()
+
+    @property
+    def forces(self) -> np.ndarray:
+        """True end-effector forces (N) at every cycle read so far."""
+        self._started()
+        return self._forces[: self._k + 1].copy()
+
+    @property
+    def events(self) -> list:
+        self._started()
+        return list(self._plant.events)
