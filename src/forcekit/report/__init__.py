@@ -20,3 +20,4 @@ __all__ = [
     "jsonable",
 ]
 from . import _measured_data  # noqa: F401  (registers the 'measured-data' scenario)
+from . import _runtime_study  # noqa: F401  (registers the 'runtime-loop' scenario)
