@@ -1,0 +1,102 @@
+"""The planar arm on MuJoCo: kinematics, task-space impedance, the 2-D screen of eq. (5.1)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from forcekit import DivergenceError, ParameterError, SamplingError
+from forcekit.design import impedance_equilibrium
+from forcekit.multibody import PlanarArm, TaskSpaceImpedance, simulate_arm
+
+ARM = PlanarArm()
+
+
+@pytest.fixture(scope="module")
+def pressing():
+    """K = 200 N/m, D = 20 N s/m; the reference 5 cm behind the screen (k = 2000 N/m)."""
+    ctrl = TaskSpaceImpedance(ARM, K=200.0, D=20.0)
+    xr = ARM.screen_position + 0.05
+    return ctrl, xr, simulate_arm(ARM, ctrl, duration=8.0, reference=(xr, 0.0))
+
+
+def test_kinematics_agree_with_the_closed_form():
+    # MuJoCo's tip position and Jacobian against x = l1 c1 + l2 c12, z = l1 s1 + l2 s12
+    l1, l2 = ARM.lengths
+    sess = TaskSpaceImpedance(ARM).session([0.0, 0.0])
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(-2.5, 2.5, (10, 2)):
+        x, J = sess.tip(q)
+        c1, s1, c12, s12 = math.cos(q[0]), math.sin(q[0]), math.cos(q.sum()), math.sin(q.sum())
+        np.testing.assert_allclose(x, [l1 * c1 + l2 * c12, l1 * s1 + l2 * s12], atol=1e-12)
+        np.testing.assert_allclose(J, [[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]],
+                                   atol=1e-12)
+        q_ik = ARM.inverse_kinematics(x, elbow="down" if math.sin(q[1]) >= 0 else "up")
+        np.testing.assert_allclose(sess.tip(q_ik)[0], x, atol=1e-12)
+
+
+def test_free_space_reaches_the_reference_exactly():
+    # gravity is compensated with the plant's own model: no static error
+    ctrl = TaskSpaceImpedance(ARM, K=200.0, D=20.0)
+    res = simulate_arm(ARM, ctrl, duration=5.0, reference=(0.4, 0.2))
+    np.testing.assert_allclose(res.tip[-1], [0.4, 0.2], atol=1e-9)
+    assert np.all(res.force == 0.0) and np.all(res.screen == 0.0)
+
+
+def test_without_gravity_compensation_the_tip_sags_by_g_over_k():
+    ctrl = TaskSpaceImpedance(ARM, K=200.0, D=20.0, gravity_compensation=False)
+    res = simulate_arm(ARM, ctrl, duration=6.0, reference=(0.4, 0.2))
+    assert res.tip[-1, 1] < 0.2 - 0.01          # the load pulls the tip down
+
+
+def test_pressing_the_screen_settles_at_eqs_5_5_and_5_6_in_2d(pressing):
+    ctrl, xr, res = pressing
+    K, k, xc = 200.0, ARM.screen_stiffness, ARM.screen_position
+    x_inf, F_inf = impedance_equilibrium(K, k, xr, xc)          # eqs. (5.5)-(5.6), in meters
+    x, z = res.tip[-1]
+    F, s = res.force[-1], res.screen[-1]
+    # the balance of forces at rest: impedance K (xr - x) = contact force = spring k s
+    assert K * (xr - x) == pytest.approx(F, rel=1e-6)
+    assert k * s == pytest.approx(F, rel=1e-6)
+    # and the thesis' stationary point, up to MuJoCo's contact penetration p = xc + s - x
+    p = xc + s - x
+    assert 0 <= -p < 1e-5
+    assert x == pytest.approx(x_inf, abs=1e-5) and F == pytest.approx(F_inf, rel=1e-3)
+    assert x == pytest.approx((K * xr + k * (xc - p)) / (K + k), abs=1e-9)
+    assert abs(z) < 1e-9                                  # frictionless screen: no tangential force
+    assert np.max(np.abs(res.torque)) <= ARM.torque_limit
+
+
+def test_velocity_estimate_is_the_ramp_invariant_filtered_derivative():
+    ctrl = TaskSpaceImpedance(ARM, K=1.0, D=0.0, Ts=0.005, derivative_time_constant=0.01)
+    sess = ctrl.session([0.0, 0.0])
+    for n in range(1, 400):
+        sess.step(np.array([0.3, -0.2]) * n * ctrl.Ts, np.zeros(2))
+    np.testing.assert_allclose(sess.velocity, [0.3, -0.2], rtol=1e-12)     # a ramp's slope, exactly
+
+
+def test_bad_input():
+    with pytest.raises(ParameterError, match="TaskSpaceImpedance.K"):
+        TaskSpaceImpedance(ARM, K=[[1.0, 2.0], [0.0, 1.0]])                # not symmetric
+    with pytest.raises(ParameterError, match="positive definite"):
+        TaskSpaceImpedance(ARM, K=[100.0, -1.0])
+    with pytest.raises(ParameterError, match="TaskSpaceImpedance.D"):
+        TaskSpaceImpedance(ARM, D=np.ones((3, 3)))
+    with pytest.raises(ParameterError, match="arm"):
+        TaskSpaceImpedance("arm")
+    with pytest.raises(ParameterError, match="screen_position"):
+        PlanarArm(screen_position=2.0)
+    with pytest.raises(ParameterError, match="PlanarArm.masses"):
+        PlanarArm(masses=(1.0, -1.0))
+    with pytest.raises(ParameterError, match="out of reach"):
+        ARM.inverse_kinematics((2.0, 0.0))
+    with pytest.raises(SamplingError, match="whole multiple"):
+        simulate_arm(ARM, TaskSpaceImpedance(ARM, Ts=0.0025 + 1e-4), duration=1.0, reference=(0.4, 0.0))
+    with pytest.raises(ParameterError, match="reference"):
+        simulate_arm(ARM, TaskSpaceImpedance(ARM), duration=1.0, reference=(0.4,))
+    with pytest.raises(DivergenceError):
+        # a stiffness far beyond what a 5 ms loop can hold
+        simulate_arm(PlanarArm(torque_limit=1e6), TaskSpaceImpedance(ARM, K=1e6, D=0.0),
+                     duration=2.0, reference=(0.4, 0.2), divergence_limit=1e2)
