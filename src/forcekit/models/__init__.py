@@ -1,6 +1,7 @@
 """Plant, contact and sensor models."""
 
 from ._contact import ContactSpring
+from ._friction import JointFriction
 from ._presets import irb2000_joint1
 from ._sensors import ForceSensor, PositionSensor
 from ._two_mass import PhysicalParameters, TransferParameters, TwoMassJoint
@@ -11,6 +12,7 @@ __all__ = [
     "TransferParameters",
     "irb2000_joint1",
     "ContactSpring",
+    "JointFriction",
     "PositionSensor",
     "ForceSensor",
 ]

@@ -22,3 +22,4 @@ __all__ = [
 from . import _measured_data  # noqa: F401  (registers the 'measured-data' scenario)
 from . import _runtime_study  # noqa: F401  (registers the 'runtime-loop' scenario)
 from . import _multibody_study  # noqa: F401  (registers the 'multibody-2d' scenario)
+from . import _friction_study  # noqa: F401  (registers the 'friction-7.2' scenario)

@@ -59,7 +59,7 @@ class SimulatedJoint(RobotBackend):
     Parameters are those of :func:`~forcekit.simulation.simulate` that describe
     the robot and its world (not the controller): ``model``, ``contact``,
     ``surface``, ``x0``, ``position_sensor``, ``force_sensor``,
-    ``external_force``, ``dt`` and ``divergence_limit``.  ``allow_true_state``
+    ``external_force``, ``dt``, ``divergence_limit`` and ``friction``.  ``allow_true_state``
     lets ``read`` fill the true state (for laws with ``velocity='true'``; a
     real robot cannot).
 
@@ -73,12 +73,12 @@ class SimulatedJoint(RobotBackend):
 
     def __init__(self, model, *, contact=None, surface=math.inf, x0=None, position_sensor=None,
                  force_sensor=None, external_force=0.0, dt=None, divergence_limit=1e6,
-                 allow_true_state: bool = False) -> None:
+                 friction=None, allow_true_state: bool = False) -> None:
         if not isinstance(allow_true_state, bool):
             raise ParameterError(f"allow_true_state = {allow_true_state!r}: expected True or False")
         self._world = dict(contact=contact, surface=surface, x0=x0, position_sensor=position_sensor,
                            force_sensor=force_sensor, external_force=external_force, dt=dt,
-                           divergence_limit=divergence_limit)
+                           divergence_limit=divergence_limit, friction=friction)
         self.model = model
         self.provides_true_state = allow_true_state
         self._run = None

@@ -25,6 +25,7 @@ from .._errors import DivergenceError, ParameterError
 from ..design._controller import Controller
 from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
+from ..models._friction import JointFriction
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
 from ..signals import Signal, as_signal
 from . import _kernel
@@ -61,6 +62,10 @@ class _Run:
     allow_true_state: bool
     torque_limit: float
     divergence_limit: float
+    friction: JointFriction | None = None
+    Phi_stick: np.ndarray | None = None       # per contact mode, the motor held (stick)
+    Gam_stick: np.ndarray | None = None
+    Maug_stick: np.ndarray | None = None
 
 
 def _sampled(sig: Signal, t: np.ndarray, what: str, deriv: bool = False) -> np.ndarray:
@@ -84,7 +89,8 @@ def _noise(sensor, n: int) -> np.ndarray:
 
 def prepare(model, controller, *, duration, reference=0.0, contact=None, surface=math.inf,
             x0=None, position_sensor=None, force_sensor=None, external_force=0.0, dt=None,
-            torque_limit=math.inf, divergence_limit=1e6, allow_true_state=None) -> _Run:
+            torque_limit=math.inf, divergence_limit=1e6, allow_true_state=None,
+            friction=None) -> _Run:
     Ts = getattr(controller, "Ts", None)
     n_sub, h = substeps(Ts, dt)
     grid = Grid(Ts=float(Ts), h=h, n_sub=n_sub, n_samples=sample_count(duration, Ts))
@@ -98,6 +104,18 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     if x0.shape != (n,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"x0 = {x0.tolist()!r}: expected {n} finite initial states")
     Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.load_gain)
+    stick = None
+    if friction is not None:
+        if not isinstance(friction, JointFriction):
+            raise ParameterError(f"friction = {friction!r}: expected a JointFriction or None")
+        Am = Am.copy()
+        Am[:, 1, 1] -= B[1] * friction.viscous          # extra viscous friction acts like -b w1 on u
+        # stick: the motor angle and velocity held, rows 0 and 1 of the flow zeroed
+        As, Es = Am.copy(), E.copy()
+        As[:, :2, :] = 0.0
+        Es[:2, :] = 0.0
+        Ms = augmented(As, Es)
+        stick = (*discretise(Ms, h, n), Ms)
     Maug = augmented(Am, E)
     Phi, Gam = discretise(Maug, h, n)
     t_int, t_smp = grid.t_internal, grid.t_samples
@@ -136,6 +154,10 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         allow_true_state=bool(allow_true_state),
         torque_limit=v.positive("torque_limit", torque_limit, allow_inf=True),
         divergence_limit=v.positive("divergence_limit", divergence_limit),
+        friction=friction,
+        Phi_stick=None if stick is None else stick[0],
+        Gam_stick=None if stick is None else stick[1],
+        Maug_stick=None if stick is None else stick[2],
     )
 
 
@@ -146,7 +168,8 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
              dt: float | None = None, torque_limit: float = math.inf,
              divergence_limit: float = 1e6, allow_true_state: bool | None = None,
              engine: Engine = "compiled", max_events: int = 10_000,
-             meta: dict[str, Any] | None = None) -> SimulationResult:
+             meta: dict[str, Any] | None = None,
+             friction: JointFriction | None = None) -> SimulationResult:
     """Simulate a joint model under a discrete controller, with contact.
 
     Parameters
@@ -190,6 +213,10 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
         Contact switches kept in ``result.events``.
     meta : dict, optional
         Carried into the result.
+    friction : JointFriction, optional
+        Coulomb friction with stiction on the motor (sec. 7.2), stick-slip
+        switches located exactly; simulated by the Python engine only (the
+        compiled one raises ParameterError).
 
     Returns
     -------
@@ -206,7 +233,10 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
                   surface=surface, x0=x0, position_sensor=position_sensor,
                   force_sensor=force_sensor, external_force=external_force, dt=dt,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,
-                  allow_true_state=allow_true_state)
+                  allow_true_state=allow_true_state, friction=friction)
+    if engine == "compiled" and friction is not None:
+        raise ParameterError("friction: the compiled engine has no stick-slip friction; "
+                             "expected engine='python' (exact, at Python speed)")
     if engine == "compiled":
         if not isinstance(controller, Controller):
             raise ParameterError(
