@@ -165,3 +165,51 @@ def test_chattering_is_an_error_not_a_hang():
         assert "chattering" in str(exc)
     else:
         assert np.all(np.isfinite(res.x))
+
+
+_SCENARIO = """
+[scenario]
+name = "stuck"
+title = "PI impedance against stiction"
+source = "test"
+duration = 2.0
+
+[model]
+preset = "irb2000_joint1"
+
+[friction]
+coulomb = 0.1
+static = 0.3
+
+[reference]
+value = 2.0
+
+[controller]
+type = "impedance"
+K = 5.0
+D = 1.0
+Kc = 0.02
+Ti = 2.0
+torque_limit = 0.6
+"""
+
+
+def test_scenario_files_take_a_friction_table(tmp_path):
+    from forcekit import ScenarioError
+    from forcekit.simulation import load_scenario
+
+    path = tmp_path / "stuck.toml"
+    path.write_text(_SCENARIO)
+    sc = load_scenario(path)
+    assert sc.friction == FIG_7_3
+    out = sc.run()
+    spec = sc.runs[0]
+    ref = simulate(sc.model, spec.controller, duration=2.0, reference=2.0, engine="python",
+                   friction=FIG_7_3)
+    np.testing.assert_array_equal(out.runs[0].result.x, ref.x)
+    path.write_text(_SCENARIO.replace("static = 0.3", "static = 0.05"))
+    with pytest.raises(ScenarioError, match="friction"):
+        load_scenario(path)
+    path.write_text(_SCENARIO.replace("static = 0.3", "stribeck = 0.3"))
+    with pytest.raises(ScenarioError, match="friction.stribeck"):
+        load_scenario(path)

@@ -74,7 +74,8 @@ def run_command(
         spec = runs[run] if run is not None else next(iter(runs.values()))
         joint = SimulatedJoint(sc.model, contact=spec.contact, surface=spec.surface, x0=sc.x0,
                                position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                               external_force=spec.external_force, dt=sc.dt)
+                               external_force=spec.external_force, dt=sc.dt,
+                               friction=getattr(sc, "friction", None))
         T = spec.duration if duration is None else duration
         report = _run_with_bar(run_loop, spec.controller, joint, T, spec.reference, limits, log,
                                clock, {"scenario": sc.name, "run": spec.label})

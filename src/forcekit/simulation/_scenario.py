@@ -64,7 +64,7 @@ from .._io import read_toml
 from .._errors import ScenarioError
 from ..design import ObserverDirectForceController, ObserverImpedanceController
 from ..design._controller import Controller
-from ..models import ContactSpring, ForceSensor, PositionSensor, irb2000_joint1
+from ..models import ContactSpring, ForceSensor, JointFriction, PositionSensor, irb2000_joint1
 from ..models._two_mass import TwoMassJoint
 from ..signals import Constant, Signal, Steps
 from ._metrics import METRICS, Metric
@@ -84,7 +84,7 @@ __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
 DEFAULT_PANELS = ("position", "velocity", "force")
 _TOP_KEYS = {"scenario", "model", "contact", "surface", "reference", "external_force", "controller",
-             "sensors", "figure", "runs", "checks"}
+             "sensors", "friction", "figure", "runs", "checks"}
 _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external_force", "duration"}
 _CHECK_KEYS = {"id", "run", "quantity", "thesis", "rtol", "atol", "bound", "after", "at", "step",
                "other", "source"}
@@ -255,6 +255,7 @@ class Scenario:
     x0: tuple[float, ...] | None = None
     dt: float | None = None
     path: Path | None = None
+    friction: JointFriction | None = None
 
     @property
     def run_count(self) -> int:
@@ -362,6 +363,9 @@ class Scenario:
             "sensors.position")
         force_sensor = _build(origin, ForceSensor, _keyed(
             _table(origin, sensors, "force", "sensors.force") or {}, "sensors.force"), "sensors.force")
+        friction_table = _table(origin, data, "friction", "friction")
+        friction = (_build(origin, JointFriction, _keyed(friction_table, "friction"), "friction")
+                    if friction_table is not None else None)
         panels, figure_title = _figure_table(origin, data)
         return cls(
             name=name, title=_text(origin, head, "title", "scenario.title"),
@@ -371,7 +375,7 @@ class Scenario:
             figure_title=figure_title, position_sensor=position_sensor, force_sensor=force_sensor,
             x0=_initial_state(origin, head),
             dt=_number(origin, head, "dt", "scenario.dt", positive=True) if "dt" in head else None,
-            path=path,
+            path=path, friction=friction,
             notes=" ".join(_text(origin, head, "notes", "scenario.notes").split()) if "notes" in head else "",
         )
 
@@ -389,7 +393,8 @@ class Scenario:
                 self.model, spec.controller, duration=spec.duration, reference=spec.reference,
                 contact=spec.contact, surface=spec.surface, x0=self.x0,
                 position_sensor=self.position_sensor, force_sensor=self.force_sensor,
-                external_force=spec.external_force, dt=self.dt,
+                external_force=spec.external_force, dt=self.dt, friction=self.friction,
+                engine="compiled" if self.friction is None else "python",
                 meta={"scenario": self.name, "run": spec.label, "params": spec.params,
                       "reference_unit": spec.controller.reference_unit},
             )
