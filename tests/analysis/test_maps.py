@@ -12,7 +12,7 @@ import pytest
 
 from forcekit import ParameterError
 from forcekit.analysis import MapSpec, evaluate_point, impedance_popov, run_map
-from forcekit.analysis._maps import parse_axis, point_key
+from forcekit.analysis._map_values import parse_axis, point_key
 
 # a small Popov map (observer-based impedance control (6.8)): K x environment stiffness
 POPOV_AXES = {"K": [5.0, 40.0], "k": [5.0, 300.0, 3000.0]}
@@ -111,7 +111,7 @@ def test_field_table_csv_and_figure(serial_map, tmp_path):
 
 
 def test_evaluate_point_reports_bad_parameters_as_errors(preset):
-    from forcekit.analysis._maps import MAP_KINDS
+    from forcekit.analysis._map_values import MAP_KINDS
 
     rec = evaluate_point("popov", MAP_KINDS["popov"][0], {"K": 0.0, "D": 0.0, "q3": 0.0}, preset)
     assert rec["status"] == "error" and rec["certified"] is None and "message" in rec

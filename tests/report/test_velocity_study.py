@@ -13,9 +13,9 @@ from forcekit import ParameterError
 from forcekit.analysis import observer_loop_equilibrium
 from forcekit.design import ImpedanceController
 from forcekit.models import PositionSensor
-from forcekit.report._velocity_study import (NOMINAL_SENSOR, VelocityEstimationStudy,
-                                             VelocityStudyOutcome, filtered_derivative,
-                                             observer_estimates, observer_load_bias)
+from forcekit.report._velocity_estimators import (VelocityStudyOutcome, filtered_derivative,
+                                                  observer_estimates, observer_load_bias)
+from forcekit.report._velocity_study import NOMINAL_SENSOR, VelocityEstimationStudy
 from forcekit.simulation import ScenarioOutcome, list_scenarios, load_scenario, replay
 
 

@@ -1,7 +1,8 @@
 """Analysis of the closed loops: stationary points and certificates."""
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
-from ._lyapunov import Certificate, DecayRate, certify, max_decay_rate
+from ._decay_rate import DecayRate, max_decay_rate
+from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
@@ -14,23 +15,19 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate"]
 
-from ._popov import (  # noqa: E402
+from ._lure import (  # noqa: E402
     CircleMargin,
-    ContactPopov,
     LureSystem,
-    PopovAnalysis,
     PopovMargin,
-    circle_criterion,
     contact_lure_system,
     contact_slope,
     hurwitz_limit,
-    impedance_popov,
-    plot_popov,
-    popov_criterion,
-    popov_lmi,
-    popov_sweep,
 )
-from ._maps import MapSpec, StabilityMap, evaluate_point, plot_map, run_map  # noqa: E402
+from ._popov_margins import circle_criterion, popov_lmi, popov_sweep  # noqa: E402
+from ._popov import ContactPopov, PopovAnalysis, impedance_popov, plot_popov, popov_criterion  # noqa: E402
+from ._map_values import MapSpec, StabilityMap, plot_map  # noqa: E402
+from ._map_points import evaluate_point  # noqa: E402
+from ._maps import run_map  # noqa: E402
 
 __all__ += ["LureSystem", "PopovMargin", "CircleMargin", "PopovAnalysis", "ContactPopov",
             "popov_sweep", "popov_lmi", "popov_criterion", "circle_criterion", "hurwitz_limit",

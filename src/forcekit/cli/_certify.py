@@ -103,7 +103,7 @@ def pwq_document(cert) -> dict[str, Any]:
 
 
 def _pwq_certified(cert) -> bool:
-    from ..analysis._maps import _is_certified
+    from ..analysis._map_points import _is_certified
 
     return bool(_is_certified(cert))
 
@@ -137,7 +137,7 @@ def certify_pwq_command(
     as_json: _JsonOption = False,
 ) -> None:
     """A Lyapunov certificate of the impedance loop (5.8)/(5.9) or of SYSTEM.toml."""
-    from ..analysis._popov import check_solver
+    from ..analysis._popov_margins import check_solver
 
     with _errors_exit_2():
         if method not in ("quadratic", "piecewise"):
@@ -232,7 +232,7 @@ def certify_popov_command(
 ) -> None:
     """Popov criterion for the contact loop of (6.8): kmax, its multiplier and the slope c k (Fig 6.2)."""
     from ..analysis import impedance_popov, plot_popov
-    from ..analysis._popov import check_solver
+    from ..analysis._popov_margins import check_solver
 
     with _errors_exit_2():
         solver = check_solver(solver)
@@ -354,8 +354,9 @@ def map_command(
 ) -> None:
     """Certify every point of a parameter grid and simulate it; write OUT/map.png and OUT/map.csv."""
     from .._io import atomic_write_bytes, atomic_write_text
-    from ..analysis._maps import MAP_KINDS, MapSpec, parse_axis, run_map
-    from ..analysis._popov import check_solver
+    from ..analysis._map_values import MAP_KINDS, MapSpec, parse_axis
+    from ..analysis._maps import run_map
+    from ..analysis._popov_margins import check_solver
 
     with _errors_exit_2():
         if kind not in MAP_KINDS:

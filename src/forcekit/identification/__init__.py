@@ -6,7 +6,8 @@ D. Henriksson, *Observer-based Impedance Control in Robotics*, MSc thesis,
 Lund Institute of Technology, 2000, chapter 4 and Appendix B.
 """
 
-from ._data import IODataset, appendix_b1_split
+from ._data import IODataset
+from ._data_prep import appendix_b1_split
 from ._excitation import (
     Excitation,
     Samples,

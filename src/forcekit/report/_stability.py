@@ -155,7 +155,7 @@ class PiecewiseQuadraticStudy:
 
     def run(self, progress: Callable[[int], Any] | None = None) -> StabilityOutcome:
         from ..analysis import certify
-        from ..analysis._maps import _is_certified
+        from ..analysis._map_points import _is_certified
 
         system = self.system()
         free, contact = _cell_matrices(system)
