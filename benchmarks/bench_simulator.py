@@ -309,6 +309,27 @@ def bench_batch():
     console.print(f"{same} of 5 random rows equal their single simulate() run bit for bit\n")
 
 
+def bench_friction():
+    """Section 3: the fig 5.4 run with the stick-slip friction of Fig 7.3, both engines."""
+    from forcekit.models import JointFriction
+
+    fr = JointFriction(coulomb=0.1, static=0.3)
+    case = {**CASE, "duration": 20.0, "friction": fr}
+    t_c, fast = best_of(lambda: simulate(MODEL, CTRL, **case), 20)
+    t_p, slow = best_of(lambda: simulate(MODEL, CTRL, engine="python", **case), 3)
+    n = round(20.0 / TS)
+    table = Table(title="3. 20 s fig5.4 run with stick-slip friction (Fc = 0.1, Fs = 0.3 Nm)")
+    for col in ("engine", "ms/run", "µs/step", "compiled is", "max|dx| over the run"):
+        table.add_column(col, justify="left" if col == "engine" else "right")
+    table.add_row("compiled", f"{1e3 * t_c:.2f}", f"{1e6 * t_c / n:.2f}", "-", "-")
+    table.add_row("python (PlantStepper)", f"{1e3 * t_p:.1f}", f"{1e6 * t_p / n:.1f}",
+                  ratio_text(t_p, t_c), f"{np.max(np.abs(fast.x - slow.x)):.1e}")
+    console.print(table)
+    stuck = int(np.sum(slow.x[1:, 1] == 0))
+    console.print(f"the motor is stuck at {stuck} of {n} samples; stick-slip switches are bracketed by "
+                  "bisection on the exact solution (compiled) or brentq (python)\n")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--skip-cold", action="store_true",
@@ -318,6 +339,7 @@ def main():
     warm_up(cold=not args.skip_cold)
     bench_single()
     bench_batch()
+    bench_friction()
 
 
 if __name__ == "__main__":

@@ -124,10 +124,8 @@ def test_closed_loop_under_friction_in_the_runtime_equals_the_simulator():
     assert rep.completed and np.any(ref.x[1:, 1] == 0)          # the motor sticks on the way
 
 
-def test_friction_needs_the_python_engine_and_valid_values():
+def test_bad_friction_values():
     ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02)
-    with pytest.raises(ParameterError, match="engine='python'"):
-        simulate(irb2000_joint1(), ctrl, duration=1.0, friction=FIG_7_3)
     with pytest.raises(ParameterError, match="JointFriction.static"):
         JointFriction(coulomb=0.3, static=0.1)
     with pytest.raises(ParameterError, match="JointFriction.coulomb"):
@@ -206,10 +204,31 @@ def test_scenario_files_take_a_friction_table(tmp_path):
     spec = sc.runs[0]
     ref = simulate(sc.model, spec.controller, duration=2.0, reference=2.0, engine="python",
                    friction=FIG_7_3)
-    np.testing.assert_array_equal(out.runs[0].result.x, ref.x)
+    np.testing.assert_allclose(out.runs[0].result.x, ref.x, rtol=0, atol=1e-9 * np.abs(ref.x).max())
     path.write_text(_SCENARIO.replace("static = 0.3", "static = 0.05"))
     with pytest.raises(ScenarioError, match="friction"):
         load_scenario(path)
     path.write_text(_SCENARIO.replace("static = 0.3", "stribeck = 0.3"))
     with pytest.raises(ScenarioError, match="friction.stribeck"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("name", ["fig5.4", "fig6.4", "fig6.7", "fig6.9"])
+def test_compiled_engine_agrees_with_the_python_one_under_friction(name):
+    from forcekit.simulation import load_scenario
+
+    sc = load_scenario(name)
+    spec = sc.runs[0]
+    kw = dict(duration=min(spec.duration, 20.0), reference=spec.reference, contact=spec.contact,
+              surface=spec.surface, external_force=spec.external_force, x0=sc.x0, dt=sc.dt,
+              friction=FIG_7_3)
+    fast = simulate(sc.model, spec.controller, **kw)
+    slow = simulate(sc.model, spec.controller, engine="python", **kw)
+    scale = max(1.0, np.abs(slow.x).max())
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(fast.u[:-1], slow.u[:-1], rtol=0, atol=1e-9)
+    assert fast.events.shape == slow.events.shape
+    # the same stick phases (a sample may fall on either side of a switch time that the
+    # two engines locate 1e-12 s apart)
+    stuck = np.sum(slow.x[1:, 1] == 0)
+    assert stuck > 0 and abs(int(np.sum(fast.x[1:, 1] == 0)) - int(stuck)) <= 5

@@ -2,8 +2,8 @@
 
 Registered as the scenario ``friction-7.2``.  The motor gets Coulomb friction
 with stiction, :class:`~forcekit.models.JointFriction` (Fc = 0.1 Nm, Fs =
-0.3 Nm, the two levels sec. 7.2 reads off Fig 7.3), simulated exactly by the
-Python engine.
+0.3 Nm, the two levels sec. 7.2 reads off Fig 7.3), its stick-slip switches
+located inside the steps.
 
 * **Fig 7.3**: a slow open-loop torque ramp, 0 -> 0.4 Nm in 5 s and back.  The
   joint must start when the torque exceeds 0.3 Nm and get stuck again "at a
@@ -73,7 +73,7 @@ class FrictionStudy:
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         checks, notes = [], []
         sc = load_scenario("fig5.4")
-        ramp = simulate(sc.model, _OpenLoop(), duration=10.0, engine="python",
+        ramp = simulate(sc.model, _OpenLoop(), duration=10.0, engine="python",   # a Python law
                         friction=FIG_7_3_FRICTION)
         moving = ramp.x[:, 1] != 0
         k0 = int(np.argmax(moving))
@@ -133,8 +133,7 @@ class FrictionStudy:
         return simulate(sc.model, spec.controller, duration=spec.duration, reference=spec.reference,
                         contact=spec.contact, surface=spec.surface, x0=sc.x0,
                         position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                        external_force=spec.external_force, dt=sc.dt, engine="python",
-                        friction=friction)
+                        external_force=spec.external_force, dt=sc.dt, friction=friction)
 
 
 def _plot(ramp, releases):

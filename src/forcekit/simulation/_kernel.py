@@ -84,11 +84,142 @@ def _step_full(Phi, Gam, x, w, out):
 
 
 @njit(cache=True, nogil=True)
+def _hold(hold_row, x, u):
+    """The torque friction must supply to keep the motor still (Nm)."""
+    acc = 0.0
+    for j in range(x.shape[0]):
+        acc += hold_row[j] * x[j]
+    return -acc - u
+
+
+@njit(cache=True, nogil=True)
+def _fric_guard(fpar, hold_row, fstate, x, u):
+    """Positive while the motor mode holds: s w1 slipping, Fs - |hold| stuck."""
+    if fstate[1] != 0.0:
+        return fpar[2] - abs(_hold(hold_row, x, u))
+    return fstate[2] * x[1]
+
+
+@njit(cache=True, nogil=True)
+def _settle(fpar, hold_row, fstate, x, u):
+    """Motor mode at w1 = 0: stuck if friction can hold it, else slipping the net way."""
+    req = _hold(hold_row, x, u)
+    if abs(req) <= fpar[2]:
+        fstate[1] = 1.0
+    else:
+        fstate[1] = 0.0
+        fstate[2] = -1.0 if req > 0.0 else 1.0
+
+
+@njit(cache=True, nogil=True)
+def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c,
+                      c_over_k, locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev):
+    """One sample of the plant with contact and stick-slip friction (state x updated in place).
+
+    The semantics of :class:`~forcekit.simulation._stepper.PlantStepper`:
+    slipping, Coulomb friction offsets the held torque (``u - Fc s``); stuck,
+    the motor's rows are held (the ``_s`` matrices).  A switch inside a step is
+    bracketed by bisection on the exact solution (the earliest of the contact
+    and motor guards), and the propagation restarts just past it.
+    Returns (status, n_events, t).
+    """
+    n = x.shape[0]
+    xe = np.empty(n)
+    xm = np.empty(n)
+    xb = np.empty(n)
+    w = np.zeros(3)
+    if fstate[0] == 0.0:
+        fstate[0] = 1.0
+        if x[1] == 0.0:
+            _settle(fpar, hold_row, fstate, x, u)
+        else:
+            fstate[1] = 0.0
+            fstate[2] = 1.0 if x[1] > 0.0 else -1.0
+    for jj in range(n_sub):
+        j = j0 + jj
+        xc, xcd = _at(xc_a, j), _at(xcd_a, j)
+        w[2] = _at(fext_a, j)
+        tau_left = h
+        done = False
+        for _sw in range(64):
+            if _fric_guard(fpar, hold_row, fstate, x, u) < 0.0:
+                # the held torque breaks the motor away (or it no longer holds) at once
+                if fstate[1] != 0.0:
+                    fstate[1] = 0.0
+                    fstate[2] = -1.0 if _hold(hold_row, x, u) > 0.0 else 1.0
+                else:
+                    x[1] = 0.0
+                    _settle(fpar, hold_row, fstate, x, u)
+            mode = 1 if _guard(x, xc, xcd, c_over_k) > 0.0 else 0
+            stuck = fstate[1] != 0.0
+            w[0] = u if stuck else u - fpar[1] * fstate[2]
+            w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+            M = Maug_s[mode] if stuck else Maug[mode]
+            if tau_left == h:
+                if stuck:
+                    _step_full(Phi_s[mode], Gam_s[mode], x, w, xe)
+                else:
+                    _step_full(Phi[mode], Gam[mode], x, w, xe)
+            else:
+                _propagate_frac(M, x, w, tau_left, xe)
+            c_ch = locate and (1 if _guard(xe, xc, xcd, c_over_k) > 0.0 else 0) != mode
+            m_ch = _fric_guard(fpar, hold_row, fstate, xe, u) < 0.0
+            if not c_ch and not m_ch:
+                x[:] = xe
+                done = True
+                break
+            # bracket the earliest switch: nothing changed at a, something at b
+            a, b = 0.0, tau_left
+            xb[:] = xe
+            for _ in range(_ROOT_ITER):
+                tm = 0.5 * (a + b)
+                _propagate_frac(M, x, w, tm, xm)
+                changed = (locate and (1 if _guard(xm, xc, xcd, c_over_k) > 0.0 else 0) != mode) \
+                    or _fric_guard(fpar, hold_row, fstate, xm, u) < 0.0
+                if changed:
+                    b = tm
+                    xb[:] = xm
+                else:
+                    a = tm
+                if b - a <= 4e-12 * h:
+                    break
+            t_ev = j * h + (h - tau_left) + b
+            if _fric_guard(fpar, hold_row, fstate, xb, u) < 0.0:
+                if stuck:
+                    fstate[1] = 0.0
+                    fstate[2] = -1.0 if _hold(hold_row, xb, u) > 0.0 else 1.0
+                else:
+                    xb[1] = 0.0                     # the motor stops: w1 = 0 exactly
+                    _settle(fpar, hold_row, fstate, xb, u)
+            if locate and (1 if _guard(xb, xc, xcd, c_over_k) > 0.0 else 0) != mode:
+                if n_ev < events.shape[0]:
+                    events[n_ev, 0] = t_ev
+                    events[n_ev, 1] = 1.0 - mode
+                n_ev += 1
+            x[:] = xb
+            tau_left -= b
+            if tau_left <= 1e-14 * h:
+                done = True
+                break
+        if not done:
+            return CHATTER, n_ev, j * h
+    return OK, n_ev, (j0 + n_sub) * h
+
+
+@njit(cache=True, nogil=True)
 def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
              kind, cp, cs, harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
-             allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm, events):
-    """Simulate one run; returns (status, n_events, t_fail, max_force)."""
+             allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm, events,
+             fpar, hold_row, Phi_s, Gam_s, Maug_s):
+    """Simulate one run; returns (status, n_events, t_fail, max_force).
+
+    ``fpar = [on, Fc, Fs]`` switches on the motor's stick-slip friction, with
+    ``hold_row`` (row 1 of A over B[1]) and the stuck-motor matrices
+    ``Phi_s, Gam_s, Maug_s`` (see :func:`_advance_friction`).
+    """
     n = x0.shape[0]
+    friction = fpar[0] != 0.0
+    fstate = np.zeros(3)          # decided, stuck, sign
     k_c, c_c, g_c = cpar[0], cpar[1], cpar[2]
     c_over_k = c_c / k_c
     locate = g_c != 0.0
@@ -151,6 +282,13 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         if record:
             rec_u[kk] = u
         w[0] = u
+        if friction:
+            st, n_ev, t_ev = _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h,
+                                               n_sub, k_c, c_c, c_over_k, locate, xc_a, xcd_a,
+                                               fext_a, fpar, hold_row, fstate, events, n_ev)
+            if st != OK:
+                return st, n_ev, t_ev, fmax
+            continue
         # --- plant over the sample, internal step by internal step
         for jj in range(n_sub):
             j = j0 + jj
@@ -233,20 +371,24 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
     """
     N = x0.shape[0]
     record = rec_x.shape[0] > 0
+    no_fric = np.zeros(3)                    # the batch has no friction
+    no_hold = np.zeros(x0.shape[1])
     for i in prange(N):
         ev = np.empty((0, 2))
         if record:
             st, ne, te, fm = run_core(
                 Phi[which[i]], Gam[which[i]], Maug[which[i]], x0[i], h, n_sub, n_samples, cpar[i], xc_a[i], xcd_a[i],
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
-                allow_true, umax, div_limit, rec_x[i], rec_u[i], rec_f[i], rec_qm[i], rec_fm[i], ev)
+                allow_true, umax, div_limit, rec_x[i], rec_u[i], rec_f[i], rec_qm[i], rec_fm[i], ev,
+                no_fric, no_hold, Phi[which[i]], Gam[which[i]], Maug[which[i]])
         else:
             n = x0.shape[1]
             st, ne, te, fm = run_core(
                 Phi[which[i]], Gam[which[i]], Maug[which[i]], x0[i], h, n_sub, n_samples, cpar[i], xc_a[i], xcd_a[i],
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
                 allow_true, umax, div_limit, np.empty((0, n)), np.empty(0), np.empty(0),
-                np.empty(0), np.empty(0), ev)
+                np.empty(0), np.empty(0), ev, no_fric, no_hold, Phi[which[i]], Gam[which[i]],
+                Maug[which[i]])
         status[i] = st
         n_events[i] = ne
         t_end[i] = te

@@ -394,7 +394,6 @@ class Scenario:
                 contact=spec.contact, surface=spec.surface, x0=self.x0,
                 position_sensor=self.position_sensor, force_sensor=self.force_sensor,
                 external_force=spec.external_force, dt=self.dt, friction=self.friction,
-                engine="compiled" if self.friction is None else "python",
                 meta={"scenario": self.name, "run": spec.label, "params": spec.params,
                       "reference_unit": spec.controller.reference_unit},
             )

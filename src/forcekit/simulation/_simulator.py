@@ -215,8 +215,7 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
         Carried into the result.
     friction : JointFriction, optional
         Coulomb friction with stiction on the motor (sec. 7.2), stick-slip
-        switches located exactly; simulated by the Python engine only (the
-        compiled one raises ParameterError).
+        switches located inside the steps (both engines).
 
     Returns
     -------
@@ -234,9 +233,6 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
                   force_sensor=force_sensor, external_force=external_force, dt=dt,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,
                   allow_true_state=allow_true_state, friction=friction)
-    if engine == "compiled" and friction is not None:
-        raise ParameterError("friction: the compiled engine has no stick-slip friction; "
-                             "expected engine='python' (exact, at Python speed)")
     if engine == "compiled":
         if not isinstance(controller, Controller):
             raise ParameterError(
@@ -274,7 +270,7 @@ def _raise_status(status: int, t_fail: float, run: _Run) -> None:
         )
     if status == _kernel.CHATTER:
         raise DivergenceError(
-            f"contact chattering at t = {t_fail:.6g} s: more than "
+            f"contact or stick-slip chattering at t = {t_fail:.6g} s: more than "
             f"{_kernel._MAX_SWITCHES_PER_STEP} switches in one internal step",
             time=t_fail,
         )
@@ -295,10 +291,21 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
         run.position_sensor.harmonics_array(), run.position_sensor.resolution, run.q_noise,
         run.force_sensor.pole(g.Ts), run.force_sensor.resolution, run.f_noise, run.ref,
         run.allow_true_state, run.torque_limit, run.divergence_limit,
-        rec["x"], rec["u"], rec["f"], rec["qm"], rec["fm"], events)
+        rec["x"], rec["u"], rec["f"], rec["qm"], rec["fm"], events, *_friction_args(run))
     _raise_status(status, t_fail, run)
     rec["events"] = events[: min(n_ev, max_events)].copy()
     return rec
+
+
+def _friction_args(run: _Run) -> tuple:
+    """(fpar, hold_row, Phi_s, Gam_s, Maug_s) of the compiled kernel; off without friction."""
+    n = run.x0.size
+    fr = run.friction
+    if fr is None:
+        return np.zeros(3), np.zeros(n), run.Phi, run.Gam, run.Maug
+    hold_row = np.ascontiguousarray(run.Am[0, 1] / run.E[1, 0])
+    return (np.array([1.0, fr.coulomb, fr.static]), hold_row, run.Phi_stick, run.Gam_stick,
+            run.Maug_stick)
 
 
 # --- the Python engine: the same semantics, written plainly -----------------
