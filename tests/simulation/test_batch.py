@@ -29,6 +29,21 @@ def test_rows_equal_single_runs(preset, screen):
         assert b.switches[i] == len(r.events)
 
 
+def test_rows_equal_single_runs_with_friction(preset, screen):
+    from forcekit.models import JointFriction
+
+    fr = JointFriction(coulomb=0.1, static=0.3, viscous=1e-4)     # Fig 7.3's levels
+    K = np.array([1.0, 5.0, 9.0])
+    k = np.array([2.0, 5.0, 20.0])
+    b = simulate_batch(preset, PI, params={"K": K, "k": k}, duration=3.0, reference=10.0,
+                       contact=screen, surface=7.0, record=True, friction=fr)
+    for i in range(K.size):
+        r = simulate(preset, dataclasses.replace(PI, K=K[i]), duration=3.0, reference=10.0,
+                     contact=dataclasses.replace(screen, k=k[i]), surface=7.0, friction=fr)
+        np.testing.assert_array_equal(b.signals["x"][i], r.x)
+        assert np.any(r.x[1:, 1] == 0)                       # the motor sticks somewhere
+
+
 def test_contact_and_surface_sweep(preset, screen):
     k = np.array([1.0, 5.0, 20.0])
     xc = np.array([6.0, 7.0, 8.0])

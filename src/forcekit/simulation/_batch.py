@@ -106,11 +106,27 @@ def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int)
     return cp, row
 
 
+def _with_viscous(Am: np.ndarray, B: np.ndarray, viscous: float) -> np.ndarray:
+    """The generators with friction's extra viscous term -b w1 (as in ``prepare``)."""
+    Am = Am.copy()
+    Am[:, 1, 1] -= B[1] * viscous
+    return Am
+
+
+def _stuck(Am: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The stuck-motor generators: rows 0 and 1 of the flow held (as in ``prepare``)."""
+    As, Es = Am.copy(), E.copy()
+    As[:, :2, :] = 0.0
+    Es[:2, :] = 0.0
+    return As, Es
+
+
 def simulate_batch(model, controller: Controller, *, params: dict[str, Any], duration: float,
                    reference: float = 0.0, contact: ContactSpring | None = None,
                    surface: float = math.inf, x0=None, dt: float | None = None,
                    torque_limit: float = math.inf, divergence_limit: float = 1e6,
-                   allow_true_state: bool | None = None, record: bool = False) -> BatchResult:
+                   allow_true_state: bool | None = None, record: bool = False,
+                   friction=None) -> BatchResult:
     """Simulate one closed loop for many parameter sets (rows), in parallel.
 
     Parameters
@@ -126,6 +142,8 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     record : bool
         Keep the trajectories (N x samples x 4 states, plus force and command);
         memory grows with N times the number of samples.
+    friction : JointFriction, optional
+        Stick-slip friction on the motor, the same for every row (not swept).
 
     Returns
     -------
@@ -154,7 +172,7 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     run = prepare(model, controller, duration=duration, reference=reference, contact=contact,
                   surface=surface if "xc" not in arrays else 0.0, x0=x0, dt=dt,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,
-                  allow_true_state=allow_true_state)
+                  allow_true_state=allow_true_state, friction=friction)
     g, n = run.grid, run.x0.size
     ctrl_over = {k: a for k, a in arrays.items() if k in ctrl_fields}
     cp, _ = _controller_rows(controller, ctrl_over, N)
@@ -170,8 +188,17 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     inverse = inverse.reshape(-1)
     A, B, Bl = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     mats = [mode_matrices(A, B, Bl, *row) for row in uniq]
+    if friction is not None:
+        mats = [(_with_viscous(Am, B, friction.viscous), E) for Am, E in mats]
     Maug_u = np.stack([augmented(Am, E) for Am, E in mats])
     Phi_u, Gam_u = discretise(Maug_u, g.h, n)
+    fpar, hold_row = np.zeros(3), np.zeros(n)
+    Phi_s, Gam_s, Maug_s = Phi_u, Gam_u, Maug_u          # unused without friction
+    if friction is not None:
+        fpar = np.array([1.0, friction.coulomb, friction.static])
+        hold_row = np.ascontiguousarray(mats[0][0][0, 1] / B[1])
+        Maug_s = np.stack([augmented(*_stuck(Am, E)) for Am, E in mats])
+        Phi_s, Gam_s = discretise(Maug_s, g.h, n)
     if "xc" in arrays:
         xc_a = arrays["xc"].reshape(N, 1).copy()
         xcd_a = np.zeros((N, 1))
@@ -190,7 +217,8 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     _kernel.run_batch(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar, xc_a, xcd_a, run.fext,
                       controller.kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
                       np.zeros(1), run.ref, run.allow_true_state, run.torque_limit,
-                      run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end)
+                      run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end,
+                      fpar, hold_row, Phi_s, Gam_s, Maug_s)
     failed = status != _kernel.OK
     x[failed] = np.nan
     f_end[failed] = np.nan

@@ -359,11 +359,13 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
 def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
               kind, cp, cs, harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
               allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm,
-              status, n_events, t_end, fmax, force_end):
+              status, n_events, t_end, fmax, force_end, fpar, hold_row, Phi_s, Gam_s, Maug_s):
     """Many runs at once, one row each (parallel over rows).
 
     The step matrices are stored once per distinct contact: Phi (U,2,n,n),
     Gam (U,2,n,3), Maug (U,2,n+3,n+3), and row i uses entry ``which[i]``.
+    Friction (``fpar``, ``hold_row``) is the same for every row; its stuck-motor
+    matrices ``Phi_s, Gam_s, Maug_s`` are stored like Phi per distinct contact.
     Per-row arrays carry a leading row axis: x0 (N,n) (overwritten with the
     final states), cpar (N,3),
     xc_a / xcd_a (N, L), cp (N, P), cs (N, S).  Recording arrays are (N, ...) or
@@ -371,8 +373,6 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
     """
     N = x0.shape[0]
     record = rec_x.shape[0] > 0
-    no_fric = np.zeros(3)                    # the batch has no friction
-    no_hold = np.zeros(x0.shape[1])
     for i in prange(N):
         ev = np.empty((0, 2))
         if record:
@@ -380,15 +380,15 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
                 Phi[which[i]], Gam[which[i]], Maug[which[i]], x0[i], h, n_sub, n_samples, cpar[i], xc_a[i], xcd_a[i],
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
                 allow_true, umax, div_limit, rec_x[i], rec_u[i], rec_f[i], rec_qm[i], rec_fm[i], ev,
-                no_fric, no_hold, Phi[which[i]], Gam[which[i]], Maug[which[i]])
+                fpar, hold_row, Phi_s[which[i]], Gam_s[which[i]], Maug_s[which[i]])
         else:
             n = x0.shape[1]
             st, ne, te, fm = run_core(
                 Phi[which[i]], Gam[which[i]], Maug[which[i]], x0[i], h, n_sub, n_samples, cpar[i], xc_a[i], xcd_a[i],
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
                 allow_true, umax, div_limit, np.empty((0, n)), np.empty(0), np.empty(0),
-                np.empty(0), np.empty(0), ev, no_fric, no_hold, Phi[which[i]], Gam[which[i]],
-                Maug[which[i]])
+                np.empty(0), np.empty(0), ev, fpar, hold_row, Phi_s[which[i]], Gam_s[which[i]],
+                Maug_s[which[i]])
         status[i] = st
         n_events[i] = ne
         t_end[i] = te
