@@ -311,3 +311,18 @@ def test_simulated_joint_checks_its_world_at_once():
     joint = SimulatedJoint(irb2000_joint1())
     with pytest.raises(ParameterError, match="start"):
         joint.read(np.empty(8))
+
+
+class _WontStart(_Flaky):
+    def start(self, Ts, n):
+        raise ParameterError("the robot is not ready")
+
+
+def test_a_backend_that_fails_to_start_leaves_a_closed_log(tmp_path):
+    path = tmp_path / "nostart.fklog"
+    ctrl, world = _fig54()
+    with pytest.raises(ParameterError, match="not ready"):
+        run_loop(ctrl, _WontStart(_joint(world), 0), duration=1.0, log=path, clock="simulated")
+    log = read_log(path)
+    assert log.complete and log.rows == 0
+    assert [e["event"] for e in log.events] == ["error", "close"]

@@ -194,7 +194,13 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     recorder = FlightRecorder(log, LOG_COLUMNS, meta=meta) if log is not None else None
     m = np.full(M_SIZE, np.nan)
     every = max(1, round(0.1 / Ts))
-    backend.start(Ts, n)
+    try:
+        backend.start(Ts, n)
+    except BaseException as exc:
+        if recorder is not None:       # no run: leave a closed log that says why
+            recorder.event("error", error=repr(exc))
+            recorder.close(status="error", cycles=0, wall_seconds=0.0)
+        raise
     k = written = reported = 0
     state, status, error = None, "completed", None
     if recorder is not None:
