@@ -1,20 +1,26 @@
 """Atomic file output: write to a temporary file beside the target, then rename.
 
-A crash or a bad input therefore never leaves a half-written file behind.
+A crash or a bad input therefore never leaves a half-written file behind.  Also
+:func:`json_safe`, the one conversion of results to strict JSON (non-finite
+numbers as null) used by the command line and the flight log.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._errors import ScenarioError
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_write_bytes", "read_toml"]
+__all__ = ["atomic_path", "atomic_write_text", "atomic_write_bytes", "read_toml", "json_safe"]
 
 
 def _umask() -> int:
@@ -74,3 +80,27 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+
+
+def json_safe(obj: Any, fallback: Callable[[Any], Any] | None = None) -> Any:
+    """A copy that ``json.dumps(..., allow_nan=False)`` accepts.
+
+    Mappings become dicts with str keys, tuples and arrays lists, NumPy scalars
+    Python ones, dataclasses dicts of their public fields, and non-finite floats
+    None (strict JSON has no NaN or inf).  Anything else passes through
+    unchanged (``json.dumps`` then rejects it), or through ``fallback`` (e.g. str).
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): json_safe(v, fallback) for k, v in obj.items()}
+    if isinstance(obj, (np.ndarray, np.generic)):
+        obj = obj.tolist()
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v, fallback) for v in obj]
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (str, int, bool)):
+        return obj
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return json_safe({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)
+                          if not f.name.startswith("_")}, fallback)
+    return obj if fallback is None else fallback(obj)

@@ -46,9 +46,7 @@ def test_every_built_in_law_runs_unchanged_in_the_loop(name):
     sc = load_scenario(name)
     spec = sc.runs[0]
     duration = min(spec.duration, 4.0)
-    world = dict(contact=spec.contact, surface=spec.surface, x0=sc.x0,
-                 position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                 external_force=spec.external_force, dt=sc.dt)
+    world = sc.world(spec)
     ref = simulate(sc.model, spec.controller, duration=duration, reference=spec.reference,
                    engine="python", **world)
     joint = SimulatedJoint(sc.model, **world)

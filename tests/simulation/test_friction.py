@@ -228,7 +228,8 @@ def test_compiled_engine_agrees_with_the_python_one_under_friction(name):
     np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(fast.u[:-1], slow.u[:-1], rtol=0, atol=1e-9)
     assert fast.events.shape == slow.events.shape
-    # the same stick phases (a sample may fall on either side of a switch time that the
-    # two engines locate 1e-12 s apart)
-    stuck = np.sum(slow.x[1:, 1] == 0)
-    assert stuck > 0 and abs(int(np.sum(fast.x[1:, 1] == 0)) - int(stuck)) <= 5
+    # the same stick phases: the motor moves (|w1| > 1e-10 rad/s) at exactly the same
+    # samples.  Below that, "stuck" and "creeping" (u a hair above Fc, w1 decaying towards
+    # 0 without crossing it) differ between the engines by rounding alone.
+    assert np.any(slow.x[1:, 1] == 0)
+    np.testing.assert_array_equal(np.abs(fast.x[:, 1]) > 1e-10, np.abs(slow.x[:, 1]) > 1e-10)

@@ -13,6 +13,7 @@ from rich.console import Console
 
 from .. import __version__
 from .._errors import ForcekitError
+from .._io import json_safe
 
 
 app = typer.Typer(
@@ -67,6 +68,11 @@ def slug(label: str) -> str:
 def _console() -> Console:
     """Rich console on stdout; wide enough for the tables when it is not a terminal."""
     return Console() if sys.stdout.isatty() else Console(width=140)
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-safe copy for ``--json`` output: non-finite floats None, unknown objects str."""
+    return json_safe(obj, str)
 
 
 def _fmt(value: Any) -> str:

@@ -13,7 +13,7 @@ from rich.table import Table
 
 from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, app
+from ._base import _console, _errors_exit_2, _fmt, _plain, app
 from ._design import (_OBSERVER_SYNTAX, _WeightD, _WeightK, _WeightQ3, _WeightQ4, _WeightR, _finite,
                       _pairs, parse_observer)
 
@@ -51,32 +51,6 @@ def _listed(a) -> Any:
         return None
     arr = np.asarray(a, dtype=float)
     return [[_finite(x) for x in row] for row in arr] if arr.ndim == 2 else [_finite(x) for x in arr.ravel()]
-
-
-def _plain(obj: Any) -> Any:
-    """JSON-safe copy: arrays to lists, non-finite floats to None, dataclasses to dicts."""
-    import dataclasses
-
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        return _finite(float(obj))
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return _plain({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)
-                       if not f.name.startswith("_")})
-    if obj is None or isinstance(obj, (str, int, bool)):
-        return obj
-    return str(obj)
 
 
 def pwq_document(cert) -> dict[str, Any]:

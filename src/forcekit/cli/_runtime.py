@@ -6,14 +6,14 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Optional
 
 import typer
 from rich.markup import escape
 from rich.table import Table
 
 from .._errors import ParameterError
-from ._base import _console, _errors_exit_2, _fmt, app
+from ._base import _console, _errors_exit_2, _fmt, _plain, _progress_bar, app
 
 
 def _limits_range(text: str | None) -> tuple[float, float]:
@@ -58,6 +58,7 @@ def run_command(
     """
     from ..runtime import SafetyLimits, SimulatedJoint, run_loop
     from ..simulation import load_scenario
+    from ..simulation._plan import sample_count
 
     with _errors_exit_2():
         if clock not in ("realtime", "simulated"):
@@ -72,13 +73,13 @@ def run_command(
         if run is not None and run not in runs:
             raise ParameterError(f"--run = {run!r}: expected one of {', '.join(map(repr, runs))}")
         spec = runs[run] if run is not None else next(iter(runs.values()))
-        joint = SimulatedJoint(sc.model, contact=spec.contact, surface=spec.surface, x0=sc.x0,
-                               position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                               external_force=spec.external_force, dt=sc.dt,
-                               friction=getattr(sc, "friction", None))
+        joint = SimulatedJoint(sc.model, **sc.world(spec))
         T = spec.duration if duration is None else duration
-        report = _run_with_bar(run_loop, spec.controller, joint, T, spec.reference, limits, log,
-                               clock, {"scenario": sc.name, "run": spec.label})
+        bar, advance = _progress_bar(sample_count(T, spec.controller.Ts), sys.stderr.isatty())
+        with bar:
+            report = run_loop(spec.controller, joint, duration=T, reference=spec.reference,
+                              limits=limits, log=log, clock=clock, progress=advance,
+                              meta={"scenario": sc.name, "run": spec.label})
     doc = report.to_dict()
     doc["final"] = {"position": report.position[-1], "force": report.force[-1]}
     if as_json:
@@ -86,32 +87,6 @@ def run_command(
     else:
         _print_run(doc)
     raise typer.Exit(code=0 if report.completed else 1)
-
-
-def _run_with_bar(run_loop, controller, joint, duration, reference, limits, log, clock, meta):
-    if not sys.stderr.isatty():
-        return run_loop(controller, joint, duration=duration, reference=reference, limits=limits,
-                        log=log, clock=clock, meta=meta)
-    from rich.console import Console
-    from rich.progress import Progress
-
-    n = math.ceil(duration / controller.Ts - 1e-9)
-    with Progress(console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(f"{clock} loop at {1 / controller.Ts:g} Hz", total=n)
-        return run_loop(controller, joint, duration=duration, reference=reference, limits=limits,
-                        log=log, clock=clock, meta=meta,
-                        progress=lambda k: bar.advance(task, k))
-
-
-def _plain(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, float) or hasattr(obj, "dtype"):
-        x = float(obj)
-        return x if math.isfinite(x) else None
-    return obj
 
 
 def _print_run(doc: dict) -> None:

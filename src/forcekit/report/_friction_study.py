@@ -131,9 +131,7 @@ class FrictionStudy:
         sc = load_scenario(name)
         spec = sc.runs[0]
         return simulate(sc.model, spec.controller, duration=spec.duration, reference=spec.reference,
-                        contact=spec.contact, surface=spec.surface, x0=sc.x0,
-                        position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                        external_force=spec.external_force, dt=sc.dt, friction=friction)
+                        **{**sc.world(spec), "friction": friction})
 
 
 def _plot(ramp, releases):

@@ -45,6 +45,7 @@ class MultibodyStudy:
         xr = xc + DEPTH
         checks, runs = [], []
         for K in STIFFNESSES:
+            # D = 2 sqrt(K m) with m = 1 kg: about critical damping at the tip
             res = simulate_arm(arm, TaskSpaceImpedance(arm, K=K, D=2 * np.sqrt(K * 1.0)),
                                duration=8.0, reference=(xr, 0.0))
             x_inf, F_inf = impedance_equilibrium(K, k, xr, xc)

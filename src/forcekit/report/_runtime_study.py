@@ -47,16 +47,10 @@ def _check(id_: str, run: str, quantity: str, value: float, bound: float, source
                        bool(value <= bound), source, run)
 
 
-def _world(sc, spec) -> dict[str, Any]:
-    return dict(contact=spec.contact, surface=spec.surface, x0=sc.x0,
-                position_sensor=sc.position_sensor, force_sensor=sc.force_sensor,
-                external_force=spec.external_force, dt=sc.dt)
-
-
 def _same_trajectory(name: str, duration: float) -> tuple[CheckResult, Any]:
     sc = load_scenario(name)
     spec = sc.runs[0]
-    world = _world(sc, spec)
+    world = sc.world(spec)
     sim = simulate(sc.model, spec.controller, duration=duration, reference=spec.reference,
                    engine="python", **world)
     joint = SimulatedJoint(sc.model, **world)
@@ -92,7 +86,7 @@ class RuntimeStudy:
         spec = sc.runs[0]
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "stop.fklog"
-            stop = run_loop(spec.controller, SimulatedJoint(sc.model, **_world(sc, spec)),
+            stop = run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)),
                             duration=spec.duration, reference=spec.reference, clock="simulated",
                             limits=SafetyLimits(force=FORCE_LIMIT), log=path,
                             meta={"scenario": "fig5.4", "run": spec.label})
@@ -106,7 +100,7 @@ class RuntimeStudy:
                                  "forcekit.runtime.SafetyLimits(force=5): the loop settles at 7.5 N, "
                                  "eq. (5.6)"))
             full = Path(tmp) / "full.fklog"
-            run_loop(spec.controller, SimulatedJoint(sc.model, **_world(sc, spec)), duration=4.0,
+            run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)), duration=4.0,
                      reference=spec.reference, clock="simulated", log=full)
             checks.append(self._cut_log(full, Path(tmp)))
         if progress is not None:
@@ -144,7 +138,7 @@ class RuntimeStudy:
                       "forcekit.runtime.read_log: Arrow IPC stream, batches flushed as written")
 
     def _realtime(self, sc, spec) -> dict[str, float]:
-        rep = run_loop(spec.controller, SimulatedJoint(sc.model, **_world(sc, spec)),
+        rep = run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)),
                        duration=self.realtime_seconds, reference=spec.reference, clock="realtime",
                        limits=SafetyLimits(missed_deadlines=10**9))
         return rep.timing()

@@ -82,6 +82,7 @@ class SimulatedJoint(RobotBackend):
         self.model = model
         self.provides_true_state = allow_true_state
         self._run = None
+        self.stopped = False
         # validate now, with a nominal period, so a bad world fails before any loop starts
         prepare(model, SimpleNamespace(Ts=1.0 if dt is None else dt, uses_true_state=False),
                 duration=1.0 if dt is None else dt, allow_true_state=False, **self._world)

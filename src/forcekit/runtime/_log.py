@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
-import math
 import os
 import queue
 import threading
@@ -34,7 +33,7 @@ import numpy as np
 import pyarrow as pa
 
 from .._errors import ParameterError
-from .._io import atomic_path
+from .._io import atomic_path, json_safe
 from .._validate import nonnegative
 
 __all__ = ["FlightRecorder", "FlightLog", "read_log", "LOG_SUFFIX"]
@@ -53,22 +52,9 @@ def _events_path(path: Path) -> Path:
     return Path(str(path) + ".events.jsonl")
 
 
-def _jsonable(obj: Any) -> Any:
-    """NumPy values to Python ones, NaN and inf to None (JSON has neither)."""
-    if isinstance(obj, (np.ndarray, np.generic)):
-        obj = obj.tolist()
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, Mapping):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
-
-
 def _dumps(obj: Any, what: str) -> str:
     try:
-        return json.dumps(_jsonable(obj), allow_nan=False)
+        return json.dumps(json_safe(obj), allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{what} = {obj!r}: {exc}; expected JSON-serialisable values") from None
 

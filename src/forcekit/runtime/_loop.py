@@ -128,7 +128,8 @@ def _wait_until(deadline: float) -> float:
     return now
 
 
-def _check(controller, backend, duration, clock) -> float:
+def _check(controller, backend, duration, clock) -> tuple[float, int]:
+    """(Ts, cycles), or a ParameterError naming the bad argument."""
     for name in ("Ts", "initial_state", "step"):
         if not hasattr(controller, name):
             raise ParameterError(f"controller = {controller!r}: expected a controller with Ts, "
@@ -143,8 +144,7 @@ def _check(controller, backend, duration, clock) -> float:
                              "backend does not provide: expected velocity='derivative' or an "
                              "observer-based law")
     Ts = float(controller.Ts)
-    sample_count(duration, Ts)          # SamplingError for a bad duration
-    return Ts
+    return Ts, sample_count(duration, Ts)          # SamplingError for a bad duration
 
 
 def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.0,
@@ -182,10 +182,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     -------
     LoopReport
     """
-    Ts = _check(controller, backend, duration, clock)
+    Ts, n = _check(controller, backend, duration, clock)
     limits = SafetyLimits() if limits is None else limits
     supervisor = Supervisor(limits, Ts)
-    n = sample_count(duration, Ts)
     ref = as_signal("reference", reference)
     meta = dict(meta or {})
     meta.update(forcekit=__version__, Ts=Ts, cycles=n, clock=clock, limits=limits.to_dict(),

@@ -20,7 +20,7 @@ from .._errors import ParameterError
 from ..design._controller import Controller
 from ..models._contact import ContactSpring
 from . import _kernel
-from ._plan import augmented, discretise, mode_matrices
+from ._plan import augmented, discretise, friction_modes, mode_matrices
 from ._simulator import prepare
 
 __all__ = ["simulate_batch", "BatchResult", "STATUS_NAMES"]
@@ -106,21 +106,6 @@ def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int)
     return cp, row
 
 
-def _with_viscous(Am: np.ndarray, B: np.ndarray, viscous: float) -> np.ndarray:
-    """The generators with friction's extra viscous term -b w1 (as in ``prepare``)."""
-    Am = Am.copy()
-    Am[:, 1, 1] -= B[1] * viscous
-    return Am
-
-
-def _stuck(Am: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The stuck-motor generators: rows 0 and 1 of the flow held (as in ``prepare``)."""
-    As, Es = Am.copy(), E.copy()
-    As[:, :2, :] = 0.0
-    Es[:2, :] = 0.0
-    return As, Es
-
-
 def simulate_batch(model, controller: Controller, *, params: dict[str, Any], duration: float,
                    reference: float = 0.0, contact: ContactSpring | None = None,
                    surface: float = math.inf, x0=None, dt: float | None = None,
@@ -188,16 +173,17 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     inverse = inverse.reshape(-1)
     A, B, Bl = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     mats = [mode_matrices(A, B, Bl, *row) for row in uniq]
+    fpar, hold_row, Maug_s = np.zeros(3), np.zeros(n), None
     if friction is not None:
-        mats = [(_with_viscous(Am, B, friction.viscous), E) for Am, E in mats]
+        modes = [friction_modes(Am, E, friction.viscous) for Am, E in mats]
+        mats = [(Am, E) for (Am, _, _), (_, E) in zip(modes, mats)]
+        Maug_s = np.stack([Ms for _, Ms, _ in modes])
+        fpar, hold_row = np.array([1.0, friction.coulomb, friction.static]), run.hold_row
     Maug_u = np.stack([augmented(Am, E) for Am, E in mats])
     Phi_u, Gam_u = discretise(Maug_u, g.h, n)
-    fpar, hold_row = np.zeros(3), np.zeros(n)
-    Phi_s, Gam_s, Maug_s = Phi_u, Gam_u, Maug_u          # unused without friction
-    if friction is not None:
-        fpar = np.array([1.0, friction.coulomb, friction.static])
-        hold_row = np.ascontiguousarray(mats[0][0][0, 1] / B[1])
-        Maug_s = np.stack([augmented(*_stuck(Am, E)) for Am, E in mats])
+    if Maug_s is None:                                   # unused without friction
+        Phi_s, Gam_s, Maug_s = Phi_u, Gam_u, Maug_u
+    else:
         Phi_s, Gam_s = discretise(Maug_s, g.h, n)
     if "xc" in arrays:
         xc_a = arrays["xc"].reshape(N, 1).copy()

@@ -113,7 +113,8 @@ def _settle(fpar, hold_row, fstate, x, u):
 
 @njit(cache=True, nogil=True)
 def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c,
-                      c_over_k, locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev):
+                      c_over_k, locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev,
+                      w, xe, xm, xb):
     """One sample of the plant with contact and stick-slip friction (state x updated in place).
 
     The semantics of :class:`~forcekit.simulation._stepper.PlantStepper`:
@@ -121,13 +122,9 @@ def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, 
     the motor's rows are held (the ``_s`` matrices).  A switch inside a step is
     bracketed by bisection on the exact solution (the earliest of the contact
     and motor guards), and the propagation restarts just past it.
-    Returns (status, n_events, t).
+    ``w``, ``xe``, ``xm``, ``xb`` are the caller's scratch arrays.  Returns
+    (status, n_events, t).
     """
-    n = x.shape[0]
-    xe = np.empty(n)
-    xm = np.empty(n)
-    xb = np.empty(n)
-    w = np.zeros(3)
     if fstate[0] == 0.0:
         fstate[0] = 1.0
         if x[1] == 0.0:
@@ -220,6 +217,7 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
     n = x0.shape[0]
     friction = fpar[0] != 0.0
     fstate = np.zeros(3)          # decided, stuck, sign
+    xm, xb = np.empty(n), np.empty(n)     # scratch of the friction branch
     k_c, c_c, g_c = cpar[0], cpar[1], cpar[2]
     c_over_k = c_c / k_c
     locate = g_c != 0.0
@@ -285,7 +283,8 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         if friction:
             st, n_ev, t_ev = _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h,
                                                n_sub, k_c, c_c, c_over_k, locate, xc_a, xcd_a,
-                                               fext_a, fpar, hold_row, fstate, events, n_ev)
+                                               fext_a, fpar, hold_row, fstate, events, n_ev,
+                                               w, xe, xm, xb)
             if st != OK:
                 return st, n_ev, t_ev, fmax
             continue

@@ -22,7 +22,7 @@ from scipy.linalg import expm
 
 from .._errors import SamplingError
 
-__all__ = ["mode_matrices", "discretise", "substeps", "sample_count"]
+__all__ = ["mode_matrices", "friction_modes", "discretise", "substeps", "sample_count"]
 
 
 def mode_matrices(A, B, B_load, k, damping, load_gain):
@@ -34,6 +34,24 @@ def mode_matrices(A, B, B_load, k, damping, load_gain):
     A1 = A + load_gain * np.outer(B_load, sel)
     E = np.column_stack([B, load_gain * np.asarray(B_load), load_gain * np.asarray(B_load)])
     return np.stack([A, A1]), E
+
+
+def friction_modes(Am, E, viscous):
+    """The motor modes of stick-slip friction, from the contact modes' generators.
+
+    Returns ``(Am_slip, Maug_stuck, hold_row)``: the slipping generators with
+    the extra viscous term (``-b w1`` acts like the torque input, E[:, 0] = B),
+    the augmented generators with the motor held (rows 0 and 1 of the flow
+    zeroed), and the row r for which ``-(r x) - u`` is the torque friction must
+    supply to hold the motor at x under u (row 1 of the flow at w1 = 0, over B[1]).
+    """
+    b = E[1, 0]
+    Am = np.array(Am, dtype=float)
+    Am[:, 1, 1] -= b * viscous
+    As, Es = Am.copy(), np.array(E, dtype=float)
+    As[:, :2, :] = 0.0
+    Es[:2, :] = 0.0
+    return Am, augmented(As, Es), np.ascontiguousarray(Am[0, 1] / b)
 
 
 def augmented(Am, E):

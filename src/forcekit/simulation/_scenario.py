@@ -379,6 +379,14 @@ class Scenario:
             notes=" ".join(_text(origin, head, "notes", "scenario.notes").split()) if "notes" in head else "",
         )
 
+    def world(self, spec: RunSpec) -> dict[str, Any]:
+        """What a run's robot meets, as keywords of :func:`simulate` and of
+        :class:`~forcekit.runtime.SimulatedJoint`: contact, surface, initial state,
+        sensors, external force, internal step and friction."""
+        return dict(contact=spec.contact, surface=spec.surface, x0=self.x0,
+                    position_sensor=self.position_sensor, force_sensor=self.force_sensor,
+                    external_force=spec.external_force, dt=self.dt, friction=self.friction)
+
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         """Simulate every run and evaluate the checks.
 
@@ -391,9 +399,7 @@ class Scenario:
         for spec in self.runs:
             result = simulate(
                 self.model, spec.controller, duration=spec.duration, reference=spec.reference,
-                contact=spec.contact, surface=spec.surface, x0=self.x0,
-                position_sensor=self.position_sensor, force_sensor=self.force_sensor,
-                external_force=spec.external_force, dt=self.dt, friction=self.friction,
+                **self.world(spec),
                 meta={"scenario": self.name, "run": spec.label, "params": spec.params,
                       "reference_unit": spec.controller.reference_unit},
             )

@@ -29,7 +29,7 @@ from ..models._friction import JointFriction
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
 from ..signals import Signal, as_signal
 from . import _kernel
-from ._plan import Grid, augmented, discretise, mode_matrices, sample_count, substeps
+from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
 from ._stepper import PlantStepper
 
@@ -66,6 +66,7 @@ class _Run:
     Phi_stick: np.ndarray | None = None       # per contact mode, the motor held (stick)
     Gam_stick: np.ndarray | None = None
     Maug_stick: np.ndarray | None = None
+    hold_row: np.ndarray | None = None        # holding torque = -(hold_row x) - u
 
 
 def _sampled(sig: Signal, t: np.ndarray, what: str, deriv: bool = False) -> np.ndarray:
@@ -104,17 +105,11 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     if x0.shape != (n,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"x0 = {x0.tolist()!r}: expected {n} finite initial states")
     Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.load_gain)
-    stick = None
+    stick, hold_row = None, None
     if friction is not None:
         if not isinstance(friction, JointFriction):
             raise ParameterError(f"friction = {friction!r}: expected a JointFriction or None")
-        Am = Am.copy()
-        Am[:, 1, 1] -= B[1] * friction.viscous          # extra viscous friction acts like -b w1 on u
-        # stick: the motor angle and velocity held, rows 0 and 1 of the flow zeroed
-        As, Es = Am.copy(), E.copy()
-        As[:, :2, :] = 0.0
-        Es[:2, :] = 0.0
-        Ms = augmented(As, Es)
+        Am, Ms, hold_row = friction_modes(Am, E, friction.viscous)
         stick = (*discretise(Ms, h, n), Ms)
     Maug = augmented(Am, E)
     Phi, Gam = discretise(Maug, h, n)
@@ -158,6 +153,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         Phi_stick=None if stick is None else stick[0],
         Gam_stick=None if stick is None else stick[1],
         Maug_stick=None if stick is None else stick[2],
+        hold_row=hold_row,
     )
 
 
@@ -299,12 +295,10 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
 
 def _friction_args(run: _Run) -> tuple:
     """(fpar, hold_row, Phi_s, Gam_s, Maug_s) of the compiled kernel; off without friction."""
-    n = run.x0.size
     fr = run.friction
     if fr is None:
-        return np.zeros(3), np.zeros(n), run.Phi, run.Gam, run.Maug
-    hold_row = np.ascontiguousarray(run.Am[0, 1] / run.E[1, 0])
-    return (np.array([1.0, fr.coulomb, fr.static]), hold_row, run.Phi_stick, run.Gam_stick,
+        return np.zeros(3), np.zeros(run.x0.size), run.Phi, run.Gam, run.Maug
+    return (np.array([1.0, fr.coulomb, fr.static]), run.hold_row, run.Phi_stick, run.Gam_stick,
             run.Maug_stick)
 
 

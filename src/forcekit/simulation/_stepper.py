@@ -86,9 +86,7 @@ class PlantStepper:
     # --- friction -----------------------------------------------------------------
     def holding_torque(self, x: np.ndarray, u: float) -> float:
         """The torque friction must supply (Nm) to keep the motor still at ``x`` under ``u``."""
-        run = self.run
-        b = run.E[1, 0]
-        return -(run.Am[0, 1] @ x) / b - u              # row 1 of the flow at w1 = 0, over B[1]
+        return -(self.run.hold_row @ x) - u
 
     def _settle(self, x: np.ndarray, u: float) -> None:
         """Motor mode at w1 = 0: stuck if friction can hold it, else slipping the net way."""
