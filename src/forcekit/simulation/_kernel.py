@@ -112,6 +112,17 @@ def _settle(fpar, hold_row, fstate, x, u):
 
 
 @njit(cache=True, nogil=True)
+def _switch_motor(fpar, hold_row, fstate, x, u):
+    """The motor's next mode where its guard reaches zero at x (w1 set to 0 if it stops)."""
+    if fstate[1] != 0.0:
+        fstate[1] = 0.0
+        fstate[2] = -1.0 if _hold(hold_row, x, u) > 0.0 else 1.0
+    else:
+        x[1] = 0.0
+        _settle(fpar, hold_row, fstate, x, u)
+
+
+@njit(cache=True, nogil=True)
 def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c,
                       c_over_k, locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev,
                       w, xe, xm, xb):
@@ -141,12 +152,7 @@ def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, 
         for _sw in range(64):
             if _fric_guard(fpar, hold_row, fstate, x, u) < 0.0:
                 # the held torque breaks the motor away (or it no longer holds) at once
-                if fstate[1] != 0.0:
-                    fstate[1] = 0.0
-                    fstate[2] = -1.0 if _hold(hold_row, x, u) > 0.0 else 1.0
-                else:
-                    x[1] = 0.0
-                    _settle(fpar, hold_row, fstate, x, u)
+                _switch_motor(fpar, hold_row, fstate, x, u)
             mode = 1 if _guard(x, xc, xcd, c_over_k) > 0.0 else 0
             stuck = fstate[1] != 0.0
             w[0] = u if stuck else u - fpar[1] * fstate[2]
@@ -182,12 +188,7 @@ def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, 
                     break
             t_ev = j * h + (h - tau_left) + b
             if _fric_guard(fpar, hold_row, fstate, xb, u) < 0.0:
-                if stuck:
-                    fstate[1] = 0.0
-                    fstate[2] = -1.0 if _hold(hold_row, xb, u) > 0.0 else 1.0
-                else:
-                    xb[1] = 0.0                     # the motor stops: w1 = 0 exactly
-                    _settle(fpar, hold_row, fstate, xb, u)
+                _switch_motor(fpar, hold_row, fstate, xb, u)
             if locate and (1 if _guard(xb, xc, xcd, c_over_k) > 0.0 else 0) != mode:
                 if n_ev < events.shape[0]:
                     events[n_ev, 0] = t_ev

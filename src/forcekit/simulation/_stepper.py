@@ -97,6 +97,14 @@ class PlantStepper:
         else:
             self._stuck, self._sign = False, -float(np.sign(req))
 
+    def _switch_motor(self, x: np.ndarray, u: float) -> None:
+        """The motor's next mode where its guard reaches zero at ``x`` (set w1 = 0 if it stops)."""
+        if self._stuck:
+            self._stuck, self._sign = False, -float(np.sign(self.holding_torque(x, u)))
+        else:
+            x[1] = 0.0
+            self._settle(x, u)
+
     def _fric_guard(self, x: np.ndarray, u: float) -> float:
         """Positive while the motor mode holds: s w1 when slipping, Fs - |hold| when stuck."""
         if self._stuck:
@@ -122,12 +130,8 @@ class PlantStepper:
                 if fr is not None and self._fric_guard(x, u) < 0:
                     # a new held torque breaks the motor away (or the stuck mode no longer
                     # holds) at the very start of the step: switch before propagating
-                    if self._stuck:
-                        self._stuck, self._sign = False, -float(np.sign(self.holding_torque(x, u)))
-                    else:
-                        x = x.copy()
-                        x[1] = 0.0
-                        self._settle(x, u)
+                    x = x.copy()
+                    self._switch_motor(x, u)
                     self.friction_events.append((j * g.h + (g.h - tau_left), self.motor_mode))
                 mode = 1 if self.guard(x, xc, xcd) > 0 else 0
                 stuck = fr is not None and self._stuck
@@ -161,11 +165,7 @@ class PlantStepper:
                 if t_m <= t_c:
                     tau = t_m
                     x_new = along(tau)
-                    if self._stuck:
-                        self._stuck, self._sign = False, -float(np.sign(self.holding_torque(x_new, u)))
-                    else:
-                        x_new[1] = 0.0                     # the motor stops: w1 = 0 exactly
-                        self._settle(x_new, u)
+                    self._switch_motor(x_new, u)
                     self.friction_events.append((t_now + tau, self.motor_mode))
                 else:
                     tau = t_c
