@@ -46,7 +46,7 @@ from _harness import best_of, cpu_name, python_peak, rss_mib  # noqa: E402
 
 console = Console(width=120, highlight=False, markup=False)
 MODEL = irb2000_joint1()
-WORLD = dict(contact=ContactSpring(k=5.0, load_gain=0.006), surface=7.0)
+WORLD = dict(contact=ContactSpring(k=5.0, lever_arm=0.006), surface=7.0)
 LIMITS = SafetyLimits(torque=0.6, force=50.0, missed_deadlines=10**9)   # measure, never stop
 
 

@@ -42,7 +42,7 @@ from forcekit.simulation import simulate, simulate_batch
 
 MODEL = irb2000_joint1()
 CTRL = ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6)
-CONTACT = ContactSpring(k=5, load_gain=0.006)
+CONTACT = ContactSpring(k=5, lever_arm=0.006)
 CASE = dict(duration=5.0, reference=10.0, contact=CONTACT, surface=7.0)
 XR, XC, TS = 10.0, 7.0, CTRL.Ts
 N_STEPS = round(CASE["duration"] / TS)  # 1000 controller steps
@@ -100,11 +100,11 @@ def zoh_modes():
     """Exact ZOH (python-control ``sample_system``) of the plant per contact mode.
 
     Inputs of both sampled systems: [u, load], the load entering as
-    ``load_gain * B_load * load``; mode 1 adds the spring k x3 to A and takes
-    load = -k xc, so that load_gain * B_load * (k x3 - k xc) is the contact torque.
+    ``lever_arm * B_load * load``; mode 1 adds the spring k x3 to A and takes
+    load = -k xc, so that lever_arm * B_load * (k x3 - k xc) is the contact torque.
     """
     A, B, Bl = np.asarray(MODEL.A), np.asarray(MODEL.B), np.asarray(MODEL.B_load)
-    g, k = CONTACT.load_gain, CONTACT.k
+    g, k = CONTACT.lever_arm, CONTACT.k
     A1 = A + g * k * np.outer(Bl, [0.0, 0.0, 1.0, 0.0])
     Bw = np.column_stack([B, g * Bl])
     out = []
@@ -177,7 +177,7 @@ def run_control(loop, x0):
 def run_solve_ivp():
     """Continuous plant by solve_ivp between samples, forcekit's controller ``step`` in Python."""
     A, B, Bl = np.asarray(MODEL.A), np.asarray(MODEL.B), np.asarray(MODEL.B_load)
-    gBl, k = CONTACT.load_gain * Bl, CONTACT.k
+    gBl, k = CONTACT.lever_arm * Bl, CONTACT.k
 
     def rhs(t, x, u):
         return A @ x + B * u + gBl * (k * max(x[2] - XC, 0.0))

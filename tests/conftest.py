@@ -29,4 +29,4 @@ def preset():
 def screen():
     """The thesis' screen (k = 5 N/rad, eq. (5.1)), with a test lever of 0.014 Nm/N: larger
     than the scenarios' 0.006 so the coupling of the force into the arm shows clearly."""
-    return ContactSpring(k=5.0, load_gain=0.014)
+    return ContactSpring(k=5.0, lever_arm=0.014)

@@ -87,7 +87,7 @@ def test_both_cells_of_the_example_are_hurwitz(controller):
 
 def _loop_field(model, x_abs, *, Kc, K, D, k, xc, xr, Ti):
     """The closed loop written directly from (4.7), (5.1), (5.2), (5.4) in absolute states."""
-    spring = ContactSpring(k=k)                       # load_gain = 0: the analysis model
+    spring = ContactSpring.measuring_only(k=k)        # the analysis model (5.8)
     F = float(spring.force(x_abs[2], x_abs[3], xc))
     yi = K * (xr - x_abs[0]) - D * x_abs[1] - F
     u = Kc * (yi + (x_abs[4] / Ti if Ti is not None else 0.0))

@@ -54,16 +54,16 @@ def _controller(preset, ob, law, K):
     return ObserverDirectForceController(fb, ob, force_gain=0.1, force_integral_time=0.5)
 
 
-@pytest.mark.parametrize("load_gain", [0.0, 0.006])
+@pytest.mark.parametrize("lever_arm", [0.0, 0.006])
 @pytest.mark.parametrize("name", list(CASES))
-def test_equilibrium_is_where_long_simulations_end(preset, ob, name, load_gain):
-    c = CASES[name]  # with load_gain = 0 an external force reaches only the force sensor
+def test_equilibrium_is_where_long_simulations_end(preset, ob, name, lever_arm):
+    c = CASES[name]  # with lever_arm = 0 an external force reaches only the force sensor
     ctrl = _controller(preset, ob, c["law"], c["K"])
-    contact = ContactSpring(k=c["k"] or 5.0, load_gain=load_gain)
+    contact = ContactSpring(k=c["k"] or 5.0, lever_arm=lever_arm)
     surface = c["xc"] if c["xc"] is not None else np.inf
     run = simulate(preset, ctrl, duration=c["duration"], reference=c["reference"], contact=contact,
                    surface=surface, x0=c["x0"], external_force=c["external_force"])
-    eq = observer_loop_equilibrium(preset, ctrl, reference=c["reference"], load_gain=load_gain, k=c["k"],
+    eq = observer_loop_equilibrium(preset, ctrl, reference=c["reference"], lever_arm=lever_arm, k=c["k"],
                                    xc=c["xc"], external_force=c["external_force"])
     scale = max(1.0, np.abs(eq.x).max())
     np.testing.assert_allclose(run.x[-1], eq.x, rtol=0, atol=1e-6 * scale)
@@ -77,7 +77,7 @@ def test_equilibrium_is_where_long_simulations_end(preset, ob, name, load_gain):
 def test_without_load_torque_the_impedance_equilibrium_is_5_6(preset, ob):
     """Sec. 6.3: K = 15, k = 5, xc = -3, xr = 0 -> x_inf = -0.75 rad, F_inf = 11.25 N."""
     ctrl = _impedance_fig_6_3(preset, ob)
-    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, load_gain=0.0, k=5.0, xc=-3.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, lever_arm=0.0, k=5.0, xc=-3.0)
     assert eq.x[2] == pytest.approx(-0.75, rel=1e-12)
     assert eq.force == pytest.approx(11.25, rel=1e-12)
     assert (eq.x[2], eq.force) == pytest.approx(impedance_equilibrium(15, 5, 0, -3), rel=1e-12)
@@ -87,7 +87,8 @@ def test_without_load_torque_the_impedance_equilibrium_is_5_6(preset, ob):
     assert eq.u == pytest.approx(0.0, abs=1e-12)
     # the chapter-5 impedance law, simulated, rests at the same point
     run = simulate(preset, ImpedanceController(K=15.0, D=1.0, Kc=0.02, Ti=2.0), duration=60.0,
-                   contact=ContactSpring(k=5.0), surface=-3.0, x0=[-6.0, 0.0, -6.0, 0.0])
+                   contact=ContactSpring.measuring_only(k=5.0), surface=-3.0,
+                   x0=[-6.0, 0.0, -6.0, 0.0])
     assert run.x[-1, 2] == pytest.approx(-0.75, abs=1e-6)
 
 
@@ -107,7 +108,7 @@ def _discrete_bias(model, ob, g, F):
 
 
 def test_with_load_torque_the_equilibrium_leaves_5_6(preset, ob):
-    """With load_gain > 0 the contact force also pushes the arm (torque g F).  Two things
+    """With lever_arm > 0 the contact force also pushes the arm (torque g F).  Two things
     then move the rest point away from (5.6):
 
     * the motor must hold the load, so the joint spring deflects (x1 != x3) and u != 0;
@@ -117,7 +118,7 @@ def test_with_load_torque_the_equilibrium_leaves_5_6(preset, ob):
     """
     g = 0.006
     ctrl = _impedance_fig_6_3(preset, ob)
-    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, load_gain=g, k=5.0, xc=-3.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, lever_arm=g, k=5.0, xc=-3.0)
     assert eq.in_contact
     x_56, F_56 = impedance_equilibrium(15, 5, 0, -3)
     assert abs(eq.x[2] - x_56) > 0.1 and abs(eq.force - F_56) > 1.0  # about -1.16 rad and 9.19 N
@@ -147,7 +148,7 @@ def test_discrete_bias_tends_to_the_continuous_one(preset):
     gaps = []
     for Ts in (1e-4, 1e-5):
         o = butterworth_observer(preset, 110, Ts=Ts)
-        eq = observer_loop_equilibrium(preset, ObserverImpedanceController(fb, o), reference=0.0, load_gain=g,
+        eq = observer_loop_equilibrium(preset, ObserverImpedanceController(fb, o), reference=0.0, lever_arm=g,
                                        k=5.0, xc=-3.0)
         np.testing.assert_allclose(eq.x - eq.xhat, _discrete_bias(preset, o, g, eq.force), rtol=1e-8, atol=1e-12)
         continuous = -np.linalg.solve(preset.A - np.outer(o.Ko, preset.C), preset.B_load * g * eq.force)
@@ -158,13 +159,13 @@ def test_discrete_bias_tends_to_the_continuous_one(preset):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_force_aware_observer_is_unbiased_at_rest(preset, name):
-    """An observer fed the measured force through the plant's own lever (load_gain = g):
+    """An observer fed the measured force through the plant's own lever arm (lever_arm = g):
     Gf is then the plant's Gl and the fixed point has no bias -- the estimate is the state."""
     g = 0.006
     c = CASES[name]
-    obf = butterworth_observer(preset, 110, load_gain=g)
+    obf = butterworth_observer(preset, 110, lever_arm=g)
     ctrl = _controller(preset, obf, c["law"], c["K"])
-    eq = observer_loop_equilibrium(preset, ctrl, reference=c["reference"], load_gain=g, k=c["k"], xc=c["xc"],
+    eq = observer_loop_equilibrium(preset, ctrl, reference=c["reference"], lever_arm=g, k=c["k"], xc=c["xc"],
                                    external_force=c["external_force"])
     assert abs(eq.force) > 1.0  # a real load on the arm
     np.testing.assert_allclose(eq.xhat, eq.x, rtol=0, atol=1e-9)
@@ -174,7 +175,7 @@ def test_force_aware_observer_is_unbiased_at_rest(preset, name):
     # and a long simulation ends there, the estimate on the true state
     surface = c["xc"] if c["xc"] is not None else np.inf
     run = simulate(preset, ctrl, duration=c["duration"], reference=c["reference"],
-                   contact=ContactSpring(k=c["k"] or 5.0, load_gain=g), surface=surface, x0=c["x0"],
+                   contact=ContactSpring(k=c["k"] or 5.0, lever_arm=g), surface=surface, x0=c["x0"],
                    external_force=c["external_force"])
     scale = max(1.0, np.abs(eq.x).max())
     np.testing.assert_allclose(run.x[-1], eq.x, rtol=0, atol=1e-6 * scale)
@@ -184,9 +185,9 @@ def test_force_aware_observer_is_unbiased_at_rest(preset, name):
 
 def test_reference_before_the_surface_is_flagged(preset, ob):
     ctrl = _impedance_fig_6_3(preset, ob)
-    eq = observer_loop_equilibrium(preset, ctrl, reference=-5.0, load_gain=0.0, k=5.0, xc=-3.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=-5.0, lever_arm=0.0, k=5.0, xc=-3.0)
     assert not eq.in_contact  # the contact-cell solution lies outside the contact cell
-    free = observer_loop_equilibrium(preset, ctrl, reference=-5.0, load_gain=0.0)
+    free = observer_loop_equilibrium(preset, ctrl, reference=-5.0, lever_arm=0.0)
     assert free.x[2] == pytest.approx(-5.0, rel=1e-12) and free.force == 0.0
 
 

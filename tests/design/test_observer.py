@@ -86,18 +86,18 @@ def test_sampled_plant_is_scipy_zoh(preset):
         np.testing.assert_allclose(o.Phi, Ad, rtol=1e-10, atol=1e-13)
         np.testing.assert_allclose(o.Gu, Bd[:, 0], rtol=1e-10, atol=1e-13)
         np.testing.assert_array_equal(o.Gf, 0.0)  # the thesis' observer: no force input
-        assert o.load_gain == 0.0
+        assert o.lever_arm == 0.0
 
 
 def test_force_input_is_the_zoh_of_the_load_column(preset):
     g = 0.006
-    o = butterworth_observer(preset, 110, load_gain=g)
+    o = butterworth_observer(preset, 110, lever_arm=g)
     Ad, Bd, *_ = signal.cont2discrete((preset.A, np.column_stack([preset.B, g * preset.B_load]), np.eye(4),
                                        np.zeros((4, 2))), o.Ts, method="zoh")
     np.testing.assert_allclose(o.Phi, Ad, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(o.Gu, Bd[:, 0], rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(o.Gf, Bd[:, 1], rtol=1e-10, atol=1e-15)
-    assert o.load_gain == g and np.abs(o.Gf).max() > 0
+    assert o.lever_arm == g and np.abs(o.Gf).max() > 0
     # the force input changes neither the continuous design nor the gain
     o0 = butterworth_observer(preset, 110)
     np.testing.assert_array_equal(o.Ko, o0.Ko)

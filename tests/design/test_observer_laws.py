@@ -44,10 +44,10 @@ def _estimator(ob, xh, y, u_prev=None, F_prev=None):
     return xh + ob.Kc * (y - xh[0])
 
 
-@pytest.mark.parametrize("load_gain", [0.0, 0.006], ids=["thesis-observer", "force-aware"])
-def test_compliance_law_is_minus_L_times_the_corrected_estimate(preset, designs, load_gain):
+@pytest.mark.parametrize("lever_arm", [0.0, 0.006], ids=["thesis-observer", "force-aware"])
+def test_compliance_law_is_minus_L_times_the_corrected_estimate(preset, designs, lever_arm):
     fbs, _ = designs
-    fb, ob = fbs[5.0], butterworth_observer(preset, 110, load_gain=load_gain)
+    fb, ob = fbs[5.0], butterworth_observer(preset, 110, lever_arm=lever_arm)
     ctrl = ObserverComplianceController(fb, ob)
     x_ref = np.array([1.0, 0.0, 1.0, 0.0])
     s = _with_estimate(ctrl, XH)
@@ -61,7 +61,7 @@ def test_compliance_law_is_minus_L_times_the_corrected_estimate(preset, designs,
     xh1 = _estimator(ob, xh, 0.43, u, 2.0)
     np.testing.assert_allclose(ctrl.estimate(s), xh1, rtol=1e-13, atol=1e-15)
     assert u1 == pytest.approx(-fb.L @ (xh1 - x_ref), rel=1e-13)
-    if load_gain == 0.0:
+    if lever_arm == 0.0:
         np.testing.assert_array_equal(ob.Gf, 0.0)
     else:  # the force term of the prediction is really there
         assert np.abs(xh1 - _estimator(ob, xh, 0.43, u, 0.0)).max() > 1e-6
@@ -104,7 +104,7 @@ def test_direct_force_law_inner_loop(designs):
 
 # --- the bumpless switch from compliance to impedance control (Figs C.3, C.7) ----
 
-SWITCH = dict(contact=ContactSpring(k=5.0, load_gain=0.006), surface=-3.0, x0=[-6.0, 0.0, -6.0, 0.0],
+SWITCH = dict(contact=ContactSpring(k=5.0, lever_arm=0.006), surface=-3.0, x0=[-6.0, 0.0, -6.0, 0.0],
               reference=0.0)
 
 
@@ -148,7 +148,7 @@ def test_without_bumpless_handling_the_jump_is_c_F(preset, designs):
 def test_direct_force_reaches_the_reference(preset, designs):
     fbs, ob = designs
     ctrl = ObserverDirectForceController(fbs[40.0], ob, force_gain=0.1, force_integral_time=0.5)
-    run = simulate(preset, ctrl, duration=40.0, reference=3.0, contact=ContactSpring(k=5.0, load_gain=0.006),
+    run = simulate(preset, ctrl, duration=40.0, reference=3.0, contact=ContactSpring(k=5.0, lever_arm=0.006),
                    surface=1.0)
     assert run.force[-1] == pytest.approx(3.0, abs=1e-6)
     assert run.force.max() < 3.0 + 1e-6  # no overshoot with these gains
@@ -164,9 +164,9 @@ def test_impedance_with_50N_settles_at_the_equilibrium(preset, designs):
     # Figs 6.4/6.5: a constant 50 N on the arm, K = 40
     fbs, ob = designs
     ctrl = ObserverImpedanceController(fbs[40.0], ob)
-    contact = ContactSpring(load_gain=0.006)
+    contact = ContactSpring(lever_arm=0.006)
     run = simulate(preset, ctrl, duration=20.0, contact=contact, external_force=50.0)
-    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, load_gain=0.006, external_force=50.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, lever_arm=0.006, external_force=50.0)
     np.testing.assert_allclose(run.x[-1], eq.x, rtol=1e-9, atol=1e-9)
     xh, u = _final_estimate(ctrl, run)
     np.testing.assert_allclose(xh, eq.xhat, rtol=1e-8, atol=1e-8)
@@ -176,24 +176,24 @@ def test_impedance_with_50N_settles_at_the_equilibrium(preset, designs):
 def test_direct_force_settles_at_the_equilibrium(preset, designs):
     fbs, ob = designs
     ctrl = ObserverDirectForceController(fbs[40.0], ob, force_gain=0.1, force_integral_time=0.5)
-    run = simulate(preset, ctrl, duration=40.0, reference=3.0, contact=ContactSpring(k=5.0, load_gain=0.006),
+    run = simulate(preset, ctrl, duration=40.0, reference=3.0, contact=ContactSpring(k=5.0, lever_arm=0.006),
                    surface=1.0)
-    eq = observer_loop_equilibrium(preset, ctrl, reference=3.0, load_gain=0.006, k=5.0, xc=1.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=3.0, lever_arm=0.006, k=5.0, xc=1.0)
     assert eq.in_contact and eq.force == pytest.approx(3.0, rel=1e-12)
     np.testing.assert_allclose(run.x[-1], eq.x, rtol=1e-7, atol=1e-7)
     xh, u = _final_estimate(ctrl, run)
     np.testing.assert_allclose(xh, eq.xhat, rtol=1e-6, atol=1e-6)
 
 
-# --- the observer with the measured force as an input (load_gain) -----------------
+# --- the observer with the measured force as an input (lever_arm) -----------------
 
-FIG_6_3 = dict(contact=ContactSpring(k=5.0, load_gain=0.006), surface=-3.0, x0=[-12.0, 0.0, -12.0, 0.0],
+FIG_6_3 = dict(contact=ContactSpring(k=5.0, lever_arm=0.006), surface=-3.0, x0=[-12.0, 0.0, -12.0, 0.0],
                reference=0.0, duration=10.0, torque_limit=0.6)
 
 
-def _fig_6_3_run(preset, load_gain):
-    """Fig 6.3's contact transient (K = 15, screen at -3) under an observer with the given load_gain."""
-    ob = butterworth_observer(preset, 110, load_gain=load_gain)
+def _fig_6_3_run(preset, lever_arm):
+    """Fig 6.3's contact transient (K = 15, screen at -3) under an observer with the given lever_arm."""
+    ob = butterworth_observer(preset, 110, lever_arm=lever_arm)
     ctrl = ObserverImpedanceController(lqr_design(preset, K=15, D=1), ob, torque_limit=0.6)
     run = simulate(preset, ctrl, **FIG_6_3)
     states, u = replay(ctrl, run)
@@ -202,7 +202,7 @@ def _fig_6_3_run(preset, load_gain):
 
 
 def test_force_aware_observer_tracks_the_velocity_through_contact(preset):
-    """The arm feels g F (load_gain 0.006): an observer fed the measured force through the same
+    """The arm feels g F (lever_arm 0.006 m): an observer fed the measured force through the same
     lever stays on the true velocity through the impact and at rest; the thesis' observer
     (no force input) is exact in free motion but carries a bias from the first contact on."""
     ctrl, run, err = _fig_6_3_run(preset, 0.006)
@@ -224,7 +224,7 @@ def test_force_aware_observer_tracks_the_velocity_through_contact(preset):
     assert rms0 > 0.3 and rms0 > 100 * rms
     eq0 = observer_loop_equilibrium(preset, ObserverImpedanceController(lqr_design(preset, K=15, D=1),
                                                                          butterworth_observer(preset, 110)),
-                                    reference=0.0, load_gain=0.006, k=5.0, xc=-3.0)
+                                    reference=0.0, lever_arm=0.006, k=5.0, xc=-3.0)
     np.testing.assert_allclose(err0[-1], eq0.xhat - eq0.x, rtol=1e-9, atol=1e-12)
     assert abs(err0[-1, 1]) > 0.5  # a fictitious velocity of about 0.53 rad/s while the joint is still
 
@@ -233,8 +233,8 @@ def test_force_aware_observer_is_exact_under_a_constant_external_force(preset, d
     """A constant 50 N is held over every sample exactly as the sampled model assumes: the
     estimate stays on the true state throughout, also while the joint moves under the load."""
     fbs, thesis_ob = designs
-    kw = dict(duration=3.0, contact=ContactSpring(load_gain=0.006), external_force=50.0)
-    ctrl = ObserverImpedanceController(fbs[40.0], butterworth_observer(preset, 110, load_gain=0.006))
+    kw = dict(duration=3.0, contact=ContactSpring(lever_arm=0.006), external_force=50.0)
+    ctrl = ObserverImpedanceController(fbs[40.0], butterworth_observer(preset, 110, lever_arm=0.006))
     run = simulate(preset, ctrl, **kw)
     states, _ = replay(ctrl, run)
     assert np.abs(run.x[:, 1]).max() > 1.0  # it is pushed away (about 7.7 rad/s at the peak)
@@ -284,7 +284,7 @@ def test_controller_conformance(preset, i):
 def test_compiled_and_python_engines_agree(preset, i):
     ctrl = _laws(preset)[i]
     ref = 3.0 if isinstance(ctrl, ObserverDirectForceController) else 0.0
-    kw = dict(duration=1.5, reference=ref, contact=ContactSpring(k=5.0, load_gain=0.006), surface=-0.5,
+    kw = dict(duration=1.5, reference=ref, contact=ContactSpring(k=5.0, lever_arm=0.006), surface=-0.5,
               x0=[-1.0, 0.0, -1.0, 0.0])
     a = simulate(preset, ctrl, engine="compiled", **kw)
     b = simulate(preset, ctrl, engine="python", **kw)

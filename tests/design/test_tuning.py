@@ -119,7 +119,7 @@ def test_impedance_round_trip(preset, K, zeta):
     assert r.achieved_stiffness == pytest.approx(K, rel=1e-12)
     # the meaning of (5.6): a force F held against the loop deflects it by F / K
     ctrl = ObserverImpedanceController(r.design, butterworth_observer(preset, 110))
-    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, load_gain=0.0, external_force=2.0)
+    eq = observer_loop_equilibrium(preset, ctrl, reference=0.0, lever_arm=0.0, external_force=2.0)
     assert eq.x[2] == pytest.approx(-2.0 / K, rel=1e-9)
 
 

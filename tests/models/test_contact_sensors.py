@@ -44,7 +44,7 @@ def test_force_sensor_pole():
 
 @pytest.mark.parametrize("make, match", [
     (lambda: ContactSpring(k=5.0, damping=-1.0), r"ContactSpring\.damping = -1\.0"),
-    (lambda: ContactSpring(k=5.0, load_gain=math.nan), r"load_gain"),
+    (lambda: ContactSpring(k=5.0, lever_arm=math.nan), r"ContactSpring\.lever_arm"),
     (lambda: PositionSensor(noise_std=-0.1), r"PositionSensor\.noise_std"),
     (lambda: PositionSensor(ripple=((0, 0.1, 0.0),)), r"ripple\[0\]"),
     (lambda: ForceSensor(time_constant=-1.0), r"ForceSensor\.time_constant"),

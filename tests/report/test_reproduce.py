@@ -25,7 +25,7 @@ preset = "irb2000_joint1"
 
 [contact]
 k = 5.0
-load_gain = 0.014
+lever_arm = 0.014
 
 [surface]
 position = 0.01

@@ -35,7 +35,7 @@ def _run(outcome, label):
 
 def _equilibrium(study, controller):
     return observer_loop_equilibrium(study.model, controller, reference=study.reference,
-                                     load_gain=study.load_gain, k=study.contact_stiffness,
+                                     lever_arm=study.lever_arm, k=study.contact_stiffness,
                                      xc=study.surface)
 
 
@@ -49,7 +49,7 @@ def test_registered_and_runs(study, outcome):
     assert len(set(labels)) == len(labels)
     # the nominal run is closed by the forcekit observer's law, told the contact's lever
     nominal = outcome.runs[0]
-    assert nominal.controller.observer.load_gain == study.load_gain == 0.006
+    assert nominal.controller.observer.lever_arm == study.lever_arm == 0.006
     assert nominal.params["loop"] == "forcekit"
     # the zoh row reuses the nominal run: both rows' numbers are in its params
     assert {"nominal", "derivative step-invariant (zoh), nominal run"} <= set(
@@ -198,7 +198,7 @@ def test_thesis_observer_bias_is_the_loop_fixed_point(study, outcome):
     assert bias_eq[1] > 0.1  # rad/s while the motor stands still
     # the same from the error equation alone (it is linear in the force)
     np.testing.assert_allclose(observer_load_bias(study.model, thesis_law.observer, eq.force,
-                                                  study.load_gain), bias_eq, rtol=1e-8, atol=1e-12)
+                                                  study.lever_arm), bias_eq, rtol=1e-8, atol=1e-12)
     # in its own loop the thesis observer settles there
     run = _run(outcome, "loop closed by the thesis' observer law")
     t, x = run.result.t[:-1], run.result.x[:-1]
@@ -217,14 +217,14 @@ def test_thesis_observer_bias_is_the_loop_fixed_point(study, outcome):
 def test_forcekit_observer_has_no_contact_bias(study, outcome):
     eq = _equilibrium(study, study.controller())
     np.testing.assert_allclose(eq.xhat, eq.x, rtol=0, atol=1e-9)
-    assert np.allclose(observer_load_bias(study.model, study.observer(), eq.force, study.load_gain),
+    assert np.allclose(observer_load_bias(study.model, study.observer(), eq.force, study.lever_arm),
                        0.0, atol=1e-12)
     est = outcome.estimates
     assert abs(np.mean(est.observer_error[est.t >= 4.0])) < 0.01
     # a wrong lever leaves the bias in proportion to the error
-    thesis = observer_load_bias(study.model, study.observer(0.0), eq.force, study.load_gain)
-    low = observer_load_bias(study.model, study.observer(0.9 * study.load_gain), eq.force,
-                             study.load_gain)
+    thesis = observer_load_bias(study.model, study.observer(0.0), eq.force, study.lever_arm)
+    low = observer_load_bias(study.model, study.observer(0.9 * study.lever_arm), eq.force,
+                             study.lever_arm)
     np.testing.assert_allclose(low, 0.1 * thesis, rtol=1e-6, atol=1e-12)
 
 
@@ -244,9 +244,9 @@ def test_sensitivity_table(outcome):
     # ... but hardly the thesis observer's, which is its contact bias
     assert rows["ideal sensor"]["rms_thesis_observer"] == pytest.approx(
         rows["nominal"]["rms_thesis_observer"], rel=0.02)
-    no_load = next(r for k, r in rows.items() if k.startswith("load_gain = 0"))
+    no_load = next(r for k, r in rows.items() if k.startswith("measuring-only contact"))
     assert no_load["rms_thesis_observer"] == pytest.approx(no_load["rms_observer"], rel=1e-12)
-    double = next(r for k, r in rows.items() if k.startswith("load_gain 2x"))
+    double = next(r for k, r in rows.items() if k.startswith("lever arm 2x"))
     assert double["rms_thesis_observer"] > rows["nominal"]["rms_thesis_observer"]
     assert double["rms_observer"] == pytest.approx(rows["nominal"]["rms_observer"], rel=0.1)
     low = next(r for k, r in rows.items() if k.startswith("observer lever 10% low"))

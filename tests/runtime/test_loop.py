@@ -28,7 +28,7 @@ SCENARIOS = ("fig5.4", "fig5.6", "fig6.3", "fig6.7", "fig6.9")   # every built-i
 def _fig54(**kw):
     """The impedance loop of Fig 5.4 (K = 5, D = 1, PI) against the screen at 7 rad."""
     ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6)
-    world = dict(contact=ContactSpring(k=5.0, load_gain=0.006), surface=7.0)
+    world = dict(contact=ContactSpring(k=5.0, lever_arm=0.006), surface=7.0)
     world.update(kw)
     return ctrl, world
 
@@ -236,7 +236,7 @@ from forcekit.design import ImpedanceController
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6, Ts=0.001)
-joint = SimulatedJoint(irb2000_joint1(), contact=ContactSpring(k=5.0, load_gain=0.006), surface=7.0)
+joint = SimulatedJoint(irb2000_joint1(), contact=ContactSpring(k=5.0, lever_arm=0.006), surface=7.0)
 run_loop(ctrl, joint, duration=120.0, reference=10.0, clock="realtime", log=sys.argv[1],
          limits=SafetyLimits(missed_deadlines=10**6))
 """

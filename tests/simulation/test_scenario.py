@@ -33,7 +33,7 @@ preset = "irb2000_joint1"
 
 [contact]
 k = 5.0
-load_gain = 0.014
+lever_arm = 0.014
 
 [surface]
 position = 7.0
@@ -166,7 +166,7 @@ def test_run_overrides_surface_contact_and_duration(tmp_path):
         'surface = { type = "sinusoid", mean = 7.0, amplitude = 0.5, period = 10.0 }')
     a, b = Scenario.from_file(write(tmp_path, text)).runs
     assert (a.duration, a.contact.k, a.surface) == (0.2, 5.0, Constant(7.0))
-    assert b.duration == 0.1 and b.contact.k == 2.0 and b.contact.load_gain == 0.014
+    assert b.duration == 0.1 and b.contact.k == 2.0 and b.contact.lever_arm == 0.014
     assert b.surface == Sinusoid(mean=7.0, amplitude=0.5, period=10.0)
     assert b.predicted() is None  # moving surface: no single equilibrium
 

@@ -37,7 +37,7 @@ preset = "irb2000_joint1"
 
 [contact]
 k = 5.0
-load_gain = 0.006
+lever_arm = 0.006
 
 [surface]
 position = -0.5
@@ -106,10 +106,10 @@ def test_fig63_ends_at_the_closed_loop_point_not_the_nominal(outcomes):
     # sec. 6.3: nominal values of (5.5)-(5.6), which the closed loop does not reach
     assert p["nominal"]["x_inf"] == pytest.approx(-0.75)
     assert p["nominal"]["F_inf"] == pytest.approx(11.25)
-    assert "load_gain" in p["nominal"]["differs_because"]
+    assert "lever_arm" in p["nominal"]["differs_because"]
     assert p["x_inf"] < -0.75 and p["F_inf"] < 11.25  # the servo yields to the force on the arm
     assert run.params["type"] == "observer-impedance" and run.params["K"] == 15.0
-    assert run.params["observer"] == {"type": "butterworth", "radius": 110.0, "order": 4, "load_gain": 0.0}
+    assert run.params["observer"] == {"type": "butterworth", "radius": 110.0, "order": 4, "lever_arm": 0.0}
 
 
 def test_fig64_force_scaling_is_the_thesis_value(outcomes):
@@ -168,7 +168,7 @@ def test_observer_controllers_are_designed_from_the_keys(tmp_path, model):
     assert b.controller.feedback.K == 40.0 and b.controller.torque_limit == 0.6
     assert b.controller.observer.method == "kalman"
     assert b.params["observer"] == {"type": "kalman", "process_noise": 1.0, "measurement_noise": 1e-8,
-                                    "load_gain": 0.0}
+                                    "lever_arm": 0.0}
     assert set(b.params) >= {"K", "D", "R", "q3", "q4", "Ts", "L", "c", "torque_limit"}
     assert "feedback" not in b.params
 
@@ -267,7 +267,7 @@ def test_bad_observer_input_names_key_path(tmp_path, old, new, words):
 
 
 def test_external_force_needs_a_contact(tmp_path):
-    text = BASE.replace("[contact]\nk = 5.0\nload_gain = 0.006\n", "").split("[[checks]]")[0]
+    text = BASE.replace("[contact]\nk = 5.0\nlever_arm = 0.006\n", "").split("[[checks]]")[0]
     text = text.replace('label = "b"', 'label = "b"\nexternal_force = 50.0')
     with pytest.raises(ScenarioError, match=r"runs\[1\]\.external_force: an external force needs a \[contact\]"):
         Scenario.from_file(write(tmp_path, text))
@@ -299,7 +299,7 @@ def synthetic(t, *, x3=None, force=None, u=None, reference=0.0):
 
 
 def observer_run(model, controller, *, reference=Constant(0.0), external_force=Constant(0.0),
-                 contact=ContactSpring(load_gain=0.006), surface=Constant(math.inf), label="r"):
+                 contact=ContactSpring(lever_arm=0.006), surface=Constant(math.inf), label="r"):
     kind = {ObserverImpedanceController: "observer-impedance",
             ObserverComplianceController: "observer-compliance",
             ObserverDirectForceController: "observer-direct-force"}[type(controller)]
@@ -354,7 +354,7 @@ def test_deflection_metrics_against_the_static_gain(model):
     runs = {}
     for K in (40.0, 30.0):
         ctrl = ObserverImpedanceController(lqr_design(model, K=K, D=1.0), ob)
-        eq = observer_loop_equilibrium(model, ctrl, reference=0.0, load_gain=0.006, external_force=50.0)
+        eq = observer_loop_equilibrium(model, ctrl, reference=0.0, lever_arm=0.006, external_force=50.0)
         runs[K] = (observer_run(model, ctrl, external_force=push, label=f"K={K:g}"), eq.x[2])
     spec, x_static = runs[40.0]
     # a result that sits 2 % beyond the static deflection at t = 2 s
@@ -370,7 +370,7 @@ def test_deflection_metrics_against_the_static_gain(model):
 def test_predictions(model):
     ob = butterworth_observer(model, 110.0)
     fb = lqr_design(model, K=15.0, D=1.0)
-    screen = ContactSpring(k=5.0, load_gain=0.0)
+    screen = ContactSpring(k=5.0, lever_arm=0.0)
     # no load on the arm: the closed loop reaches the nominal (5.5)-(5.6) point (sec. 6.3)
     run = observer_run(model, ObserverImpedanceController(fb, ob), contact=screen, surface=Constant(-3.0))
     p = run.predicted()
@@ -397,7 +397,7 @@ def test_predictions(model):
 def test_predictions_respect_the_switch_and_the_torque_limit(model):
     ob = butterworth_observer(model, 110.0)
     fb = lqr_design(model, K=15.0, D=1.0)
-    screen, wall = ContactSpring(k=5.0, load_gain=0.006), Constant(-3.0)
+    screen, wall = ContactSpring(k=5.0, lever_arm=0.006), Constant(-3.0)
     # the force term switched on after the run (4 s): compliance control throughout
     late = observer_run(model, ObserverImpedanceController(fb, ob, switch_time=10.0), contact=screen,
                         surface=wall)
@@ -415,15 +415,15 @@ def test_predictions_respect_the_switch_and_the_torque_limit(model):
                         external_force=Constant(150.0)).predicted()["F_inf"] == 150.0
 
 
-def test_observer_load_gain_key(tmp_path):
+def test_observer_lever_arm_key(tmp_path):
     # the measured force may be fed into the observer through the arm's lever
     text = load_scenario("fig6.3").path.read_text()
     marker = 'observer = "butterworth:110"'
     assert marker in text
     path = tmp_path / "g.toml"
-    path.write_text(text.replace(marker, 'observer = { type = "butterworth", radius = 110.0, load_gain = 0.006 }'))
+    path.write_text(text.replace(marker, 'observer = { type = "butterworth", radius = 110.0, lever_arm = 0.006 }'))
     run = Scenario.from_file(path).runs[0]
-    assert run.controller.observer.load_gain == 0.006
-    path.write_text(text.replace(marker, 'observer = { type = "butterworth", load_gain = -1.0 }'))
-    with pytest.raises(ScenarioError, match="load_gain"):
+    assert run.controller.observer.lever_arm == 0.006
+    path.write_text(text.replace(marker, 'observer = { type = "butterworth", lever_arm = -1.0 }'))
+    with pytest.raises(ScenarioError, match="lever_arm"):
         Scenario.from_file(path)

@@ -27,7 +27,7 @@ PI = dict(Kc=0.02, Ti=2.0, torque_limit=0.6)
 def ivp_sampled_loop(model, controller, contact, xc, xr, duration, x0=None):
     """The same ZOH loop, the plant integrated by solve_ivp with contact events."""
     A, B, Bl = model.A, model.B, model.B_load
-    k, c, g = contact.k, contact.damping, contact.load_gain
+    k, c, g = contact.k, contact.damping, contact.lever_arm
 
     def guard(x):
         pen = x[2] - xc
@@ -75,7 +75,7 @@ def rel_error(a, b):
 
 @pytest.mark.parametrize("damping", [0.0, 0.5])
 def test_exact_propagation_matches_solve_ivp(preset, damping):
-    contact = ContactSpring(k=5.0, damping=damping, load_gain=0.014)
+    contact = ContactSpring(k=5.0, damping=damping, lever_arm=0.014)
     ctrl = ImpedanceController(K=5.0, D=1.0, **PI)
     res = simulate(preset, ctrl, duration=1.5, reference=10.0, contact=contact, surface=7.0)
     X, ev = ivp_sampled_loop(preset, ctrl, contact, 7.0, 10.0, 1.5)
@@ -89,7 +89,7 @@ def test_exact_propagation_matches_solve_ivp(preset, damping):
 
 def test_contact_and_release_inside_samples_match_solve_ivp(preset):
     # a P impedance law with little damping bounces: several switches
-    contact = ContactSpring(k=50.0, load_gain=0.05)
+    contact = ContactSpring(k=50.0, lever_arm=0.05)
     ctrl = ImpedanceController(K=5.0, D=0.05, Kc=0.05, torque_limit=2.0)
     res = simulate(preset, ctrl, duration=1.0, reference=8.0, contact=contact, surface=7.0)
     X, ev = ivp_sampled_loop(preset, ctrl, contact, 7.0, 8.0, 1.0)
@@ -100,7 +100,7 @@ def test_contact_and_release_inside_samples_match_solve_ivp(preset):
 
 
 def test_compiled_and_python_engines_agree(preset):
-    contact = ContactSpring(k=5.0, damping=0.2, load_gain=0.014)
+    contact = ContactSpring(k=5.0, damping=0.2, lever_arm=0.014)
     surface = Sinusoid(mean=7.0, amplitude=0.3, period=2.0, start=1.0)
     sensors = dict(position_sensor=PositionSensor(noise_std=1e-3, resolution=1e-4, ripple=((2, 0.002, 0.3),)),
                    force_sensor=ForceSensor(noise_std=0.05, time_constant=0.02, resolution=0.01))
@@ -132,7 +132,7 @@ def continuous_pi_impedance(model, contact, K, D, Kc, Ti, xr, xc, t_eval):
         F = float(contact.force(x[2], x[3], xc))
         yi = K * (xr - x[0]) - D * x[1] - F
         u = Kc * (yi + x5 / Ti)
-        return np.append(A @ x + B * u + Bl * contact.load_gain * F, yi)
+        return np.append(A @ x + B * u + Bl * contact.lever_arm * F, yi)
 
     sol = solve_ivp(rhs, (0, t_eval[-1]), np.zeros(5), t_eval=t_eval, method="LSODA",
                     rtol=1e-10, atol=1e-10)
@@ -167,11 +167,11 @@ def test_fig54_stationary_point(preset, screen):
 
 
 def test_analysis_model_reaches_exact_equilibrium(preset):
-    # with load_gain = 0 the plant does not feel the contact (5.8)/(5.9): the
+    # a measuring-only spring: the plant does not feel the contact (5.8)/(5.9): the
     # equilibrium is exactly (5.6)
     ctrl = ImpedanceController(K=5, D=1, **PI)
-    f = simulate(preset, ctrl, duration=30.0, reference=10.0, contact=ContactSpring(k=5.0),
-                 surface=7.0).final()
+    f = simulate(preset, ctrl, duration=30.0, reference=10.0,
+                 contact=ContactSpring.measuring_only(k=5.0), surface=7.0).final()
     assert f["x3"] == pytest.approx(8.5, rel=1e-6)
     assert f["force"] == pytest.approx(7.5, rel=1e-5)
 
@@ -255,7 +255,7 @@ def test_custom_sensor_plugs_into_python_engine(preset, screen):
             return S()
 
     ctrl = ImpedanceController(K=5.0, D=1.0, **PI)
-    kw = dict(duration=20.0, reference=10.0, contact=ContactSpring(k=5.0), surface=7.0)
+    kw = dict(duration=20.0, reference=10.0, contact=ContactSpring.measuring_only(k=5.0), surface=7.0)
     res = simulate(preset, ctrl, force_sensor=Biased(), engine="python", **kw)
     np.testing.assert_allclose(res.force_measured - res.force, 1.0)
     # the PI law zeroes K (xr - x1) - F_meas: the true force drops by K/(K+k) N
@@ -271,7 +271,7 @@ def test_external_push_deflects_by_servo_and_joint_compliance(preset):
 
     g, F, Kp = 0.014, 50.0, 0.2
     ctrl = ComplianceController(K=Kp, D=0.02)
-    res = simulate(preset, ctrl, duration=20.0, reference=0.0, contact=ContactSpring(load_gain=g),
+    res = simulate(preset, ctrl, duration=20.0, reference=0.0, contact=ContactSpring(lever_arm=g),
                    external_force=F)
     k_joint = -preset.theta[0] / preset.theta[3]
     assert res.final()["x3"] == pytest.approx(-g * F * (1 / Kp + 1 / k_joint), rel=1e-6)

@@ -65,7 +65,7 @@ def _simulate(model, params: Mapping[str, Any], controller) -> dict[str, Any]:
     x0 = float(params["x0"])
     res = simulate_batch(model, controller, params={"k": [float(params["k"])]},
                          duration=float(params["duration"]), reference=float(params["xr"]),
-                         contact=ContactSpring(k=float(params["k"]), load_gain=0.0),
+                         contact=ContactSpring.measuring_only(k=float(params["k"])),  # the model the certificate analyses, (5.8)-(5.9)
                          surface=float(params["xc"]), x0=[x0, 0.0, x0, 0.0], record=True)
     x3 = np.asarray(res.signals["x"][0, :, 2])
     out = _classify(x3, np.asarray(res.t), int(res.status[0]))

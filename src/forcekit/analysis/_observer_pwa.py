@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate as v
+from .._deprecation import renamed_keyword
 from .._errors import ParameterError
 from ._pwa import PiecewiseAffineSystem
 
@@ -30,7 +31,8 @@ __all__ = ["observer_impedance_pwa"]
 
 
 def observer_impedance_pwa(model, feedback, observer, *, k: float, xc: float, xr: float,
-                           force_scaling: float | None = None, load_gain: float = 0.0,
+                           force_scaling: float | None = None, lever_arm: float = 0.0,
+                           observer_lever_arm: float | None = None, load_gain: float | None = None,
                            observer_load_gain: float | None = None) -> PiecewiseAffineSystem:
     """Build the observer-based impedance loop (6.8) with contact as a PWA system.
 
@@ -46,10 +48,14 @@ def observer_impedance_pwa(model, feedback, observer, *, k: float, xc: float, xr
         Contact stiffness (N/rad), surface and reference positions (rad).
     force_scaling : float, optional
         c (Nm/N); default ``feedback.c``; 0 gives compliance control (6.9).
-    load_gain : float
-        Torque on the arm per newton of contact force (Nm/N); 0 is the analysis model.
-    observer_load_gain : float, optional
-        The lever the observer assumes; default ``observer.load_gain``.
+    lever_arm : float
+        Lever arm of the contact (m, motor side): torque on the arm per newton of
+        contact force.  Default 0, the analysis model of (5.8)-(5.9), in which the
+        contact acts through the controller only (a measuring-only contact).
+    observer_lever_arm : float, optional
+        The lever arm the observer assumes; default ``observer.lever_arm``.
+    load_gain, observer_load_gain : float, optional
+        Deprecated names of ``lever_arm`` and ``observer_lever_arm``.
 
     Returns
     -------
@@ -65,9 +71,11 @@ def observer_impedance_pwa(model, feedback, observer, *, k: float, xc: float, xr
     k = v.positive("k", k)
     xc, xr = v.real("xc", xc), v.real("xr", xr)
     c = feedback.c if force_scaling is None else v.nonnegative("force_scaling", force_scaling)
-    g = v.nonnegative("load_gain", load_gain)
-    g_o = observer.load_gain if observer_load_gain is None else v.nonnegative("observer_load_gain",
-                                                                               observer_load_gain)
+    g = v.nonnegative("lever_arm", renamed_keyword("observer_impedance_pwa", "lever_arm", lever_arm,
+                                                   "load_gain", load_gain, new_default=0.0))
+    g_o = renamed_keyword("observer_impedance_pwa", "observer_lever_arm", observer_lever_arm,
+                          "observer_load_gain", observer_load_gain, new_default=None)
+    g_o = observer.lever_arm if g_o is None else v.nonnegative("observer_lever_arm", g_o)
     e3 = np.array([0.0, 0.0, 1.0, 0.0])
     servo = L[0] + L[2]
 

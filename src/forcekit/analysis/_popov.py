@@ -47,7 +47,7 @@ error is not excited from A and the transfer from A to B is
 Fig 6.2).  About any equilibrium the increment of ``c k max(0, .)`` lies in the
 sector [0, c k], so the loop is absolutely stable if ``c k < kmax``
 (:func:`impedance_popov`).  As in (5.8)-(5.9) the contact force acts on the
-loop through the controller only (a ``ContactSpring`` with ``load_gain = 0``).
+loop through the controller only (a measuring-only contact, ``ContactSpring.measuring_only(k)``).
 
 The linear part, the result values and the contact loop's construction are in
 :mod:`forcekit.analysis._lure`; the sweep, the circle criterion and the LMI in

@@ -18,12 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _validate as v
+from .._deprecation import renamed_keyword
 from .._errors import ParameterError
 from ..design._observer_laws import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,
 )
+from ..models._contact import IRB2000_LEVER_ARM
 
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium"]
 
@@ -55,9 +58,11 @@ class LoopEquilibrium:
     in_contact: bool
 
 
-def observer_loop_equilibrium(model, controller, *, reference: float, load_gain: float = 0.0,
+def observer_loop_equilibrium(model, controller, *, reference: float,
+                              lever_arm: float = IRB2000_LEVER_ARM,
                               k: float | None = None, xc: float | None = None,
-                              external_force: float = 0.0) -> LoopEquilibrium:
+                              external_force: float = 0.0,
+                              load_gain: float | None = None) -> LoopEquilibrium:
     """Solve the stationary point of an observer-based loop.
 
     Parameters
@@ -68,8 +73,14 @@ def observer_loop_equilibrium(model, controller, *, reference: float, load_gain:
         The law (its feedback, observer and force scaling).
     reference : float
         Position reference xr (rad), or the force reference (N) for direct force control.
-    load_gain : float
-        Torque on the arm per newton at the end effector (Nm/N).
+    lever_arm : float
+        Lever arm of the contact (m, motor side): the end-effector force F puts
+        the torque ``lever_arm * F`` on the arm, as
+        :attr:`ContactSpring.lever_arm <forcekit.models.ContactSpring.lever_arm>`
+        (with the same default, the IRB2000 estimate 0.006 m); 0 for a
+        measuring-only contact, the analysis model of (5.8)-(5.9).
+    load_gain : float, optional
+        Deprecated name of ``lever_arm``.
     k, xc : float, optional
         Contact stiffness (N/rad) and surface position (rad); None for no surface.
     external_force : float
@@ -79,6 +90,9 @@ def observer_loop_equilibrium(model, controller, *, reference: float, load_gain:
     -------
     LoopEquilibrium
     """
+    lever_arm = v.nonnegative("lever_arm", renamed_keyword(
+        "observer_loop_equilibrium", "lever_arm", lever_arm, "load_gain", load_gain,
+        new_default=IRB2000_LEVER_ARM))
     A, B, Bl = (np.asarray(a, float) for a in (model.A, model.B, model.B_load))
     C = np.asarray(model.C, float)
     if not isinstance(controller, (ObserverImpedanceController, ObserverComplianceController,
@@ -94,9 +108,9 @@ def observer_loop_equilibrium(model, controller, *, reference: float, load_gain:
     n = 10
     M, b = np.zeros((n, n)), np.zeros(n)
     # plant: A x + B u + g Bl F = 0
-    M[0:4, 0:4] = A + load_gain * kk * np.outer(Bl, e3)
+    M[0:4, 0:4] = A + lever_arm * kk * np.outer(Bl, e3)
     M[0:4, 8] = B
-    b[0:4] = -load_gain * Bl * (external_force - kk * (xc if contact else 0.0))
+    b[0:4] = -lever_arm * Bl * (external_force - kk * (xc if contact else 0.0))
     f_x3, f_0 = kk, external_force - kk * (xc if contact else 0.0)  # F = f_x3 x3 + f_0
     # the implemented observer at rest (current estimator on the sampled plant):
     # xhat = (I - Kc C)(Phi xhat + Gu u + Gf F) + Kc C x

@@ -39,7 +39,10 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
+import warnings
+
 from .. import _validate as v
+from .._deprecation import renamed_keyword
 from .._errors import ParameterError
 
 __all__ = ["ObserverDesign", "butterworth_poles", "place_observer", "butterworth_observer",
@@ -63,11 +66,13 @@ class ObserverDesign:
     Phi, Gu : ndarray
         The exactly sampled plant, x+ = Phi x + Gu u.
     Gf : ndarray (4,)
-        Force input of the sampled model (zero unless ``load_gain`` > 0).
+        Force input of the sampled model (zero unless ``lever_arm`` > 0).
     Kc : ndarray (4,)
         Current-estimator gain: eig((I - Kc C) Phi) = exp(poles Ts).
-    load_gain : float
-        Lever g (Nm/N) through which the measured force enters the observer;
+    lever_arm : float
+        Lever arm (m, motor side; Nm of arm torque per newton) through which the
+        measured force enters the observer as a load torque on the arm, like
+        :attr:`ContactSpring.lever_arm <forcekit.models.ContactSpring.lever_arm>`;
         0 (the thesis' observer) leaves the force out.
     """
 
@@ -79,7 +84,14 @@ class ObserverDesign:
     Gu: np.ndarray
     Gf: np.ndarray
     Kc: np.ndarray
-    load_gain: float = 0.0
+    lever_arm: float = 0.0
+
+    @property
+    def load_gain(self) -> float:
+        """Deprecated name of :attr:`lever_arm`."""
+        warnings.warn("ObserverDesign.load_gain is deprecated: use lever_arm", DeprecationWarning,
+                      stacklevel=2)
+        return self.lever_arm
 
     @property
     def discrete_poles(self) -> np.ndarray:
@@ -145,15 +157,15 @@ def _check_conjugate_pairs(poles: np.ndarray) -> None:
         rest.pop(match[0])
 
 
-def _finish(model, Ko, method, Ts, load_gain, target=None) -> ObserverDesign:
+def _finish(model, Ko, method, Ts, lever_arm, target=None) -> ObserverDesign:
     A, B, C = (np.asarray(a, float) for a in (model.A, model.B, model.C))
     C = C.reshape(1, -1)
     Ts = v.positive("Ts", Ts)
-    load_gain = v.nonnegative("load_gain", load_gain)
+    lever_arm = v.nonnegative("lever_arm", lever_arm)
     poles = np.linalg.eigvals(A - np.outer(Ko, C))
     if not np.all(poles.real < 0):
         raise ParameterError(f"observer poles {poles}: expected all in the open left half-plane")
-    Bf = load_gain * np.asarray(model.B_load, float) if load_gain else np.zeros(A.shape[0])
+    Bf = lever_arm * np.asarray(model.B_load, float) if lever_arm else np.zeros(A.shape[0])
     Phi, Gu, Gf = _sampled_plant(A, B, Bf, Ts)
     # sampling loses observability when two modes alias onto one discrete eigenvalue
     # (Kalman, Ho & Narendra 1963): exp(l_i Ts) = exp(l_j Ts) for l_i != l_j
@@ -172,16 +184,19 @@ def _finish(model, Ko, method, Ts, load_gain, target=None) -> ObserverDesign:
     Kc = np.linalg.solve(Phi, Kp)
     return ObserverDesign(Ko=v.frozen(Ko), poles=v.frozen(np.sort_complex(poles)), method=method,
                           Ts=Ts, Phi=v.frozen(Phi), Gu=v.frozen(Gu), Gf=v.frozen(Gf), Kc=v.frozen(Kc),
-                          load_gain=load_gain)
+                          lever_arm=lever_arm)
 
 
-def place_observer(model, poles, Ts: float = 0.005, *, load_gain: float = 0.0,
-                   method: str = "poles") -> ObserverDesign:
+def place_observer(model, poles, Ts: float = 0.005, *, lever_arm: float = 0.0,
+                   method: str = "poles", load_gain: float | None = None) -> ObserverDesign:
     """Observer gain placing the eigenvalues of A - Ko C at ``poles`` (rad/s).
 
-    ``load_gain`` (Nm/N) feeds the measured force into the observer through the
-    arm's load-torque column; 0 is the thesis' observer.
+    ``lever_arm`` (m) feeds the measured force into the observer through the
+    arm's load-torque column, as the contact's lever arm loads the plant; 0 is
+    the thesis' observer.  ``load_gain`` is its deprecated name.
     """
+    lever_arm = renamed_keyword("place_observer", "lever_arm", lever_arm, "load_gain", load_gain,
+                                new_default=0.0)
     A, C = np.asarray(model.A, float), np.asarray(model.C, float).reshape(1, -1)
     poles = np.asarray(poles, dtype=complex).reshape(-1)
     if poles.size != A.shape[0] or not np.all(np.isfinite(poles)):
@@ -191,20 +206,26 @@ def place_observer(model, poles, Ts: float = 0.005, *, load_gain: float = 0.0,
     _check_conjugate_pairs(poles)
     _check_observable(A, C)
     Ko = _place(A, C, poles)
-    return _finish(model, Ko, method, Ts, load_gain, target=poles)
+    return _finish(model, Ko, method, Ts, lever_arm, target=poles)
 
 
 def butterworth_observer(model, radius: float = 110.0, order: int = 4, Ts: float = 0.005,
-                         *, load_gain: float = 0.0) -> ObserverDesign:
-    """Observer with poles on a Butterworth pattern of ``radius`` (rad/s), as Appendix B.4."""
+                         *, lever_arm: float = 0.0, load_gain: float | None = None) -> ObserverDesign:
+    """Observer with poles on a Butterworth pattern of ``radius`` (rad/s), as Appendix B.4.
+
+    ``lever_arm`` (m) as for :func:`place_observer` (``load_gain``: its deprecated name).
+    """
+    lever_arm = renamed_keyword("butterworth_observer", "lever_arm", lever_arm, "load_gain", load_gain,
+                                new_default=0.0)
     if order != np.asarray(model.A).shape[0]:
         raise ParameterError(f"order = {order}: expected the model order {np.asarray(model.A).shape[0]}")
-    return place_observer(model, butterworth_poles(order, radius), Ts, load_gain=load_gain,
+    return place_observer(model, butterworth_poles(order, radius), Ts, lever_arm=lever_arm,
                           method="butterworth")
 
 
 def kalman_observer(model, process_noise: float, measurement_noise: float, Ts: float = 0.005,
-                    *, process_input=None, load_gain: float = 0.0) -> ObserverDesign:
+                    *, process_input=None, lever_arm: float = 0.0,
+                    load_gain: float | None = None) -> ObserverDesign:
     """Steady-state Kalman filter gain: Ko = P C^T / r with the filter Riccati equation.
 
     Parameters
@@ -217,9 +238,13 @@ def kalman_observer(model, process_noise: float, measurement_noise: float, Ts: f
         variance sigma^2 at period Ts, about sigma^2 Ts.
     process_input : array_like (4,), optional
         Where the process noise enters.
-    load_gain : float
-        Feed the measured force in through the arm (Nm/N); 0 as the thesis.
+    lever_arm : float
+        Feed the measured force in through the arm's lever arm (m); 0 as the thesis.
+    load_gain : float, optional
+        Deprecated name of ``lever_arm``.
     """
+    lever_arm = renamed_keyword("kalman_observer", "lever_arm", lever_arm, "load_gain", load_gain,
+                                new_default=0.0)
     A, B, C = (np.asarray(a, float) for a in (model.A, model.B, model.C))
     q = v.positive("process_noise", process_noise)
     r = v.positive("measurement_noise", measurement_noise)
@@ -227,4 +252,4 @@ def kalman_observer(model, process_noise: float, measurement_noise: float, Ts: f
     _check_observable(A, C.reshape(1, -1))
     P = linalg.solve_continuous_are(A.T, C.reshape(-1, 1), q * np.outer(G, G), np.array([[r]]))
     Ko = (P @ C) / r
-    return _finish(model, Ko, "kalman", Ts, load_gain)
+    return _finish(model, Ko, "kalman", Ts, lever_arm)

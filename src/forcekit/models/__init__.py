@@ -1,6 +1,6 @@
 """Plant, contact and sensor models."""
 
-from ._contact import ContactSpring
+from ._contact import IRB2000_LEVER_ARM, ContactSpring
 from ._friction import JointFriction
 from ._presets import irb2000_joint1
 from ._sensors import ForceSensor, PositionSensor
@@ -12,6 +12,7 @@ __all__ = [
     "TransferParameters",
     "irb2000_joint1",
     "ContactSpring",
+    "IRB2000_LEVER_ARM",
     "JointFriction",
     "PositionSensor",
     "ForceSensor",

@@ -5,26 +5,39 @@
 
 with x3 the arm position (motor rad), xc the surface position (a constant or a
 :class:`~forcekit.signals.Signal`), k the stiffness (N/rad) and c an optional
-contact damping (N s/rad); the ``max`` keeps a damped surface from pulling.  The
-force reaches the plant as a load torque ``load_gain * F`` on the arm; with
-``load_gain = 0`` the plant does not feel the contact and only the controller
-sees it, which is the analysis model of eqs. (5.8)-(5.9).
+contact damping (N s/rad); the ``max`` keeps a damped surface from pulling.
+
+The force pushes the arm back: it reaches the plant as the load torque
+``lever_arm * F`` on the arm, ``lever_arm`` being the lever arm from the joint
+axis to the contact point reflected to the motor side (m, i.e. Nm of motor-side
+torque per newton).  A spring that only *measures* (the controller sees the
+force, the plant does not feel it) is the thesis' analysis simplification of
+eqs. (5.8)-(5.9); it is an explicit choice, :meth:`ContactSpring.measuring_only`.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate as v
+from .._errors import ParameterError
 
-__all__ = ["ContactSpring"]
+__all__ = ["ContactSpring", "IRB2000_LEVER_ARM"]
+
+#: Lever arm (m, motor side) of the thesis' pen on IRB2000 joint 1: an estimate, not a
+#: measurement.  The thesis does not state it; in Figs 6.7/6.8 compliance control holds
+#: a push of about 50 N with about 0.3 Nm of motor torque, and 0.3 / 50 = 0.006.
+IRB2000_LEVER_ARM = 0.006
+
+_DEFAULT = object()  # tells an omitted lever_arm from one given explicitly
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ContactSpring:
-    """A one-sided spring-damper surface, eq. (5.1).
+    """A one-sided spring-damper surface, eq. (5.1), that pushes back on the arm.
 
     Parameters
     ----------
@@ -33,23 +46,81 @@ class ContactSpring:
         screen and pen measured 5 N/rad.
     damping : float
         Contact damping c (N s/rad); 0 for the thesis' pure spring.
-    load_gain : float
-        Torque on the arm per newton of contact force (Nm/N): the lever arm
-        reflected through the gear. 0 gives the analysis model of (5.8)/(5.9).
+    lever_arm : float
+        Lever arm r from the joint axis to the contact point, reflected to the
+        motor side (m): the contact force F puts the load torque ``r F`` (Nm) on
+        the arm, decelerating it.  Default :data:`IRB2000_LEVER_ARM` = 0.006 m,
+        the estimate for the thesis' pen on IRB2000 joint 1 (like ``k = 5``, the
+        default describes the thesis' set-up); measure it for your robot.
+        ``0`` makes a measuring-only spring; say so with :meth:`measuring_only`.
+    load_gain : float, optional
+        Deprecated alias of ``lever_arm`` (keyword only); warns.
+
+    Notes
+    -----
+    How to measure the lever arm: with the arm at rest, apply a known force F
+    at the contact point (a spring balance, or the force sensor against a
+    stiff surface) and read the motor torque u that holds the arm still
+    (the controller's command, averaged); then ``r = u / F``.  Any stationary
+    contact gives the same ratio, since at rest the motor torque balances the
+    load torque through the joint spring (friction aside).  The thesis gives no value; 0.006 m
+    is this ratio read from Figs 6.7/6.8 (0.3 Nm for 50 N), an estimate.
 
     References
     ----------
-    Henriksson 2000, eq. (5.1) and Fig 5.3.
+    Henriksson 2000, eq. (5.1) and Fig 5.3; Figs 6.7/6.8 (the lever arm
+    estimate); eqs. (5.8)-(5.9) (the measuring-only analysis model).
+
+    Examples
+    --------
+    >>> wall = ContactSpring(k=500.0)                 # pushes through 0.006 m
+    >>> probe = ContactSpring.measuring_only(k=5.0)   # the analysis model of (5.8)-(5.9)
+    >>> probe.acts_on_arm
+    False
     """
 
     k: float = 5.0
     damping: float = 0.0
-    load_gain: float = 0.0
+    lever_arm: float = IRB2000_LEVER_ARM
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "k", v.positive("ContactSpring.k", self.k))
-        object.__setattr__(self, "damping", v.nonnegative("ContactSpring.damping", self.damping))
-        object.__setattr__(self, "load_gain", v.nonnegative("ContactSpring.load_gain", self.load_gain))
+    def __init__(self, k: float = 5.0, damping: float = 0.0, lever_arm: float = _DEFAULT,  # type: ignore[assignment]
+                 *, load_gain: float | None = None) -> None:
+        if load_gain is not None:
+            if lever_arm is not _DEFAULT:
+                raise ParameterError(
+                    f"ContactSpring(lever_arm={lever_arm!r}, load_gain={load_gain!r}): expected only "
+                    "lever_arm (load_gain is its deprecated name)")
+            warnings.warn("ContactSpring(load_gain=...) is deprecated: use lever_arm (m, the same "
+                          "quantity: torque on the arm per newton)", DeprecationWarning, stacklevel=2)
+            lever_arm = load_gain
+        if lever_arm is _DEFAULT:
+            lever_arm = IRB2000_LEVER_ARM
+        object.__setattr__(self, "k", v.positive("ContactSpring.k", k))
+        object.__setattr__(self, "damping", v.nonnegative("ContactSpring.damping", damping))
+        name = "ContactSpring.load_gain" if load_gain is not None else "ContactSpring.lever_arm"
+        object.__setattr__(self, "lever_arm", v.nonnegative(name, lever_arm))
+
+    @classmethod
+    def measuring_only(cls, k: float = 5.0, damping: float = 0.0) -> ContactSpring:
+        """A spring whose force is measured but does not act on the arm (``lever_arm = 0``).
+
+        The controller sees the force; the plant does not feel it.  This is the
+        analysis model of the thesis' eqs. (5.8)-(5.9) (the contact enters the
+        loop through the controller only), not a physical wall.
+        """
+        return cls(k=k, damping=damping, lever_arm=0.0)
+
+    @property
+    def acts_on_arm(self) -> bool:
+        """True if the contact force loads the arm (``lever_arm > 0``)."""
+        return self.lever_arm > 0.0
+
+    @property
+    def load_gain(self) -> float:
+        """Deprecated name of :attr:`lever_arm`."""
+        warnings.warn("ContactSpring.load_gain is deprecated: use lever_arm", DeprecationWarning,
+                      stacklevel=2)
+        return self.lever_arm
 
     def force(self, x3, x4, xc, xc_dot=0.0):
         """Contact force (N) for arm position/velocity and surface position/velocity (vectorised)."""

@@ -122,7 +122,7 @@ def observer_estimates(observer: ObserverDesign, result: SimulationResult,
 
     fed with the commands applied to the plant (``result.u``), the measured
     positions y and the measured forces F (used only if the observer has a
-    ``load_gain``).  It starts at rest on ``initial`` (default the true x1(0),
+    ``lever_arm``).  It starts at rest on ``initial`` (default the true x1(0),
     the position the simulator starts the laws on).  For the observer of the
     law that made the run this is that law's estimate (what
     :func:`~forcekit.simulation.replay` returns); for any other observer it is
@@ -169,11 +169,11 @@ def observer_estimates(observer: ObserverDesign, result: SimulationResult,
 
 
 def observer_load_bias(model, observer: ObserverDesign, force: float,
-                       load_gain: float) -> np.ndarray:
+                       lever_arm: float) -> np.ndarray:
     """Stationary error ``xhat - x`` of the implemented observer under a constant force.
 
-    The plant at rest feels the force F through the lever ``load_gain`` g; the
-    observer feeds it in through its own lever (``observer.load_gain``, 0 for the
+    The plant at rest feels the force F through the lever arm ``lever_arm`` g; the
+    observer feeds it in through its own lever (``observer.lever_arm``, 0 for the
     thesis' observer).  With both at rest on the sampled model
     (``x = Phi x + Gu u + g G1 F``, ``G1`` the sampled load-torque column), the
     current estimator's error settles at
@@ -190,8 +190,8 @@ def observer_load_bias(model, observer: ObserverDesign, force: float,
     observer : ObserverDesign
     force : float
         F (N), positive like a contact force pushing the arm back.
-    load_gain : float
-        The plant's lever g (Nm/N).
+    lever_arm : float
+        The plant's lever arm g (m, motor side: Nm per N).
 
     Returns
     -------
@@ -206,7 +206,7 @@ def observer_load_bias(model, observer: ObserverDesign, force: float,
     C = np.zeros(n)
     C[0] = 1.0
     IKC = np.eye(n) - np.outer(observer.Kc, C)
-    rhs = IKC @ (np.asarray(observer.Gf, float) - v.nonnegative("load_gain", load_gain) * G1)
+    rhs = IKC @ (np.asarray(observer.Gf, float) - v.nonnegative("lever_arm", lever_arm) * G1)
     return np.linalg.solve(np.eye(n) - IKC @ observer.Phi, rhs * v.real("force", force))
 
 
@@ -296,8 +296,8 @@ class SensitivityCase:
     ratio: float
     thesis_ratio: float
     position_sensor: PositionSensor
-    load_gain: float
-    observer_load_gain: float
+    lever_arm: float
+    observer_lever_arm: float
     loop: str = "forcekit"
     derivative_method: str = "foh"
 

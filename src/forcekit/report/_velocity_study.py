@@ -12,8 +12,8 @@ from the *same* data compared with the true motor velocity x2:
 
 * the forcekit observer: the observer (6.3) implemented as a current estimator
   on the exactly sampled plant, with the measured force as a known input
-  through the contact's lever (``butterworth_observer(..., load_gain=g)``);
-* the thesis' observer: the same, without the force input (``load_gain = 0``,
+  through the contact's lever arm (``butterworth_observer(..., lever_arm=g)``);
+* the thesis' observer: the same, without the force input (``lever_arm = 0``,
   the model (4.7) has no load input);
 * the filtered derivative s/(Tf s + 1) of the measured position, as the
   chapter-5 laws compute it (ramp-invariant discretisation,
@@ -116,23 +116,23 @@ _LOOPS = ("forcekit", "thesis")
 class StudyCase(NamedTuple):
     """Settings of one row of the study (see :meth:`VelocityEstimationStudy.cases`).
 
-    ``load_gain`` is the contact's lever (Nm/N), ``observer_load_gain`` the one
+    ``lever_arm`` is the contact's lever arm (m), ``observer_lever_arm`` the one
     the forcekit observer is told, ``loop`` which law closes the loop
     ('forcekit' or 'thesis' observer), ``derivative_method`` 'foh' or 'zoh'.
     """
 
     label: str
     position_sensor: PositionSensor
-    load_gain: float
-    observer_load_gain: float
+    lever_arm: float
+    observer_lever_arm: float
     loop: str = "forcekit"
     derivative_method: str = "foh"
 
     @property
     def run_key(self) -> tuple:
         """What the simulation depends on (rows with equal keys share one run)."""
-        return (self.position_sensor, self.load_gain,
-                self.observer_load_gain if self.loop == "forcekit" else 0.0, self.loop)
+        return (self.position_sensor, self.lever_arm,
+                self.observer_lever_arm if self.loop == "forcekit" else 0.0, self.loop)
 
 
 @dataclass(frozen=True)
@@ -156,11 +156,11 @@ class VelocityEstimationStudy:
         Radius of the Butterworth observer poles (rad/s); Appendix B.4: 110.
     Ts : float
         Controller period (s).
-    contact_stiffness, load_gain : float
-        ContactSpring k (N/rad) and load gain (Nm/N) of the screen.
-    observer_load_gain : float, optional
-        Lever the forcekit observer is told (Nm/N); default the contact's
-        ``load_gain`` (the lever known).
+    contact_stiffness, lever_arm : float
+        ContactSpring k (N/rad) and lever arm (m) of the screen.
+    observer_lever_arm : float, optional
+        Lever arm the forcekit observer is told (m); default the contact's
+        ``lever_arm`` (the lever known).
     surface, reference : float
         xc and xr (rad); Fig 6.3: -3 and 0.
     x0 : tuple of 4 float
@@ -190,8 +190,8 @@ class VelocityEstimationStudy:
     observer_radius: float = 110.0
     Ts: float = 0.005
     contact_stiffness: float = 5.0
-    load_gain: float = 0.006
-    observer_load_gain: float | None = None
+    lever_arm: float = 0.006
+    observer_lever_arm: float | None = None
     surface: float = -3.0
     reference: float = 0.0
     x0: tuple[float, float, float, float] = (-12.0, 0.0, -12.0, 0.0)
@@ -213,10 +213,10 @@ class VelocityEstimationStudy:
         for f in ("K", "D", "R", "observer_radius", "Ts", "contact_stiffness", "duration",
                   "derivative_time_constant", "required_ratio", "transient_until"):
             object.__setattr__(self, f, v.positive(f"{n}.{f}", getattr(self, f)))
-        object.__setattr__(self, "load_gain", v.nonnegative(f"{n}.load_gain", self.load_gain))
-        if self.observer_load_gain is not None:
-            object.__setattr__(self, "observer_load_gain",
-                               v.nonnegative(f"{n}.observer_load_gain", self.observer_load_gain))
+        object.__setattr__(self, "lever_arm", v.nonnegative(f"{n}.lever_arm", self.lever_arm))
+        if self.observer_lever_arm is not None:
+            object.__setattr__(self, "observer_lever_arm",
+                               v.nonnegative(f"{n}.observer_lever_arm", self.observer_lever_arm))
         object.__setattr__(self, "torque_limit",
                            v.positive(f"{n}.torque_limit", self.torque_limit, allow_inf=True))
         if not isinstance(self.position_sensor, PositionSensor):
@@ -224,30 +224,30 @@ class VelocityEstimationStudy:
 
     # --- the pieces ---------------------------------------------------------------
     @property
-    def force_aware_load_gain(self) -> float:
-        """Lever (Nm/N) of the forcekit observer: ``observer_load_gain`` or the contact's."""
-        return self.load_gain if self.observer_load_gain is None else self.observer_load_gain
+    def force_aware_lever_arm(self) -> float:
+        """Lever arm (m) of the forcekit observer: ``observer_lever_arm`` or the contact's."""
+        return self.lever_arm if self.observer_lever_arm is None else self.observer_lever_arm
 
-    def observer(self, load_gain: float | None = None) -> ObserverDesign:
-        """Butterworth observer (6.3) with the measured force fed in through ``load_gain``
-        (default :attr:`force_aware_load_gain`; 0 is the thesis' observer)."""
-        lg = self.force_aware_load_gain if load_gain is None else load_gain
-        return butterworth_observer(self.model, self.observer_radius, Ts=self.Ts, load_gain=lg)
+    def observer(self, lever_arm: float | None = None) -> ObserverDesign:
+        """Butterworth observer (6.3) with the measured force fed in through ``lever_arm``
+        (default :attr:`force_aware_lever_arm`; 0 is the thesis' observer)."""
+        lg = self.force_aware_lever_arm if lever_arm is None else lever_arm
+        return butterworth_observer(self.model, self.observer_radius, Ts=self.Ts, lever_arm=lg)
 
-    def controller(self, observer_load_gain: float | None = None) -> ObserverImpedanceController:
+    def controller(self, observer_lever_arm: float | None = None) -> ObserverImpedanceController:
         """The law (6.8): LQR (6.1)-(6.2) and the Butterworth observer (6.3).
 
-        The observer takes the measured force through ``observer_load_gain``
-        (default :attr:`force_aware_load_gain`); ``controller(0.0)`` is the
+        The observer takes the measured force through ``observer_lever_arm``
+        (default :attr:`force_aware_lever_arm`); ``controller(0.0)`` is the
         thesis' law.
         """
         feedback = lqr_design(self.model, self.K, self.D, self.R)
-        return ObserverImpedanceController(feedback, self.observer(observer_load_gain),
+        return ObserverImpedanceController(feedback, self.observer(observer_lever_arm),
                                            torque_limit=self.torque_limit)
 
     def cases(self) -> tuple[StudyCase, ...]:
         """The nominal case and each sensitivity case (a :class:`StudyCase` each)."""
-        s, lg, og = self.position_sensor, self.load_gain, self.force_aware_load_gain
+        s, lg, og = self.position_sensor, self.lever_arm, self.force_aware_lever_arm
         (k2, a2, b2), *others = s.ripple or ((2, 0.0, 0.0),)
         with_a2 = lambda a: dataclasses.replace(s, ripple=((k2, a, b2), *others))  # noqa: E731
         cases = [StudyCase("nominal", s, lg, og)]
@@ -265,10 +265,10 @@ class VelocityEstimationStudy:
         # the contact's lever, known to the forcekit observer or not
         scale = og / lg if lg > 0 else 1.0
         cases += [
-            StudyCase("load_gain = 0 (plant does not feel the contact)", s, 0.0, 0.0),
-            StudyCase(f"load_gain 2x ({2 * lg:g} Nm/N)", s, 2 * lg, 2 * lg * scale),
-            StudyCase(f"observer lever 10% low ({0.9 * og:g} Nm/N)", s, lg, 0.9 * og),
-            StudyCase(f"observer lever 50% low ({0.5 * og:g} Nm/N)", s, lg, 0.5 * og),
+            StudyCase("measuring-only contact (lever arm 0: the plant does not feel it)", s, 0.0, 0.0),
+            StudyCase(f"lever arm 2x ({2 * lg:g} m)", s, 2 * lg, 2 * lg * scale),
+            StudyCase(f"observer lever 10% low ({0.9 * og:g} m)", s, lg, 0.9 * og),
+            StudyCase(f"observer lever 50% low ({0.5 * og:g} m)", s, lg, 0.5 * og),
             StudyCase("loop closed by the thesis' observer law", s, lg, og, loop="thesis"),
             StudyCase("derivative step-invariant (zoh), nominal run", s, lg, og,
                       derivative_method="zoh"),
@@ -281,19 +281,19 @@ class VelocityEstimationStudy:
         return len({c.run_key for c in self.cases()})
 
     def simulate(self, controller=None, position_sensor: PositionSensor | None = None,
-                 load_gain: float | None = None) -> SimulationResult:
+                 lever_arm: float | None = None) -> SimulationResult:
         """One run of the contact transient (default: the forcekit observer's law)."""
         controller = controller or self.controller()
         sensor = position_sensor if position_sensor is not None else self.position_sensor
-        lg = self.load_gain if load_gain is None else load_gain
+        lg = self.lever_arm if lever_arm is None else lever_arm
         return simulate(self.model, controller, duration=self.duration, reference=self.reference,
-                        contact=ContactSpring(k=self.contact_stiffness, load_gain=lg),
+                        contact=ContactSpring(k=self.contact_stiffness, lever_arm=lg),
                         surface=self.surface, x0=self.x0, position_sensor=sensor,
-                        meta={"scenario": self.name, "load_gain": lg})
+                        meta={"scenario": self.name, "lever_arm": lg})
 
     def estimates(self, result: SimulationResult, loop: str = "forcekit",
                   derivative_method: str = "foh",
-                  observer_load_gain: float | None = None) -> VelocityEstimates:
+                  observer_lever_arm: float | None = None) -> VelocityEstimates:
         """The three velocity estimates at each sample of ``result``.
 
         Sample k compares the true x2(t_k) with the estimates available at t_k:
@@ -311,12 +311,12 @@ class VelocityEstimationStudy:
             :func:`observer_estimates` on the applied commands.
         derivative_method : {'foh', 'zoh'}
             See :func:`filtered_derivative`.
-        observer_load_gain : float, optional
-            Lever of the forcekit observer (default :attr:`force_aware_load_gain`).
+        observer_lever_arm : float, optional
+            Lever of the forcekit observer (default :attr:`force_aware_lever_arm`).
         """
         if loop not in _LOOPS:
             raise v._fail("loop", loop, "'forcekit' or 'thesis'")
-        og = self.force_aware_load_gain if observer_load_gain is None else observer_load_gain
+        og = self.force_aware_lever_arm if observer_lever_arm is None else observer_lever_arm
         levers = {"forcekit": og, "thesis": 0.0}
         states, _ = replay(self.controller(levers[loop]), result)
         w = {loop: states[:, 1].copy()}
@@ -343,11 +343,11 @@ class VelocityEstimationStudy:
             key = case.run_key
             if key not in sims:
                 ctrl = self.controller(key[2])
-                result = self.simulate(ctrl, case.position_sensor, case.load_gain)
+                result = self.simulate(ctrl, case.position_sensor, case.lever_arm)
                 params = {"type": "observer-impedance", "K": self.K, "D": self.D, "R": self.R,
                           "c": ctrl.c, "observer_radius": self.observer_radius, "Ts": self.Ts,
-                          "torque_limit": self.torque_limit, "load_gain": case.load_gain,
-                          "loop_observer_load_gain": key[2], "loop": case.loop,
+                          "torque_limit": self.torque_limit, "lever_arm": case.lever_arm,
+                          "loop_observer_lever_arm": key[2], "loop": case.loop,
                           "position_sensor": dataclasses.asdict(case.position_sensor),
                           "derivative_time_constant": self.derivative_time_constant,
                           "velocity_rms_error": {}}
@@ -356,15 +356,15 @@ class VelocityEstimationStudy:
                     progress(1)
             _, _, result, params = sims[key]
             est = self.estimates(result, case.loop, case.derivative_method,
-                                 case.observer_load_gain)
+                                 case.observer_lever_arm)
             if nominal is None:
                 nominal = (est, result)
             rows.append(SensitivityCase(
                 case.label, est.rms_observer, est.rms_thesis_observer, est.rms_derivative,
-                est.ratio, est.thesis_ratio, case.position_sensor, case.load_gain,
-                case.observer_load_gain, case.loop, case.derivative_method))
+                est.ratio, est.thesis_ratio, case.position_sensor, case.lever_arm,
+                case.observer_lever_arm, case.loop, case.derivative_method))
             params["velocity_rms_error"][case.label] = {
-                "observer_load_gain": case.observer_load_gain,
+                "observer_lever_arm": case.observer_lever_arm,
                 "derivative_method": case.derivative_method,
                 "observer": est.rms_observer, "thesis_observer": est.rms_thesis_observer,
                 "derivative": est.rms_derivative, "ratio": est.ratio,
@@ -384,7 +384,7 @@ class VelocityEstimationStudy:
                     f"informational: rms ratio derivative/observer = {est.thesis_ratio:.3g}"),
             run="nominal")
         bias = observer_load_bias(self.model, self.observer(0.0), float(result.force[-1]),
-                                  self.load_gain)
+                                  self.lever_arm)
         rows_t = tuple(rows)
         return VelocityStudyOutcome(
             name=self.name, title=self.title, source=self.source, runs=runs, checks=(check,),

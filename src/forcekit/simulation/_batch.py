@@ -1,7 +1,7 @@
 """Many parameter sets at once: the compiled loop, parallel over rows.
 
 A sweep varies controller fields (``K``, ``D``, ``Kc``, ...), contact fields
-(``k``, ``damping``, ``load_gain``) and the surface position ``xc``; each row is
+(``k``, ``damping``, ``lever_arm``) and the surface position ``xc``; each row is
 simulated exactly as :func:`~forcekit.simulation.simulate` would, and a row that
 diverges is reported in ``status`` instead of stopping the sweep.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +27,7 @@ from ._simulator import prepare
 __all__ = ["simulate_batch", "BatchResult", "STATUS_NAMES"]
 
 STATUS_NAMES = {_kernel.OK: "ok", _kernel.DIVERGED: "diverged", _kernel.CHATTER: "chattering"}
-_CONTACT_FIELDS = ("k", "damping", "load_gain")
+_CONTACT_FIELDS = ("k", "damping", "lever_arm")
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,7 +124,8 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     params : dict of array_like
         Values per row, broadcast to a common length N. Keys: fields of the
         controller (e.g. ``K``, ``D``, ``Kc``, ``Ti``), of the contact (``k``,
-        ``damping``, ``load_gain``), or ``xc`` (a constant surface position, rad).
+        ``damping``, ``lever_arm``; ``load_gain`` is its deprecated
+        name), or ``xc`` (a constant surface position, rad).
     record : bool
         Keep the trajectories (N x samples x 4 states, plus force and command);
         memory grows with N times the number of samples.
@@ -143,13 +145,20 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     except ValueError as exc:
         raise ParameterError(f"params: the value arrays do not broadcast together ({exc})") from None
     arrays = {name: np.ascontiguousarray(a.reshape(-1)) for name, a in arrays.items()}
+    if "load_gain" in arrays and "load_gain" not in {f.name for f in dataclasses.fields(controller)}:
+        if "lever_arm" in arrays:
+            raise ParameterError("params: both 'lever_arm' and 'load_gain' are swept: expected only "
+                                 "'lever_arm' (load_gain is its deprecated name)")
+        warnings.warn("params['load_gain'] is deprecated: sweep 'lever_arm' (m)", DeprecationWarning,
+                      stacklevel=2)
+        arrays = {("lever_arm" if n == "load_gain" else n): a for n, a in arrays.items()}
     N = next(iter(arrays.values())).size
     ctrl_fields = {f.name for f in dataclasses.fields(controller)}
     for name, a in arrays.items():
         if name not in ctrl_fields and name not in _CONTACT_FIELDS and name != "xc":
             raise ParameterError(
                 f"params[{name!r}]: expected a field of {type(controller).__name__} "
-                f"({', '.join(sorted(ctrl_fields))}), a contact field (k, damping, load_gain) or 'xc'")
+                f"({', '.join(sorted(ctrl_fields))}), a contact field (k, damping, lever_arm) or 'xc'")
         if not np.all(np.isfinite(a)):
             raise ParameterError(f"params[{name!r}]: expected finite values, found NaN or inf")
     if (any(n in arrays for n in _CONTACT_FIELDS) or "xc" in arrays) and contact is None:

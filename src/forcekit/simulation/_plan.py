@@ -6,7 +6,7 @@ The plant between two internal steps is linear with held inputs
     x' = A_m x + E w,   A_0 = A,   A_1 = A + g B_load [0, 0, k, c],
     E = [B, g B_load, g B_load]
 
-(m = 1 in contact, g the contact's load gain; the external force pushes like the
+(m = 1 in contact, g the contact's lever arm (m); the external force pushes like the
 contact force, against +x), so one internal step is exactly
 ``x+ = Phi_m x + Gam_m w`` with ``[Phi_m Gam_m] = [I 0] expm([[A_m, E], [0, 0]] h)``
 (Van Loan 1978).
@@ -25,14 +25,14 @@ from .._errors import SamplingError
 __all__ = ["mode_matrices", "friction_modes", "discretise", "substeps", "sample_count"]
 
 
-def mode_matrices(A, B, B_load, k, damping, load_gain):
+def mode_matrices(A, B, B_load, k, damping, lever_arm):
     """Generators A_m (2, n, n) and input matrix E (n, 3) of the two contact modes."""
     A = np.asarray(A, float)
     n = A.shape[0]
     sel = np.zeros(n)
     sel[2], sel[3] = k, damping
-    A1 = A + load_gain * np.outer(B_load, sel)
-    E = np.column_stack([B, load_gain * np.asarray(B_load), load_gain * np.asarray(B_load)])
+    A1 = A + lever_arm * np.outer(B_load, sel)
+    E = np.column_stack([B, lever_arm * np.asarray(B_load), lever_arm * np.asarray(B_load)])
     return np.stack([A, A1]), E
 
 

@@ -6,7 +6,7 @@
   observer (6.3), law (6.8)-(6.10)) from
   :func:`forcekit.analysis.observer_loop_equilibrium`.  It includes what the
   nominal values leave out: the contact (or external) force also acts on the arm
-  through ``load_gain``, deflects the servo, and the observer's model lacks that
+  through the contact's ``lever_arm``, deflects the servo, and the observer's model lacks that
   torque.  For observer-based impedance control the nominal (5.5)-(5.6) values,
   with ``K = (l1 + l3)/c``, are given beside it.
 
@@ -37,7 +37,7 @@ _OBSERVER_LAWS = (ObserverImpedanceController, ObserverComplianceController, Obs
 
 NOMINAL_DIFFERS = (
     "eqs. (5.5)-(5.6) with K = (l1 + l3)/c assume the force does not act on the arm; here it "
-    "does (load_gain), deflecting the servo, and the observer's model lacks that torque: the "
+    "does (through the contact's lever_arm), deflecting the servo, and the observer's model lacks that torque: the "
     "law has no integral action to remove the offset (sec. 6.3)")
 
 
@@ -81,16 +81,16 @@ def _solve(run: RunSpec, ctrl, t: float, external_force: float | None) -> LoopEq
     xc = _at(run.surface, t)
     fext = _at(run.external_force, t) if external_force is None else float(external_force)
     contact = run.contact
-    load_gain = contact.load_gain if contact is not None else 0.0
+    lever_arm = contact.lever_arm if contact is not None else 0.0
     try:
         if contact is not None and math.isfinite(xc):
-            eq = observer_loop_equilibrium(run.model, ctrl, reference=reference, load_gain=load_gain,
+            eq = observer_loop_equilibrium(run.model, ctrl, reference=reference, lever_arm=lever_arm,
                                            k=contact.k, xc=xc, external_force=fext)
             if eq.in_contact:
                 return eq
         if isinstance(ctrl, ObserverDirectForceController):
             return None
-        eq = observer_loop_equilibrium(run.model, ctrl, reference=reference, load_gain=load_gain,
+        eq = observer_loop_equilibrium(run.model, ctrl, reference=reference, lever_arm=lever_arm,
                                        external_force=fext)
         if contact is not None and math.isfinite(xc) and eq.x[2] > xc:
             return None  # neither cell holds a rest point

@@ -38,7 +38,7 @@ class SimulationResult:
         Surface position xc (rad).
     events : ndarray, shape (E, 2)
         Located contact switches: time (s) and new mode (1 contact, 0 free).
-        Recorded when the contact acts on the plant (``load_gain > 0``).
+        Recorded when the contact acts on the plant (``lever_arm > 0``).
     Ts : float
         Controller period (s).
     meta : dict

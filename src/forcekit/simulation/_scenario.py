@@ -9,11 +9,15 @@ file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
                   default at rest at 0), dt (internal simulation step, s)
     [model]       preset = "irb2000_joint1", or file = "model.toml" (a model file as
                   written by ``forcekit identify --out``; relative to the scenario)
-    [contact]     ContactSpring fields: k, damping, load_gain  (omit: free motion)
+    [contact]     ContactSpring fields: k (N/rad), damping (N s/rad), lever_arm (m,
+                  default 0.006: the contact pushes the arm back), or
+                  measuring_only = true for a spring the plant does not feel (the
+                  analysis model of (5.8)-(5.9); say why in the notes); load_gain is
+                  the deprecated name of lever_arm  (omit the table: free motion)
     [surface]     position = <signal>
     [reference]   value = <signal>
     [external_force]  value = <signal> (N, on the end effector, positive like the
-                  contact force; needs a [contact] for its load_gain), or the
+                  contact force; needs a [contact] for its lever_arm), or the
                   signal table itself ({type = "steps", ...} keys in the table)
     [controller]  type = "impedance" | "compliance" | "direct-force", then the
                   fields of that controller class; or type = "observer-impedance" |
@@ -73,8 +77,8 @@ from ._result import SimulationResult
 from ._scenario_controllers import (ALL_CONTROLLER_TYPES, CONTROLLER_TYPES,  # noqa: F401
                                     OBSERVER_CONTROLLER_TYPES, parse_controller)
 from ._scenario_fields import (SIGNAL_TYPES, _build, _fail, _integer, _is_zero,  # noqa: F401
-                               _keyed, _missing, _number, _only_keys, _run_signal, _signal,
-                               _table, _text)
+                               _keyed, _missing, _number, _only_keys, _renamed_key, _run_signal,
+                               _signal, _table, _text)
 from ._simulator import simulate
 
 __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
@@ -301,7 +305,8 @@ class Scenario:
             model = MODEL_PRESETS[preset]()
 
         contact_table = _table(origin, data, "contact", "contact")
-        base_contact = _keyed(contact_table, "contact") if contact_table is not None else None
+        base_contact = (_renamed_key(origin, _keyed(contact_table, "contact"), "load_gain", "lever_arm",
+                                     "contact") if contact_table is not None else None)
         surface_table = _table(origin, data, "surface", "surface") or {}
         _only_keys(origin, surface_table, "surface", {"position"})
         surface = _signal(origin, surface_table.get("position", math.inf), "surface.position",
@@ -335,15 +340,15 @@ class Scenario:
                                       f"{p}.controller", model)
             contact = None
             if base_contact is not None or "contact" in run:
-                own = _table(origin, run, "contact", f"{p}.contact") or {}
-                contact = _build(origin, ContactSpring,
-                                 {**(base_contact or {}), **_keyed(own, f"{p}.contact")}, "contact")
+                own = _renamed_key(origin, _keyed(_table(origin, run, "contact", f"{p}.contact") or {},
+                                                  f"{p}.contact"), "load_gain", "lever_arm", f"{p}.contact")
+                contact = _contact(origin, {**(base_contact or {}), **own})
             force = (_run_signal(origin, run["external_force"], f"{p}.external_force", "value", False)
                      if "external_force" in run else external_force)
             if contact is None and not _is_zero(force):
                 where = f"{p}.external_force" if "external_force" in run else "external_force"
                 raise ScenarioError(
-                    f"{origin}: {where}: an external force needs a [contact] table (its load_gain "
+                    f"{origin}: {where}: an external force needs a [contact] table (its lever_arm "
                     "says how the force reaches the arm; leave [surface] out for no surface)")
             runs.append(RunSpec(
                 label=label, controller_type=parsed.kind, controller=parsed.controller,
@@ -429,6 +434,23 @@ class Scenario:
             return plot_runs(runs, panels=self.panels, title=self.figure_title or self.title,
                              plot_until=self.plot_until)
         return draw
+
+
+def _contact(origin: str, fields: dict[str, tuple[Any, str]]) -> ContactSpring:
+    """The run's ContactSpring; ``measuring_only = true`` is the explicit lever_arm = 0."""
+    fields = dict(fields)
+    if "measuring_only" in fields:
+        flag, where = fields.pop("measuring_only")
+        if not isinstance(flag, bool):
+            raise _fail(origin, where, flag, "true or false")
+        if "lever_arm" in fields and (fields["lever_arm"][0] == 0) != flag:
+            value, at = fields["lever_arm"]
+            raise _fail(origin, at, value,
+                        "no lever_arm with measuring_only = true (the force does not act on the arm)"
+                        if flag else "a lever_arm > 0 with measuring_only = false")
+        if flag:
+            fields["lever_arm"] = (0.0, where)
+    return _build(origin, ContactSpring, fields, "contact")
 
 
 def _initial_state(origin: str, head: Mapping) -> tuple[float, ...] | None:

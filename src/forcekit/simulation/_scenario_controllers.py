@@ -12,8 +12,9 @@ their law::
     observer       "butterworth:110" (radius in rad/s), or a table
                    {type = "butterworth", radius = 110, order = 4} /
                    {type = "kalman", process_noise = .., measurement_noise = ..};
-                   either table may add load_gain (Nm/N) to feed the measured
-                   force into the observer (0, the thesis' observer, by default);
+                   either table may add lever_arm (m; Nm of arm torque per N) to
+                   feed the measured force into the observer (0, the thesis'
+                   observer, by default; load_gain is its deprecated name);
                    default the thesis' Butterworth pattern of radius 110 rad/s
     Ts = 0.005     sample period of the observer and the law (s)
     ...            the law's fields: torque_limit, switch_time, force_scaling,
@@ -38,7 +39,8 @@ from ..design import (ComplianceController, DirectForceController, ImpedanceCont
                       ObserverImpedanceController, butterworth_observer, kalman_observer,
                       lqr_design)
 from ..design._controller import Controller
-from ._scenario_fields import _build, _fail, _integer, _keyed, _missing, _number, _only_keys
+from ._scenario_fields import (_build, _fail, _integer, _keyed, _missing, _number, _only_keys,
+                               _renamed_key)
 
 __all__ = ["CONTROLLER_TYPES", "OBSERVER_CONTROLLER_TYPES", "ALL_CONTROLLER_TYPES",
            "DESIGN_KEYS", "ParsedController", "parse_controller", "is_observer_type"]
@@ -56,8 +58,8 @@ OBSERVER_CONTROLLER_TYPES: dict[str, type[Controller]] = {
 ALL_CONTROLLER_TYPES: dict[str, type[Controller]] = {**CONTROLLER_TYPES, **OBSERVER_CONTROLLER_TYPES}
 DESIGN_KEYS = ("K", "D", "R", "q3", "q4", "observer", "Ts")
 _DEFAULT_OBSERVER = {"type": "butterworth", "radius": 110.0}
-_OBSERVER_KEYS = {"butterworth": {"type", "radius", "order", "load_gain"},
-                  "kalman": {"type", "process_noise", "measurement_noise", "load_gain"}}
+_OBSERVER_KEYS = {"butterworth": {"type", "radius", "order", "lever_arm", "load_gain"},
+                  "kalman": {"type", "process_noise", "measurement_noise", "lever_arm", "load_gain"}}
 
 
 def is_observer_type(kind: str) -> bool:
@@ -158,20 +160,21 @@ def _observer(origin: str, value: Any, where: str, model, Ts: float):
             raise _missing(origin, f"{where}.type", f"one of {', '.join(_OBSERVER_KEYS)}")
         raise _fail(origin, f"{where}.type", kind, f"one of {', '.join(_OBSERVER_KEYS)}")
     _only_keys(origin, table, where, _OBSERVER_KEYS[kind])
+    table = _renamed_key(origin, table, "load_gain", "lever_arm", where)
     order = len(model.A)
     try:
-        # the lever through which the measured force enters the observer (0: the thesis')
-        g_o = _number(origin, table, "load_gain", f"{where}.load_gain", default=0.0, minimum=0.0)
+        # the lever arm through which the measured force enters the observer (0: the thesis')
+        g_o = _number(origin, table, "lever_arm", f"{where}.lever_arm", default=0.0, minimum=0.0)
         if kind == "butterworth":
             radius = _number(origin, table, "radius", f"{where}.radius", default=110.0, positive=True)
             order_ = _integer(origin, table, "order", f"{where}.order", default=order, minimum=1)
             if order_ != order:
                 raise _fail(origin, f"{where}.order", order_, f"the model order {order}")
-            return (butterworth_observer(model, radius=radius, order=order_, Ts=Ts, load_gain=g_o),
-                    {"type": kind, "radius": radius, "order": order_, "load_gain": g_o})
+            return (butterworth_observer(model, radius=radius, order=order_, Ts=Ts, lever_arm=g_o),
+                    {"type": kind, "radius": radius, "order": order_, "lever_arm": g_o})
         q = _number(origin, table, "process_noise", f"{where}.process_noise", positive=True)
         r = _number(origin, table, "measurement_noise", f"{where}.measurement_noise", positive=True)
-        return (kalman_observer(model, q, r, Ts=Ts, load_gain=g_o),
-                {"type": kind, "process_noise": q, "measurement_noise": r, "load_gain": g_o})
+        return (kalman_observer(model, q, r, Ts=Ts, lever_arm=g_o),
+                {"type": kind, "process_noise": q, "measurement_noise": r, "lever_arm": g_o})
     except ParameterError as exc:
         raise ScenarioError(f"{origin}: {where}: {exc}") from None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -169,3 +170,18 @@ def _integer(origin: str, table: Mapping, key: str, path: str, *, default: int |
 def _is_zero(signal: Signal) -> bool:
     """True for the constant zero signal (no external force)."""
     return isinstance(signal, Constant) and signal.level == 0.0
+
+
+def _renamed_key(origin: str, table: Mapping, old: str, new: str, path: str) -> dict:
+    """``table`` with its deprecated key ``old`` read as ``new`` (a DeprecationWarning).
+
+    Works on plain tables and on :func:`_keyed` ones; giving both keys is an error.
+    """
+    if old not in table:
+        return dict(table)
+    if new in table:
+        raise ScenarioError(f"{origin}: {path}: both {new} and {old} are given: expected only {new} "
+                            f"({old} is its deprecated name)")
+    warnings.warn(f"{origin}: {path}.{old} is deprecated: write {path}.{new} (the same value)",
+                  DeprecationWarning, stacklevel=3)
+    return {(new if k == old else k): v for k, v in table.items()}

@@ -36,7 +36,7 @@ from ._stepper import PlantStepper
 __all__ = ["simulate", "Engine"]
 
 Engine = Literal["compiled", "python"]
-_NO_CONTACT = ContactSpring(k=1.0)
+_NO_CONTACT = ContactSpring.measuring_only(k=1.0)  # free motion: nothing to locate
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(-1)
     if x0.shape != (n,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"x0 = {x0.tolist()!r}: expected {n} finite initial states")
-    Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.load_gain)
+    Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.lever_arm)
     stick, hold_row = None, None
     if friction is not None:
         if not isinstance(friction, JointFriction):
@@ -124,7 +124,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     fext = _sampled(as_signal("external_force", external_force), t_int, "external_force")
     if contact is None and np.any(fext != 0):
         raise ParameterError(
-            "external_force is given but contact = None: expected contact=ContactSpring(load_gain=...) "
+            "external_force is given but contact = None: expected contact=ContactSpring(lever_arm=...) "
             "to say how the force reaches the arm (surface may stay at inf)")
     position_sensor = position_sensor or PositionSensor()
     force_sensor = force_sensor or ForceSensor()
@@ -191,8 +191,8 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
     external_force : float or Signal
         A force on the end effector (N), positive like the contact force (pushing
         against +x), e.g. a hand pushing the arm. It acts through
-        ``contact.load_gain`` and the force sensor measures it with the contact
-        force; without a surface pass ``contact=ContactSpring(load_gain=...)``
+        ``contact.lever_arm`` and the force sensor measures it with the contact
+        force; without a surface pass ``contact=ContactSpring(lever_arm=...)``
         and leave ``surface`` at inf.
     dt : float, optional
         Internal step (s); Ts must be a whole multiple of it. Default Ts.
@@ -282,7 +282,7 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
     c = run.contact
     status, n_ev, t_fail, _ = _kernel.run_core(
         run.Phi, run.Gam, run.Maug, run.x0.copy(), g.h, g.n_sub, N,
-        np.array([c.k, c.damping, c.load_gain]), run.xc, run.xcd, run.fext,
+        np.array([c.k, c.damping, c.lever_arm]), run.xc, run.xcd, run.fext,
         controller.kind, controller.parameters(), cs,
         run.position_sensor.harmonics_array(), run.position_sensor.resolution, run.q_noise,
         run.force_sensor.pole(g.Ts), run.force_sensor.resolution, run.f_noise, run.ref,

@@ -144,7 +144,7 @@ class PlantStepper:
                 else:
                     T = expm(Maug * tau_left)
                     xe = T[:n, :n] @ x + T[:n, n:] @ w
-                contact = c.load_gain != 0 and (1 if self.guard(xe, xc, xcd) > 0 else 0) != mode
+                contact = c.lever_arm != 0 and (1 if self.guard(xe, xc, xcd) > 0 else 0) != mode
                 motor = fr is not None and self._fric_guard(xe, u) < 0
                 if not contact and not motor:
                     x = xe
