@@ -4,7 +4,8 @@ Inside: :func:`evaluate_point` (the record of one grid point: for
 ``kind="pwq"`` the piecewise affine impedance loop and its Lyapunov
 certificate, for ``kind="popov"`` the Popov criterion of (6.8); then one
 sampled-data run from rest, classified as settled, not settled, diverged or
-chattering) and :func:`evaluate_points` (a chunk of points, the unit of work an
+chattering; the run's contact is measuring-only, ``ContactSpring.measuring_only``,
+because that is the loop both certificates are about, (5.8)-(5.9) and Fig 6.1) and :func:`evaluate_points` (a chunk of points, the unit of work an
 executor runs).  The grid and the records are in
 :mod:`forcekit.analysis._map_values`; running the map in
 :mod:`forcekit.analysis._maps`.
