@@ -141,6 +141,26 @@ def test_a_scenario_without_the_field_gets_a_spring_that_pushes(tmp_path, joint)
     assert res.x[-1, 2] == pytest.approx(x3, abs=1e-6) and res.force[-1] == pytest.approx(F, rel=1e-6)
 
 
+def test_a_run_may_choose_its_own_contact(tmp_path):
+    runs = """
+[[runs]]
+label = "pushes"
+[[runs]]
+label = "measures"
+contact = { measuring_only = true }
+[[runs]]
+label = "longer lever"
+contact = { lever_arm = 0.012 }
+"""
+    path = tmp_path / "runs.toml"
+    path.write_text(_TOML.replace("{contact}", "lever_arm = 0.006") + runs)
+    pushes, measures, longer = Scenario.from_file(path).runs
+    assert pushes.contact.acts_on_arm and not measures.contact.acts_on_arm
+    assert longer.contact.lever_arm == 0.012
+    path.write_text(_TOML.replace("{contact}", "measuring_only = true") + runs)
+    assert Scenario.from_file(path).runs[2].contact.lever_arm == 0.012
+
+
 def test_scenario_contact_keys(tmp_path):
     assert _scenario(tmp_path, "lever_arm = 0.01").runs[0].contact.lever_arm == 0.01
     spec = _scenario(tmp_path, "measuring_only = true").runs[0]
@@ -150,6 +170,8 @@ def test_scenario_contact_keys(tmp_path):
                          ("measuring_only = false\nlever_arm = 0.0", r"contact\.lever_arm = 0\.0"),
                          ('measuring_only = "yes"', r"contact\.measuring_only = 'yes': expected true or false"),
                          ("lever_arm = -0.1", r"contact\.lever_arm = -0\.1"),
+                         ("lever = 0.1", r"unknown key contact\.lever = 0\.1: expected one of k, damping, "
+                                         r"lever_arm, measuring_only"),
                          ("lever_arm = 0.006\nload_gain = 0.006", r"both lever_arm and load_gain")):
         with pytest.raises(ScenarioError, match=match), warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)

@@ -93,6 +93,7 @@ _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external
 _CHECK_KEYS = {"id", "run", "quantity", "thesis", "rtol", "atol", "bound", "after", "at", "step",
                "other", "source"}
 _NO_FORCE = Constant(0.0)
+_CONTACT_KEYS = ("k", "damping", "lever_arm", "measuring_only")  # and load_gain, deprecated
 
 
 # --- values ------------------------------------------------------------------
@@ -342,7 +343,11 @@ class Scenario:
             if base_contact is not None or "contact" in run:
                 own = _renamed_key(origin, _keyed(_table(origin, run, "contact", f"{p}.contact") or {},
                                                   f"{p}.contact"), "load_gain", "lever_arm", f"{p}.contact")
-                contact = _contact(origin, {**(base_contact or {}), **own})
+                base = dict(base_contact or {})
+                for said, other in (("measuring_only", "lever_arm"), ("lever_arm", "measuring_only")):
+                    if said in own and other not in own:
+                        base.pop(other, None)  # the run's own choice replaces the scenario's
+                contact = _contact(origin, {**base, **own})
             force = (_run_signal(origin, run["external_force"], f"{p}.external_force", "value", False)
                      if "external_force" in run else external_force)
             if contact is None and not _is_zero(force):
@@ -439,6 +444,10 @@ class Scenario:
 def _contact(origin: str, fields: dict[str, tuple[Any, str]]) -> ContactSpring:
     """The run's ContactSpring; ``measuring_only = true`` is the explicit lever_arm = 0."""
     fields = dict(fields)
+    for name, (value, where) in fields.items():
+        if name not in _CONTACT_KEYS:
+            raise ScenarioError(f"{origin}: unknown key {where} = {value!r}: expected one of "
+                                f"{', '.join(_CONTACT_KEYS)}")
     if "measuring_only" in fields:
         flag, where = fields.pop("measuring_only")
         if not isinstance(flag, bool):

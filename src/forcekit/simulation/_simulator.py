@@ -180,7 +180,9 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
     reference : float or Signal
         The controller's reference (rad or N).
     contact : ContactSpring, optional
-        The surface model; None for free motion.
+        The surface model; None for free motion.  Its force pushes the arm back
+        through ``contact.lever_arm``; ``ContactSpring.measuring_only(k)`` is the
+        analysis model of (5.8)-(5.9), whose force only the controller sees.
     surface : float or Signal
         Surface position xc (rad), possibly time-varying (held over each internal step).
     x0 : array_like, optional
