@@ -287,9 +287,11 @@ class StabilityMap:
 
 # --- the figure ----------------------------------------------------------------------------
 
-_CERT_COLORS = {"certified": "0.25", "not certified": "white", "trouble": "0.75"}
-_SIM_COLORS = {"settled": "0.25", "not settled": "0.6", "diverged": "white", "chattering": "0.85",
-               "error": "0.95"}
+# categorical colour maps (one colour per outcome, read off the colour bars): green for
+# certified / settled, red for diverged, neutral for inconclusive or failed evaluations
+_CERT_COLORS = {"certified": "#1a9850", "not certified": "#f0f0f0", "trouble": "#9e9ac8"}
+_SIM_COLORS = {"settled": "#1a9850", "not settled": "#fee08b", "diverged": "#d73027",
+               "chattering": "#fc8d59", "error": "#bdbdbd"}
 
 
 def _edges(values: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -307,7 +309,8 @@ def _edges(values: np.ndarray) -> tuple[np.ndarray, bool]:
 def plot_map(smap: StabilityMap, *, title: str | None = None):
     """Certified region (left) beside the simulated outcomes (right) on the first two axes.
 
-    The certified region's boundary is drawn over the simulated outcomes.  Maps
+    Each panel is a categorical colour map with a colour bar naming the
+    outcomes; the certified cells are hatched over the simulated outcomes.  Maps
     with more than two axes need the others fixed (one value).
 
     Returns
@@ -317,7 +320,7 @@ def plot_map(smap: StabilityMap, *, title: str | None = None):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
-    from matplotlib.patches import Patch, Rectangle
+    from matplotlib.patches import Rectangle
 
     spec = smap.spec
     names = list(spec.axes)
@@ -351,9 +354,16 @@ def plot_map(smap: StabilityMap, *, title: str | None = None):
     axes = fig.subplots(1, 2, sharex=True, sharey=True)
     cmap_c = ListedColormap(list(_CERT_COLORS.values()))
     cmap_s = ListedColormap(list(_SIM_COLORS.values()))
-    for ax, code, cmap, n, ttl in ((axes[0], cert_code, cmap_c, 3, "certified (Lyapunov/Popov)"),
-                                   (axes[1], sim_code, cmap_s, 5, "simulated (sampled-data loop); hatched: certified")):
-        ax.pcolormesh(xe, ye, code, cmap=cmap, vmin=-0.5, vmax=n - 0.5, edgecolors="0.8", linewidth=0.3)
+    for ax, code, cmap, names_c, ttl in (
+            (axes[0], cert_code, cmap_c, list(_CERT_COLORS), "certified (Lyapunov/Popov)"),
+            (axes[1], sim_code, cmap_s, sim_cats, "simulated (sampled-data loop); hatched: certified")):
+        n = len(names_c)
+        mesh = ax.pcolormesh(xe, ye, code, cmap=cmap, vmin=-0.5, vmax=n - 0.5, edgecolors="0.8",
+                             linewidth=0.3)
+        bar = fig.colorbar(mesh, ax=ax, ticks=np.arange(n), location="bottom", shrink=0.9,
+                           aspect=40, pad=0.02)
+        bar.ax.set_xticklabels(names_c, fontsize="small")
+        bar.ax.tick_params(length=0)
         ax.set_title(ttl, fontsize="medium")
         ax.set_xlabel(xname)
         if xlog:
@@ -363,16 +373,11 @@ def plot_map(smap: StabilityMap, *, title: str | None = None):
     # the certified cells hatched over the simulated outcomes
     for j, i in zip(*np.nonzero(cert_code == 0.0)):
         axes[1].add_patch(Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j], fill=False,
-                                    hatch="///", edgecolor="white", linewidth=0.0))
+                                    hatch="///", edgecolor="0.15", linewidth=0.0))
     if yname:
         axes[0].set_ylabel(yname)
     else:
         axes[0].set_yticks([])
-    axes[0].legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=k) for k, c in _CERT_COLORS.items()],
-                   fontsize="small", loc="upper left", bbox_to_anchor=(0, -0.14), ncol=3, frameon=False)
-    axes[1].legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=k) for k, c in _SIM_COLORS.items()]
-                   + [Patch(facecolor="0.6", edgecolor="white", hatch="///", label="certified")],
-                   fontsize="small", loc="upper left", bbox_to_anchor=(0, -0.14), ncol=3, frameon=False)
     fixed = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
                       for k, v in spec.fixed.items() if k not in ("solver", "Ts"))
     fig.suptitle(title or f"Stability map ({spec.kind}): {fixed}", fontsize="small")

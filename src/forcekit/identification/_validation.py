@@ -532,7 +532,11 @@ def plot_bode(*responses: FrequencyResponse, title: str | None = None):
 
 
 def plot_pole_zero(*maps: PoleZeroMap, title: str | None = None):
-    """Poles (x) and zeros (o), with the unit circle for discrete-time models."""
+    """Poles (x) and zeros (o), with the unit circle for discrete-time models.
+
+    The axes are the z plane (dimensionless) for discrete-time models and the s
+    plane (real part in 1/s, imaginary part in rad/s) for continuous-time ones.
+    """
     maps = _many(maps, PoleZeroMap, "plot_pole_zero")
     fig, (ax,) = _figure(1, 5.0)
     if any(m.Ts > 0 for m in maps):
@@ -547,8 +551,15 @@ def plot_pole_zero(*maps: PoleZeroMap, title: str | None = None):
                 label=f"{m.label + ': ' if m.label else ''}zeros")
     ax.axhline(0, color="0.8", linewidth=0.6)
     ax.axvline(0, color="0.8", linewidth=0.6)
-    ax.set_xlabel("real")
-    ax.set_ylabel("imaginary")
+    if all(m.Ts > 0 for m in maps):
+        ax.set_xlabel("Re z")
+        ax.set_ylabel("Im z")
+    elif not any(m.Ts > 0 for m in maps):
+        ax.set_xlabel("Re s (1/s)")
+        ax.set_ylabel("Im s (rad/s)")
+    else:  # mixed: z is dimensionless, s in 1/s
+        ax.set_xlabel("Re z, or Re s (1/s)")
+        ax.set_ylabel("Im z, or Im s (rad/s)")
     ax.set_title(title or "Poles (x) and zeros (o)", fontsize="medium")
     ax.legend(fontsize="small")
     return fig

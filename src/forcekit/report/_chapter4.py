@@ -348,17 +348,21 @@ def _figure(height: float, width: float = 6.4):
 
 
 def plot_step_response(o: Chapter4Outcome):
-    """Input torque and measured velocity with the first-order fit (as Fig 4.2)."""
+    """Input torque and simulated measured velocity with the first-order fit (as Fig 4.2).
+
+    Every record of this study is a simulated experiment, so the legends and
+    titles say "simulated" where the thesis' figures say "measured" or "true".
+    """
     d, s = o.step_data, o.step_estimate
     fig = _figure(4.6)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.plot(d.t, d.u[:, 0], color="black", linewidth=1.0)
     ax1.set_ylabel("Input (Nm)")
-    ax1.set_title("Step response experiment", fontsize="medium")
+    ax1.set_title("Step response experiment (simulated)", fontsize="medium")
     t = d.t
     fit = np.where(t >= s.step_time, s.initial + s.gain * s.amplitude
                    * -np.expm1(-(t - s.step_time) / s.T), s.initial)
-    ax2.plot(t, d.y[:, 0], color="0.55", linewidth=0.6, label="measured (differenced angle)")
+    ax2.plot(t, d.y[:, 0], color="0.55", linewidth=0.6, label="simulated experiment (differenced angle)")
     ax2.plot(t, fit, color="black", linewidth=1.2,
              label=f"first order: gain {s.gain:.3g} rad/s/Nm, T = {s.T:.3g} s")
     ax2.set_ylabel("Output (rad/sec)")
@@ -371,7 +375,7 @@ def plot_step_response(o: Chapter4Outcome):
 
 
 def plot_prbs(o: Chapter4Outcome):
-    """The PRBS torque and the measured motor angle (as Fig 4.3)."""
+    """The PRBS torque and the simulated measured motor angle (as Fig 4.3)."""
     d = o.prbs_data
     fig = _figure(4.6)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -380,8 +384,8 @@ def plot_prbs(o: Chapter4Outcome):
     ax1.set_title("Excitation signal", fontsize="medium")
     ax2.plot(d.t, d.y[:, 0], color="black", linewidth=0.8)
     ax2.set_ylabel("phi1 (rad)")
-    ax2.set_title("Process output", fontsize="medium")
-    ax2.set_xlabel("time")
+    ax2.set_title("Process output (simulated experiment)", fontsize="medium")
+    ax2.set_xlabel("time (sec)")
     for ax in (ax1, ax2):
         ax.grid(True, **_GRID)
     ax2.set_xlim(0, float(d.t[-1]))
@@ -399,7 +403,7 @@ def plot_bode(o: Chapter4Outcome):
     w = np.logspace(0, 3, 600)
     fig = _figure(5.6)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    curves = [(o.plant, dict(color="0.6", linewidth=2.6), "true plant"),
+    curves = [(o.plant, dict(color="0.6", linewidth=2.6), "simulated plant"),
               (o.pem.model_, dict(color="black", linewidth=1.0), "grey-box PEM estimate"),
               (irb2000_joint1(), dict(color="black", linewidth=0.8, linestyle=":"),
                "thesis model (4.7)")]
@@ -434,12 +438,15 @@ def plot_bode(o: Chapter4Outcome):
 
 
 def plot_pole_zero(o: Chapter4Outcome):
-    """Poles (x) and zeros (o) of the grey-box estimate and of the true plant (as Fig 4.5)."""
+    """Poles (x) and zeros (o) of the grey-box estimate and of the simulated plant (as Fig 4.5).
+
+    The continuous-time model's s plane: real part in 1/s, imaginary part in rad/s.
+    """
     import control
 
     fig = _figure(5.0, 5.4)
     ax = fig.subplots()
-    for model, color, size, label in ((o.plant, "0.6", 11, "true"),
+    for model, color, size, label in ((o.plant, "0.6", 11, "simulated plant"),
                                       (o.pem.model_, "black", 7, "estimated")):
         sys = model.to_statespace()
         p, z = control.poles(sys), control.zeros(sys)
@@ -453,27 +460,32 @@ def plot_pole_zero(o: Chapter4Outcome):
     ax.set_ylim(-150, 150)
     ax.set_aspect("equal")
     ax.grid(True, **_GRID)
-    ax.set_title("Pole-zero plot", fontsize="medium")
+    ax.set_xlabel("Re s (1/s)")
+    ax.set_ylabel("Im s (rad/s)")
+    ax.set_title("Pole-zero plot (s plane)", fontsize="medium")
     ax.legend(fontsize="small", frameon=False, loc="lower left")
     return fig
 
 
 def plot_validation(o: Chapter4Outcome):
-    """Measured and simulated motor angle on the validation record (as Fig 4.7)."""
+    """The simulated experiment and the estimated model's simulation on the validation record.
+
+    As Fig 4.7, whose "true process output" is here a simulated experiment.
+    """
     d = o.validation_data
     ys = o.pem.simulate(d, initial_state="estimate")
     fig = _figure(5.0)
     ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
-    ax1.plot(d.t, d.y[:, 0], color="0.6", linewidth=2.2, label="true process output")
+    ax1.plot(d.t, d.y[:, 0], color="0.6", linewidth=2.2, label="simulated experiment (process output)")
     ax1.plot(d.t, ys, color="black", linewidth=0.8,
              label=f"simulation of estimated ss-model (fit {o.validation_fit:.2f} %)")
     ax1.set_ylabel("position (rad)")
-    ax1.set_title("Comparison between simulated and true output for a PRBS signal",
+    ax1.set_title("Estimated model against the simulated experiment for a PRBS signal",
                   fontsize="medium")
     ax1.legend(fontsize="small", frameon=False, loc="best")
     ax2.plot(d.t, d.y[:, 0] - ys, color="black", linewidth=0.6)
     ax2.set_ylabel("error (rad)")
-    ax2.set_xlabel("time")
+    ax2.set_xlabel("time (sec)")
     for ax in (ax1, ax2):
         ax.grid(True, **_GRID)
     ax2.set_xlim(0, float(d.t[-1]))

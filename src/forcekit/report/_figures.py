@@ -197,9 +197,10 @@ def _legend(axes) -> None:
 
 
 def figure_png(fig, dpi: int = 120) -> bytes:
-    """The figure rendered as PNG bytes."""
+    """The figure rendered as PNG bytes, cropped to its drawn artists (nothing clipped)."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
+    # bbox_inches="tight" grows the canvas to any label a fixed layout left outside it
+    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
     return buffer.getvalue()
 
 

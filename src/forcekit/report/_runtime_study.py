@@ -152,7 +152,7 @@ def _plot_stop(rep):
     t = rep.t
     ax1.plot(t, rep.position, color="black", linewidth=1.0)
     ax1.set_ylabel("Position (rad)")
-    ax2.plot(t, rep.force, color="black", linewidth=1.0, label="measured force")
+    ax2.plot(t, rep.force, color="black", linewidth=1.0, label="force sensor (simulated joint)")
     ax2.axhline(FORCE_LIMIT, color="gray", linestyle="--", linewidth=0.8, label="force limit")
     ax2.set_ylabel("Force (N)")
     ax2.legend(frameon=False, loc="lower right")

@@ -14,6 +14,7 @@ Fig 6.3 (observer-based impedance control in contact).
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 
@@ -105,19 +106,26 @@ def plot_sensitivity(cases, required_ratio: float | None = None):
     matplotlib.figure.Figure
     """
     cases = tuple(cases)
-    fig = _figure(0.3 * len(cases) + 1.9)
+    # long case labels wrapped so that they fit beside the axes (constrained layout
+    # cannot shrink the axes below the width of its tick labels)
+    labels = [textwrap.fill(c.label, 28) for c in cases]
+    lines = sum(lab.count("\n") + 1 for lab in labels)
+    fig = _figure(0.3 * lines + 2.1)
     ax = fig.subplots()
     y = np.arange(len(cases))[::-1].astype(float)
-    for attr, style, label in (
+    # the forcekit observer's values above their markers, the thesis' below: equal
+    # ratios (load_gain = 0) do not print over each other
+    for attr, style, label, above in (
             ("ratio", dict(marker="o", color="black", markersize=5),
-             "forcekit observer (force input)"),
+             "forcekit observer (force input)", True),
             ("thesis_ratio", dict(marker="s", markerfacecolor="white", markeredgecolor="black",
-                                  markersize=5), "thesis' observer")):
+                                  markersize=5), "thesis' observer", False)):
         r = np.array([getattr(c, attr) for c in cases])
         ax.plot(r, y, linestyle="none", label=label, **style)
         for yi, ri in zip(y, r):
-            ax.annotate(f"{ri:.3g}", (ri, yi), xytext=(0, 5), textcoords="offset points",
-                        ha="center", fontsize="x-small")
+            ax.annotate(f"{ri:.3g}", (ri, yi), xytext=(0, 5 if above else -5),
+                        textcoords="offset points", ha="center",
+                        va="bottom" if above else "top", fontsize="x-small")
     if required_ratio is not None:
         ax.axvline(required_ratio, color="black", linestyle="--", linewidth=0.8,
                    label=f"required {required_ratio:g} (forcekit observer)")
@@ -126,9 +134,9 @@ def plot_sensitivity(cases, required_ratio: float | None = None):
     values = [x for c in cases for x in (c.ratio, c.thesis_ratio) if x > 0 and math.isfinite(x)]
     ax.set_xlim(0.5 * min([*values, 1.0]), 2.0 * max([*values, required_ratio or 1.0]))
     ax.set_ylim(-0.7, len(cases) - 0.3)
-    ax.set_yticks(y, [c.label for c in cases], fontsize="small")
-    ax.set_xlabel("RMS error ratio, differentiated / observer (log scale)")
+    ax.set_yticks(y, labels, fontsize="small")
+    ax.set_xlabel("RMS error ratio, differentiated / observer")
     ax.grid(True, **_GRID)
     ax.set_title("Sensitivity of the velocity-error ratios", fontsize="medium")
-    fig.legend(fontsize="small", frameon=False, loc="outside lower center", ncol=3)
+    fig.legend(fontsize="small", frameon=False, loc="outside lower center", ncol=2)
     return fig
