@@ -290,7 +290,7 @@ def _run_commands(readme: list[Block], tmp_path: Path, *, slow: bool) -> list[di
         shown = "forcekit " + " ".join(r["args"])
         if r["status"] != 0:
             failures.append(f"README.md:{r['line']}: `{shown}` exited {r['status']}:\n"
-                            f"{r['stderr'][-2000:]}")
+                            f"{r['stderr'][-2000:]}\n{r['stdout'][-2000:]}")
         elif "--json" in r["args"] and not parse_only:
             try:
                 json.loads(r["stdout"])

@@ -33,6 +33,10 @@ def _outside(fig) -> list[str]:
     Each axes' tight box holds everything it draws (tick labels, axis labels,
     title, legend); the figure's own legends and texts are checked one by one.
     """
+    if not hasattr(fig.canvas, "get_renderer"):      # a Figure() without a canvas of its own
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        FigureCanvasAgg(fig)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     box = fig.bbox

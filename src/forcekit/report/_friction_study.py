@@ -147,7 +147,7 @@ def _plot(ramp, releases):
     axq.set_ylabel("position (rad)")
     axw.plot(ramp.t, ramp.x[:, 1], color="black", linewidth=1.0)
     axw.set_ylabel("velocity (rad/sec)")
-    axw.set_xlabel("time(sec.)")
+    axw.set_xlabel("time (sec)")
     ax_rel = fig.add_subplot(grid[:, 1])
     for (name, (law, fractions)), color in zip(releases.items(), ("black", "0.45")):
         for with_f, ls in ((False, ":"), (True, "-")):

@@ -155,7 +155,7 @@ def _plot_stop(rep):
     ax2.plot(t, rep.force, color="black", linewidth=1.0, label="force sensor (simulated joint)")
     ax2.axhline(FORCE_LIMIT, color="gray", linestyle="--", linewidth=0.8, label="force limit")
     ax2.set_ylabel("Force (N)")
-    ax2.legend(frameon=False, loc="lower right")
+    ax2.legend(frameon=False, loc="center left")
     ax3.step(t, rep.command, where="post", color="gray", linewidth=0.8, label="controller command")
     ax3.step(t, rep.torque, where="post", color="black", linewidth=1.0, label="applied torque")
     ax3.set_ylabel("Torque (Nm)")
