@@ -163,3 +163,20 @@ def test_stability_map_is_a_colour_map_with_colour_bars(small_map):
         rgb = np.array([to_rgb(cmap(i)) for i in range(cmap.N)])
         assert np.ptp(rgb, axis=1).max() > 0.2              # colours, not shades of gray
     assert _outside(fig) == []
+
+
+# --- the runtime study's protective stop ------------------------------------------------
+
+def test_runtime_stop_figure_calls_the_simulated_sensor_simulated(preset, screen):
+    from forcekit.design import ImpedanceController
+    from forcekit.report._runtime_study import _plot_stop
+    from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
+
+    law = ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6)
+    rep = run_loop(law, SimulatedJoint(preset, contact=screen, surface=7.0), duration=1.0,
+                   reference=10.0, clock="simulated", limits=SafetyLimits(force=1.0))
+    fig = _plot_stop(rep)
+    texts = _legend_and_title_texts(fig)
+    assert any("force" in t for t in texts)
+    assert [t for t in texts if re.search(r"\bmeasured\b", t, re.I)] == []
+    assert _outside(fig) == []
