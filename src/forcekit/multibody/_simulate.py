@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import _validate as v
 from .._errors import DivergenceError, ParameterError
+from ..simulation._budget import check_run_size
 from ..simulation._plan import sample_count, substeps
 from ._arm import PlanarArm, mujoco_module
 from ._control import TaskSpaceImpedance
@@ -95,6 +96,8 @@ def simulate_arm(arm: PlanarArm, controller: TaskSpaceImpedance, *, duration: fl
         raise ParameterError(f"controller = {controller!r}: expected a TaskSpaceImpedance")
     n_sub, _ = substeps(controller.Ts, arm.physics_dt)
     N = sample_count(duration, controller.Ts)
+    # t, q (2), tip (2), force, screen and torque (2): nine floats per sample
+    check_run_size(duration, controller.Ts, N + 1, bytes_per_sample=72)
     ref = np.asarray(reference, dtype=float)
     if ref.shape != (2,) or not np.all(np.isfinite(ref)):
         raise ParameterError(f"reference = {reference!r}: expected a finite tip position (x, z) in m")

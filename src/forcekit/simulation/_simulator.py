@@ -29,6 +29,7 @@ from ..models._friction import JointFriction
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
 from ..signals import Signal, as_signal
 from . import _kernel
+from ._budget import check_run_size
 from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
 from ._stepper import PlantStepper
@@ -37,6 +38,11 @@ __all__ = ["simulate", "Engine"]
 
 Engine = Literal["compiled", "python"]
 _NO_CONTACT = ContactSpring(k=1.0)
+# Memory a run holds per controller sample (the engine's buffers and the result's
+# read-only copies: t, 4 states, command, force, two measurements, sensor noise)
+# and per internal step (the time grid and the sampled surface and force).
+_BYTES_PER_SAMPLE = 160
+_BYTES_PER_STEP = 48
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,8 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     Ts = getattr(controller, "Ts", None)
     n_sub, h = substeps(Ts, dt)
     grid = Grid(Ts=float(Ts), h=h, n_sub=n_sub, n_samples=sample_count(duration, Ts))
+    check_run_size(duration, grid.Ts, grid.n_samples + 1, bytes_per_sample=_BYTES_PER_SAMPLE,
+                   n_steps=grid.n_samples * n_sub + 1, bytes_per_step=_BYTES_PER_STEP)
     if contact is not None and not isinstance(contact, ContactSpring):
         raise ParameterError(f"contact = {contact!r}: expected a ContactSpring or None")
     contact_used = contact if contact is not None else _NO_CONTACT
