@@ -15,8 +15,9 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, Union
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
-from ..signals import Signal, as_signal
+from ..signals import Signal, as_signal, describe
 from . import _kernel
 from ._budget import check_run_size
 from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
@@ -37,6 +38,8 @@ from ._stepper import PlantStepper
 __all__ = ["simulate", "Engine"]
 
 Engine = Literal["compiled", "python"]
+# a number, a Signal, samples (t, values) or a function f(t) -> float (see signals.as_signal)
+SignalLike = Union[float, Signal, tuple, Callable[[float], float]]
 _NO_CONTACT = ContactSpring(k=1.0)
 # Memory a run holds per controller sample (the engine's buffers and the result's
 # read-only copies: t, 4 states, command, force, two measurements, sensor noise)
@@ -111,7 +114,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     n = A.shape[0]
     x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(-1)
     if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"x0 = {x0.tolist()!r}: expected {n} finite initial states")
+        raise ParameterError(f"x0 = {describe(x0)}: expected {n} finite initial states")
     Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.load_gain)
     stick, hold_row = None, None
     if friction is not None:
@@ -128,7 +131,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         raise ParameterError("surface: expected a finite surface velocity")
     ref = _sampled(as_signal("reference", reference), t_smp, "reference")
     if not np.all(np.isfinite(ref)):
-        raise ParameterError(f"reference = {reference!r}: expected finite values")
+        raise ParameterError(f"reference = {describe(reference)}: expected finite values")
     fext = _sampled(as_signal("external_force", external_force), t_int, "external_force")
     if contact is None and np.any(fext != 0):
         raise ParameterError(
@@ -165,10 +168,10 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     )
 
 
-def simulate(model, controller, *, duration: float, reference: float | Signal = 0.0,
-             contact: ContactSpring | None = None, surface: float | Signal = math.inf,
+def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
+             contact: ContactSpring | None = None, surface: SignalLike = math.inf,
              x0=None, position_sensor: PositionSensor | None = None,
-             force_sensor: ForceSensor | None = None, external_force: float | Signal = 0.0,
+             force_sensor: ForceSensor | None = None, external_force: SignalLike = 0.0,
              dt: float | None = None, torque_limit: float = math.inf,
              divergence_limit: float = 1e6, allow_true_state: bool | None = None,
              engine: Engine = "compiled", max_events: int = 10_000,
@@ -185,18 +188,22 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
         A discrete controller; its ``Ts`` (s) is the sample period.
     duration : float
         Simulated time (s).
-    reference : float or Signal
-        The controller's reference (rad or N).
+    reference : float, Signal, (t, values) or callable
+        The controller's reference (rad or N), read at the samples: a number, a
+        :class:`~forcekit.signals.Signal`, samples with their times ``(t, values)``
+        (linear between them, :class:`~forcekit.signals.Interpolated`) or a
+        function ``f(t) -> float`` (:func:`~forcekit.signals.as_signal`).
     contact : ContactSpring, optional
         The surface model; None for free motion.
-    surface : float or Signal
-        Surface position xc (rad), possibly time-varying (held over each internal step).
+    surface : float, Signal, (t, values) or callable
+        Surface position xc (rad), possibly time-varying (held over each internal
+        step); the same forms as ``reference``.
     x0 : array_like, optional
         Initial plant state (default at rest at 0).
     position_sensor, force_sensor : SensorModel, optional
         Sensor models (default ideal): :class:`PositionSensor`, :class:`ForceSensor`,
         or, with ``engine='python'``, any object with ``start(Ts, n_samples)``.
-    external_force : float or Signal
+    external_force : float, Signal, (t, values) or callable
         A force on the end effector (N), positive like the contact force (pushing
         against +x), e.g. a hand pushing the arm. It acts through
         ``contact.load_gain`` and the force sensor measures it with the contact
