@@ -100,3 +100,21 @@ def test_bad_input():
         # a stiffness far beyond what a 5 ms loop can hold
         simulate_arm(PlanarArm(torque_limit=1e6), TaskSpaceImpedance(ARM, K=1e6, D=0.0),
                      duration=2.0, reference=(0.4, 0.2), divergence_limit=1e2)
+
+
+def test_arm_result_exports_to_csv_parquet_and_pandas(pressing, tmp_path):
+    pd = pytest.importorskip("pandas")
+    res = pressing[2]
+    cols = res.columns()
+    assert list(cols) == ["t_s", "q1_rad", "q2_rad", "tip_x_m", "tip_z_m", "force_N", "screen_m",
+                          "tau1_Nm", "tau2_Nm"]
+    frame = res.to_pandas()
+    np.testing.assert_array_equal(frame["tip_x_m"].to_numpy(), res.tip[:, 0])
+    np.testing.assert_array_equal(frame[["tau1_Nm", "tau2_Nm"]].to_numpy()[:-1], res.torque)
+    assert frame[["tau1_Nm", "tau2_Nm"]].iloc[-1].isna().all()     # held torque: none after the end
+    assert frame.attrs["Ts"] == pytest.approx(pressing[0].Ts)
+    pd.testing.assert_frame_equal(pd.read_csv(res.to_csv(tmp_path / "arm.csv")), frame, check_exact=True,
+                                  check_dtype=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(res.to_parquet(tmp_path / "arm.parquet")), frame,
+                                  check_exact=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.csv", "arm.parquet"]   # atomic: no temporaries

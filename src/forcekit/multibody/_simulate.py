@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .. import _validate as v
 from .._errors import DivergenceError, ParameterError
+from .._tables import to_pandas, write_csv, write_parquet
 from ..simulation._budget import check_run_size
 from ..simulation._plan import sample_count, substeps
 from ._arm import PlanarArm, mujoco_module
@@ -53,6 +55,40 @@ class ArmResult:
     def final(self) -> dict[str, float]:
         return {"x": float(self.tip[-1, 0]), "z": float(self.tip[-1, 1]),
                 "force": float(self.force[-1]), "screen": float(self.screen[-1])}
+
+    # --- export -----------------------------------------------------------
+    def columns(self) -> dict[str, np.ndarray]:
+        """The signals as named columns, units in the names (as the one-joint result's).
+
+        The torques are held from each sample to the next, so the last row's are NaN.
+        """
+        tau = np.vstack([self.torque, np.full((1, 2), np.nan)])
+        return {
+            "t_s": self.t,
+            "q1_rad": self.q[:, 0],
+            "q2_rad": self.q[:, 1],
+            "tip_x_m": self.tip[:, 0],
+            "tip_z_m": self.tip[:, 1],
+            "force_N": self.force,
+            "screen_m": self.screen,
+            "tau1_Nm": tau[:, 0],
+            "tau2_Nm": tau[:, 1],
+        }
+
+    def _meta(self) -> dict:
+        return {"Ts": float(self.t[1] - self.t[0]) if self.t.size > 1 else None}
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` to a CSV file (atomically); returns the path."""
+        return write_csv(path, self.columns())
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write :meth:`columns` to a Parquet file (atomically), the period in the metadata."""
+        return write_parquet(path, self.columns(), self._meta())
+
+    def to_pandas(self):
+        """:meth:`columns` as a :class:`pandas.DataFrame` (needs ``forcekit[pandas]``)."""
+        return to_pandas(self.columns(), self._meta())
 
 
 def _contact_force(mj, model, data, tip_geom, plate_geom, buf) -> float:

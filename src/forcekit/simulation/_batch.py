@@ -12,11 +12,13 @@ import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import ParameterError
+from .._tables import to_pandas, write_csv, write_parquet
 from ..design._controller import Controller
 from ..models._contact import ContactSpring
 from . import _kernel
@@ -83,6 +85,21 @@ class BatchResult:
         cols.update(final_force_N=self.final_force, max_force_N=self.max_force,
                     switches=self.switches, status=self.status, t_end_s=self.t_end)
         return cols
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` (one row per parameter set) to a CSV file, atomically."""
+        return write_csv(path, self.columns())
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write :meth:`columns` to a Parquet file, atomically, the status names in the metadata."""
+        return write_parquet(path, self.columns(), {"status_names": STATUS_NAMES})
+
+    def to_pandas(self):
+        """:meth:`columns` as a :class:`pandas.DataFrame`, one row per parameter set.
+
+        Needs pandas (``pip install 'forcekit[pandas]'``).
+        """
+        return to_pandas(self.columns(), {"status_names": dict(STATUS_NAMES)})
 
 
 def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int) -> tuple[np.ndarray, np.ndarray]:

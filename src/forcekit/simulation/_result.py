@@ -1,4 +1,4 @@
-"""The immutable result of a simulation, and its export to CSV and Parquet."""
+"""The immutable result of a simulation, and its export to CSV, Parquet and pandas."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .._tables import to_pandas, write_csv, write_parquet
 from .._validate import frozen
-
-from .._io import atomic_path
 
 __all__ = ["SimulationResult"]
 
@@ -104,25 +103,20 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the columns to a CSV file (atomically); returns the path."""
-        cols = self.columns()
-        data = np.column_stack(list(cols.values()))
-        with atomic_path(path) as tmp:
-            np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
-        return Path(path)
+        return write_csv(path, self.columns())
 
     def to_parquet(self, path: str | Path) -> Path:
         """Write the columns to a Parquet file (atomically), metadata included."""
-        import json
+        return write_parquet(path, self.columns(), {"Ts": self.Ts, **_jsonable(self.meta)})
 
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+    def to_pandas(self):
+        """The columns as a :class:`pandas.DataFrame` (one row per sample).
 
-        table = pa.table(self.columns())
-        meta = {b"forcekit": json.dumps({"Ts": self.Ts, **_jsonable(self.meta)}).encode()}
-        table = table.replace_schema_metadata(meta)
-        with atomic_path(path) as tmp:
-            pq.write_table(table, tmp)
-        return Path(path)
+        ``attrs`` holds ``Ts`` (s), ``meta`` and the contact ``events`` (time in s,
+        new mode).  Needs pandas (``pip install 'forcekit[pandas]'``).
+        """
+        return to_pandas(self.columns(), {"Ts": self.Ts, "meta": dict(self.meta),
+                                          "events": self.events.tolist()})
 
 
 def _jsonable(obj: Any) -> Any:
