@@ -116,17 +116,32 @@ def test_statespace_round_trip():
         irb2000_joint1().theta
 
 
-@pytest.mark.parametrize("mat, idx, value", [("A", (0, 2), 0.5), ("A", (1, 2), 1.0),
-                                             ("A", (2, 3), 2.0), ("B", (2, 0), 1.0),
-                                             ("C", (0, 1), 1.0), ("D", (0, 0), 1.0)])
-def test_from_statespace_rejects_broken_structure(mat, idx, value):
+def _broken(mat, idx, value):
     j = irb2000_joint1()
     m = dict(A=j.A.copy(), B=j.B.reshape(4, 1).copy(), C=j.C.reshape(1, 4).copy(), D=[[0.0]])
     m[mat] = np.array(m[mat], dtype=float)
     m[mat][idx] = value
-    sys = control.ss(m["A"], m["B"], m["C"], m["D"])
-    with pytest.raises(ParameterError, match=rf"{mat}\[{idx[0]},{idx[1]}\]"):
-        TwoMassJoint.from_statespace(sys)
+    return control.ss(m["A"], m["B"], m["C"], m["D"])
+
+
+@pytest.mark.parametrize("mat, idx, value, why", [
+    ("A", (0, 2), 0.5, "no pole at s = 0"), ("A", (1, 2), 1.0, "no pole at s = 0"),
+    ("C", (0, 1), 1.0, "relative degree 1"), ("D", (0, 0), 1.0, "relative degree 0")])
+def test_from_statespace_rejects_broken_structure(mat, idx, value, why):
+    # not a (4.5) transfer function: refused with the reason and the entry that leaves (4.5)
+    with pytest.raises(ParameterError, match=rf"{why}.*{mat}\[{idx[0]},{idx[1]}\]"):
+        TwoMassJoint.from_statespace(_broken(mat, idx, value))
+
+
+@pytest.mark.parametrize("mat, idx, value", [("A", (2, 3), 2.0), ("B", (2, 0), 1.0)])
+def test_from_statespace_reads_other_coordinates_of_a_45_transfer_function(mat, idx, value):
+    # these entries leave the (4.5) coordinates but not its transfer-function form
+    # (phi2' = 2 w2 rescales w2; torque into phi2' keeps relative degree 2 and the
+    # integrator), so any realisation of the same transfer function is accepted
+    sys = _broken(mat, idx, value)
+    j = TwoMassJoint.from_statespace(sys)
+    w = 1j * np.logspace(0, 4, 200)
+    np.testing.assert_allclose(j.to_statespace()(w), sys(w), rtol=1e-6)
 
 
 def test_from_statespace_rejects_wrong_size():

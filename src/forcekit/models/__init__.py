@@ -20,3 +20,7 @@ __all__ = [
 from ._model_file import load_model, save_model  # noqa: E402  (model files, TOML)
 
 __all__ += ["save_model", "load_model"]
+
+from ._lti_plant import PlantConversion, two_mass_from_lti  # noqa: E402  (python-control systems)
+
+__all__ += ["PlantConversion", "two_mass_from_lti"]

@@ -159,21 +159,47 @@ class TwoMassJoint:
         return cls(tuple(theta), name=name)
 
     @classmethod
-    def from_statespace(cls, sys: control.StateSpace, *, name: str = "") -> TwoMassJoint:
-        """Read th1..th7 from a 4-state SISO system with the structure of (4.5).
+    def from_statespace(cls, sys: control.StateSpace | control.TransferFunction, *, name: str = "",
+                        rtol: float = 1e-4) -> TwoMassJoint:
+        """The joint of any realisation of the (4.5) transfer functions.
 
-        Structural entries (fixed zeros and ones, A[1,2] = -A[1,0],
-        A[3,2] = -A[3,0], B = [0, th4, 0, 0], C = [1, 0, 0, 0], D = 0) must hold
-        to a relative tolerance of 1e-9 of the largest entry of A.
+        ``sys`` is a continuous-time :class:`control.StateSpace` or
+        :class:`control.TransferFunction` with input ``'tau'`` (motor torque, Nm;
+        a single input may keep its default name) and optionally ``'load'`` (load
+        torque on the arm, Nm), output ``'phi1'`` (motor angle, rad) and
+        optionally ``'phi2'`` (arm angle).  Any coordinates are accepted: the
+        thetas come from the transfer-function coefficients (common factors
+        cancelled first), see :func:`forcekit.models.two_mass_from_lti`, which
+        also reports the discrepancy.  ``tau -> phi1`` alone fixes six thetas;
+        the seventh comes from the load input, the arm-angle output or, with
+        neither, the consistency relation th6/th2 = th7/th1.  A system already
+        in the (4.5) coordinates is read exactly, consistent or not.
 
         Raises
         ------
         ParameterError
-            Naming the first (0-based) entry that breaks the structure.
+            Naming why the system is not of the (4.5) structure (its type, the
+            inputs or outputs, the order or relative degree of ``tau -> phi1``, a
+            missing integrator, a channel differing by more than ``rtol``) and,
+            for a 4-state SISO realisation, the first (0-based) entry that leaves
+            the (4.5) coordinates.
 
         References
         ----------
-        Henriksson 2000, eq. (4.5).
+        Henriksson 2000, eqs. (4.4)-(4.6).
+        """
+        from ._lti_plant import two_mass_from_lti
+
+        return two_mass_from_lti(sys, rtol=rtol, name=name).joint
+
+    @classmethod
+    def _from_exact_realisation(cls, sys: control.StateSpace, *, name: str = "") -> TwoMassJoint:
+        """Read th1..th7 from a 4-state SISO system in the coordinates of (4.5).
+
+        Structural entries (fixed zeros and ones, A[1,2] = -A[1,0],
+        A[3,2] = -A[3,0], B = [0, th4, 0, 0], C = [1, 0, 0, 0], D = 0) must hold
+        to a relative tolerance of 1e-9 of the largest entry of A; else a
+        ParameterError names the first (0-based) entry that breaks it.
         """
         if not isinstance(sys, control.StateSpace):
             raise _fail("sys", type(sys).__name__, "a control.StateSpace")

@@ -21,6 +21,7 @@ from .._errors import ParameterError
 from .._tables import to_pandas, write_csv, write_parquet
 from ..design._controller import Controller
 from ..models._contact import ContactSpring
+from ..models._lti_plant import as_plant
 from . import _kernel
 from ._plan import augmented, discretise, friction_modes, mode_matrices
 from ._simulator import prepare
@@ -171,6 +172,7 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
             raise ParameterError(f"params[{name!r}]: expected finite values, found NaN or inf")
     if (any(n in arrays for n in _CONTACT_FIELDS) or "xc" in arrays) and contact is None:
         raise ParameterError("params: contact fields or xc are swept, but contact = None")
+    model, _ = as_plant(model)           # a python-control system, read as (4.5)
     run = prepare(model, controller, duration=duration, reference=reference, contact=contact,
                   surface=surface if "xc" not in arrays else 0.0, x0=x0, dt=dt,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,

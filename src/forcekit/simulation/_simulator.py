@@ -27,6 +27,7 @@ from ..design._controller import Controller
 from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
+from ..models._lti_plant import PlantConversion, as_plant
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
 from ..signals import Signal, as_signal, describe
 from . import _kernel
@@ -76,6 +77,7 @@ class _Run:
     Gam_stick: np.ndarray | None = None
     Maug_stick: np.ndarray | None = None
     hold_row: np.ndarray | None = None        # holding torque = -(hold_row x) - u
+    plant_conversion: PlantConversion | None = None   # a python-control plant, read as (4.5)
 
 
 def _sampled(sig: Signal, t: np.ndarray, what: str, deriv: bool = False) -> np.ndarray:
@@ -110,6 +112,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         raise ParameterError(f"contact = {contact!r}: expected a ContactSpring or None")
     contact_used = contact if contact is not None else _NO_CONTACT
     surface = as_signal("surface", surface if contact is not None else math.inf)
+    model, conversion = as_plant(model)
     A, B, B_load = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     n = A.shape[0]
     x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(-1)
@@ -165,6 +168,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         Gam_stick=None if stick is None else stick[1],
         Maug_stick=None if stick is None else stick[2],
         hold_row=hold_row,
+        plant_conversion=conversion,
     )
 
 
@@ -181,9 +185,14 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
 
     Parameters
     ----------
-    model : TwoMassJoint
-        The plant (any object with ``A``, ``B``, ``B_load``; states
-        [motor pos, motor vel, arm pos, arm vel]).
+    model : TwoMassJoint, control.StateSpace or control.TransferFunction
+        The plant: any object with ``A``, ``B``, ``B_load`` (states [motor pos,
+        motor vel, arm pos, arm vel]), or a python-control system with inputs
+        named ``'tau'`` (and ``'load'``) and output ``'phi1'`` (and ``'phi2'``),
+        in any coordinates: it is read as the two-mass joint of eq. (4.5) by
+        :func:`~forcekit.models.two_mass_from_lti` (refused, naming why, if it
+        is not one) and ``result.meta['plant']`` records the thetas, what fixed
+        the seventh and the discrepancy.
     controller : Controller
         A discrete controller; its ``Ts`` (s) is the sample period.
     duration : float
@@ -268,8 +277,14 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
         t=t, x=out["x"], u=np.append(out["u"], np.nan), force=out["f"],
         position_measured=out["qm"], force_measured=out["fm"],
         reference=np.broadcast_to(run.ref, t.shape), surface=np.broadcast_to(xc_s, t.shape),
-        events=out["events"], Ts=g.Ts, meta=dict(meta or {}),
+        events=out["events"], Ts=g.Ts, meta=_meta(run, meta),
     )
+
+
+def _meta(run: _Run, meta: dict[str, Any] | None) -> dict[str, Any]:
+    """The caller's meta, with how a python-control plant was read (theta, discrepancy)."""
+    plant = {} if run.plant_conversion is None else {"plant": run.plant_conversion.summary()}
+    return {**plant, **(meta or {})}
 
 
 def _raise_status(status: int, t_fail: float, run: _Run) -> None:
