@@ -114,6 +114,37 @@ class Controller(ABC):
         """A stateful stepper for a fixed-rate loop."""
         return ControllerSession(self, position0, reference0)
 
+    # --- the linear part, exported -----------------------------------------
+    # Controller-state slots that are logic, not dynamics (held at these values
+    # in the linear part); and a name for every slot.
+    _logic_states: ClassVar[dict[int, float]] = {}
+    _state_names: ClassVar[tuple[str, ...]] = ()
+
+    def to_statespace(self):
+        """The law's linear part as a discrete-time :class:`control.StateSpace` (dt = Ts).
+
+        Inputs ``position_measured`` (rad), ``force_measured`` (N) and
+        ``reference`` (rad, or N for the force laws), plus ``motor_velocity``
+        (rad/s) with ``velocity='true'``; output ``torque`` (Nm).  It equals
+        :meth:`step` while nothing saturates (torque and position-reference
+        limits are left out); an impedance law with a ``switch_time`` is
+        exported after the switch.  Start it from :meth:`linear_state`.
+        """
+        import control
+
+        from ._export import linear_part
+
+        A, B, C, D, keep, inputs = linear_part(self)
+        states = [self._state_names[j] if j < len(self._state_names) else f"s[{j}]" for j in keep]
+        return control.ss(A, B, C, D, dt=self.Ts, inputs=inputs, outputs=["torque"], states=states)
+
+    def linear_state(self, state: np.ndarray) -> np.ndarray:
+        """The state of :meth:`to_statespace` that continues from a controller state."""
+        from ._export import linear_part
+
+        keep = linear_part(self)[4]
+        return np.asarray(state, dtype=float)[keep].copy()
+
 
 class ControllerSession:
     """A controller with its state, stepped once per sample by a fixed-rate loop.

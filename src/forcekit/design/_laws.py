@@ -72,6 +72,7 @@ class ImpedanceController(Controller):
 
     kind = 0
     state_size = k.IMP_NS
+    _state_names = ("integral", "derivative_filter", "previous_error", "reference_filtered")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ImpedanceController.K", self.K))
@@ -139,6 +140,7 @@ class ComplianceController(Controller):
 
     kind = 1
     state_size = k.PD_NS
+    _state_names = ("derivative_filter", "previous_position", "reference_filtered")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ComplianceController.K", self.K))
@@ -206,6 +208,8 @@ class DirectForceController(Controller):
     kind = 2
     state_size = k.DF_NS
     reference_unit = "N"
+    _state_names = ("force_integral", "derivative_filter", "previous_position",
+                    "reference_filtered", "position_offset", "position_reference")
 
     def __post_init__(self) -> None:
         n = "DirectForceController"

@@ -41,6 +41,22 @@ _INF = math.inf
 class _ObserverLaw(Controller):
     kind = 3
     state_size = k.OB_NS
+    # the linear part: observer started, the impedance force term switched on
+    _logic_states = {k.OB_S_STARTED: 1.0, k.OB_S_ON: 1.0}
+    _state_names = ("phi1_hat", "w1_hat", "phi2_hat", "w2_hat", "force_integral",
+                    "bumpless_offset", "position_offset", "position_reference", "switched_on",
+                    "previous_torque", "previous_force", "started")
+
+    def linear_state(self, state: np.ndarray) -> np.ndarray:
+        """As :meth:`Controller.linear_state`; before the first step (no prediction
+        yet) the estimate is taken back one period, so that the exported system's
+        prediction lands on it."""
+        state = np.array(state, dtype=float)
+        if state[k.OB_S_STARTED] == 0.0:
+            xh = state[k.OB_S_XH:k.OB_S_XH + 4]
+            rhs = (xh - self.observer.Gu * state[k.OB_S_UP] - self.observer.Gf * state[k.OB_S_FP])
+            state[k.OB_S_XH:k.OB_S_XH + 4] = np.linalg.solve(self.observer.Phi, rhs)
+        return super().linear_state(state)
 
     def _check_designs(self) -> None:
         name = type(self).__name__
