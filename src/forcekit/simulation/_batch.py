@@ -13,13 +13,16 @@ import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import ParameterError
+from .._tables import to_pandas, write_csv, write_parquet
 from ..design._controller import Controller
 from ..models._contact import ContactSpring
+from ..models._lti_plant import as_plant
 from . import _kernel
 from ._plan import augmented, discretise, friction_modes, mode_matrices
 from ._simulator import prepare
@@ -84,6 +87,21 @@ class BatchResult:
         cols.update(final_force_N=self.final_force, max_force_N=self.max_force,
                     switches=self.switches, status=self.status, t_end_s=self.t_end)
         return cols
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` (one row per parameter set) to a CSV file, atomically."""
+        return write_csv(path, self.columns())
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write :meth:`columns` to a Parquet file, atomically, the status names in the metadata."""
+        return write_parquet(path, self.columns(), {"status_names": STATUS_NAMES})
+
+    def to_pandas(self):
+        """:meth:`columns` as a :class:`pandas.DataFrame`, one row per parameter set.
+
+        Needs pandas (``pip install 'forcekit[pandas]'``).
+        """
+        return to_pandas(self.columns(), {"status_names": dict(STATUS_NAMES)})
 
 
 def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,6 +181,7 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
             raise ParameterError(f"params[{name!r}]: expected finite values, found NaN or inf")
     if (any(n in arrays for n in _CONTACT_FIELDS) or "xc" in arrays) and contact is None:
         raise ParameterError("params: contact fields or xc are swept, but contact = None")
+    model, _ = as_plant(model)           # a python-control system, read as (4.5)
     run = prepare(model, controller, duration=duration, reference=reference, contact=contact,
                   surface=surface if "xc" not in arrays else 0.0, x0=x0, dt=dt,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,

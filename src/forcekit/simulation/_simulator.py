@@ -15,8 +15,9 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, Union
 
 import numpy as np
 
@@ -26,9 +27,11 @@ from ..design._controller import Controller
 from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
+from ..models._lti_plant import PlantConversion, as_plant
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
-from ..signals import Signal, as_signal
+from ..signals import Signal, as_signal, describe
 from . import _kernel
+from ._budget import check_run_size
 from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
 from ._stepper import PlantStepper
@@ -36,7 +39,14 @@ from ._stepper import PlantStepper
 __all__ = ["simulate", "Engine"]
 
 Engine = Literal["compiled", "python"]
+# a number, a Signal, samples (t, values) or a function f(t) -> float (see signals.as_signal)
+SignalLike = Union[float, Signal, tuple, Callable[[float], float]]
 _NO_CONTACT = ContactSpring.measuring_only(k=1.0)  # free motion: nothing to locate
+# Memory a run holds per controller sample (the engine's buffers and the result's
+# read-only copies: t, 4 states, command, force, two measurements, sensor noise)
+# and per internal step (the time grid and the sampled surface and force).
+_BYTES_PER_SAMPLE = 160
+_BYTES_PER_STEP = 48
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,7 @@ class _Run:
     Gam_stick: np.ndarray | None = None
     Maug_stick: np.ndarray | None = None
     hold_row: np.ndarray | None = None        # holding torque = -(hold_row x) - u
+    plant_conversion: PlantConversion | None = None   # a python-control plant, read as (4.5)
 
 
 def _sampled(sig: Signal, t: np.ndarray, what: str, deriv: bool = False) -> np.ndarray:
@@ -95,15 +106,18 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     Ts = getattr(controller, "Ts", None)
     n_sub, h = substeps(Ts, dt)
     grid = Grid(Ts=float(Ts), h=h, n_sub=n_sub, n_samples=sample_count(duration, Ts))
+    check_run_size(duration, grid.Ts, grid.n_samples + 1, bytes_per_sample=_BYTES_PER_SAMPLE,
+                   n_steps=grid.n_samples * n_sub + 1, bytes_per_step=_BYTES_PER_STEP)
     if contact is not None and not isinstance(contact, ContactSpring):
         raise ParameterError(f"contact = {contact!r}: expected a ContactSpring or None")
     contact_used = contact if contact is not None else _NO_CONTACT
     surface = as_signal("surface", surface if contact is not None else math.inf)
+    model, conversion = as_plant(model)
     A, B, B_load = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     n = A.shape[0]
     x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(-1)
     if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"x0 = {x0.tolist()!r}: expected {n} finite initial states")
+        raise ParameterError(f"x0 = {describe(x0)}: expected {n} finite initial states")
     Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.lever_arm)
     stick, hold_row = None, None
     if friction is not None:
@@ -120,7 +134,7 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         raise ParameterError("surface: expected a finite surface velocity")
     ref = _sampled(as_signal("reference", reference), t_smp, "reference")
     if not np.all(np.isfinite(ref)):
-        raise ParameterError(f"reference = {reference!r}: expected finite values")
+        raise ParameterError(f"reference = {describe(reference)}: expected finite values")
     fext = _sampled(as_signal("external_force", external_force), t_int, "external_force")
     if contact is None and np.any(fext != 0):
         raise ParameterError(
@@ -154,13 +168,14 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
         Gam_stick=None if stick is None else stick[1],
         Maug_stick=None if stick is None else stick[2],
         hold_row=hold_row,
+        plant_conversion=conversion,
     )
 
 
-def simulate(model, controller, *, duration: float, reference: float | Signal = 0.0,
-             contact: ContactSpring | None = None, surface: float | Signal = math.inf,
+def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
+             contact: ContactSpring | None = None, surface: SignalLike = math.inf,
              x0=None, position_sensor: PositionSensor | None = None,
-             force_sensor: ForceSensor | None = None, external_force: float | Signal = 0.0,
+             force_sensor: ForceSensor | None = None, external_force: SignalLike = 0.0,
              dt: float | None = None, torque_limit: float = math.inf,
              divergence_limit: float = 1e6, allow_true_state: bool | None = None,
              engine: Engine = "compiled", max_events: int = 10_000,
@@ -170,27 +185,36 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
 
     Parameters
     ----------
-    model : TwoMassJoint
-        The plant (any object with ``A``, ``B``, ``B_load``; states
-        [motor pos, motor vel, arm pos, arm vel]).
+    model : TwoMassJoint, control.StateSpace or control.TransferFunction
+        The plant: any object with ``A``, ``B``, ``B_load`` (states [motor pos,
+        motor vel, arm pos, arm vel]), or a python-control system with inputs
+        named ``'tau'`` (and ``'load'``) and output ``'phi1'`` (and ``'phi2'``),
+        in any coordinates: it is read as the two-mass joint of eq. (4.5) by
+        :func:`~forcekit.models.two_mass_from_lti` (refused, naming why, if it
+        is not one) and ``result.meta['plant']`` records the thetas, what fixed
+        the seventh and the discrepancy.
     controller : Controller
         A discrete controller; its ``Ts`` (s) is the sample period.
     duration : float
         Simulated time (s).
-    reference : float or Signal
-        The controller's reference (rad or N).
+    reference : float, Signal, (t, values) or callable
+        The controller's reference (rad or N), read at the samples: a number, a
+        :class:`~forcekit.signals.Signal`, samples with their times ``(t, values)``
+        (linear between them, :class:`~forcekit.signals.Interpolated`) or a
+        function ``f(t) -> float`` (:func:`~forcekit.signals.as_signal`).
     contact : ContactSpring, optional
         The surface model; None for free motion.  Its force pushes the arm back
         through ``contact.lever_arm``; ``ContactSpring.measuring_only(k)`` is the
         analysis model of (5.8)-(5.9), whose force only the controller sees.
-    surface : float or Signal
-        Surface position xc (rad), possibly time-varying (held over each internal step).
+    surface : float, Signal, (t, values) or callable
+        Surface position xc (rad), possibly time-varying (held over each internal
+        step); the same forms as ``reference``.
     x0 : array_like, optional
         Initial plant state (default at rest at 0).
     position_sensor, force_sensor : SensorModel, optional
         Sensor models (default ideal): :class:`PositionSensor`, :class:`ForceSensor`,
         or, with ``engine='python'``, any object with ``start(Ts, n_samples)``.
-    external_force : float or Signal
+    external_force : float, Signal, (t, values) or callable
         A force on the end effector (N), positive like the contact force (pushing
         against +x), e.g. a hand pushing the arm. It acts through
         ``contact.lever_arm`` and the force sensor measures it with the contact
@@ -255,8 +279,14 @@ def simulate(model, controller, *, duration: float, reference: float | Signal = 
         t=t, x=out["x"], u=np.append(out["u"], np.nan), force=out["f"],
         position_measured=out["qm"], force_measured=out["fm"],
         reference=np.broadcast_to(run.ref, t.shape), surface=np.broadcast_to(xc_s, t.shape),
-        events=out["events"], Ts=g.Ts, meta=dict(meta or {}),
+        events=out["events"], Ts=g.Ts, meta=_meta(run, meta),
     )
+
+
+def _meta(run: _Run, meta: dict[str, Any] | None) -> dict[str, Any]:
+    """The caller's meta, with how a python-control plant was read (theta, discrepancy)."""
+    plant = {} if run.plant_conversion is None else {"plant": run.plant_conversion.summary()}
+    return {**plant, **(meta or {})}
 
 
 def _raise_status(status: int, t_fail: float, run: _Run) -> None:
