@@ -64,7 +64,7 @@ def test_simulate_takes_arrays_and_functions_like_the_equivalent_signal(preset):
     moving = simulate(preset, LAW, duration=2.0, reference=10.0, contact=ContactSpring(k=5.0),
                       surface=(np.array([0.0, 2.0]), np.array([7.0, 6.0])))
     np.testing.assert_allclose(moving.surface, 7.0 - 0.5 * moving.t, rtol=1e-12)
-    pushed = simulate(preset, LAW, duration=1.0, contact=ContactSpring(load_gain=0.01),
+    pushed = simulate(preset, LAW, duration=1.0, contact=ContactSpring(lever_arm=0.01),
                       external_force=lambda s: 10.0)
     assert np.all(pushed.force == 10.0)
 

@@ -32,7 +32,7 @@ from forcekit.models import irb2000_joint1
 JOINT = irb2000_joint1()
 FEEDBACK = lqr_design(JOINT, K=40, D=1, R=1000)
 OBSERVER = butterworth_observer(JOINT, 110)
-OBSERVER_LOAD = butterworth_observer(JOINT, 110, load_gain=0.006)   # the force enters the observer
+OBSERVER_LOAD = butterworth_observer(JOINT, 110, lever_arm=0.006)   # the force enters the observer
 
 LAWS = {
     ImpedanceController: [ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0),
