@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -55,8 +56,9 @@ source = "test"
 """
 
 
-def forcekit_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
+def forcekit_cli(*args: str, cwd: Path | None = None,
+                 env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, **(env_extra or {})}
     env["PYTHONPATH"] = os.pathsep.join(p for p in (SRC, env.get("PYTHONPATH")) if p)
     return subprocess.run([sys.executable, "-m", "forcekit.cli", *args], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=300)
@@ -173,3 +175,87 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, old, new, words):
     for w in words:
         assert w in proc.stderr, (w, proc.stderr)
     assert not out.exists() or not any(out.iterdir())
+
+
+# --- issue 9: checks that fail, scenarios each command serves, skipped data, safe names
+
+def test_simulate_exits_1_on_a_failing_check_and_its_json_carries_the_checks(tmp_path):
+    done = forcekit_cli("simulate", str(short_scenario(tmp_path, 50.0, "far")), "--json")
+    assert done.returncode == 1, done.stderr
+    doc = json.loads(done.stdout)
+    (check,) = doc["checks"]
+    assert doc["passed"] is False and check["pass"] is False and check["outcome"] == "fail"
+    assert (check["name"], check["quantity"], check["unit"], check["status"]) == (
+        "far", "final.x3", "rad", "reproduced")
+    assert check["comparison"] == "~" and check["bound"] == 50.0 and check["tolerance"] == {"atol": 1.0}
+    assert isinstance(check["value"], float) and "final.x3" in check["text"]
+    done = forcekit_cli("simulate", str(short_scenario(tmp_path, 50.0, "far")))
+    assert done.returncode == 1 and "FAIL" in done.stdout and "Some checks fail" in done.stdout
+    done = forcekit_cli("simulate", str(short_scenario(tmp_path, 0.1, "near")), "--json")
+    assert done.returncode == 0 and json.loads(done.stdout)["checks"][0]["pass"] is True
+
+
+@pytest.mark.parametrize("name", ["ch4", "multibody-2d", "popov-fig6.2"])
+def test_simulate_refuses_a_study_and_names_the_command_that_serves_it(name):
+    done = forcekit_cli("simulate", name, "--json")
+    assert done.returncode == 2 and done.stdout == ""
+    assert f"forcekit reproduce --scenario {name}" in done.stderr
+
+
+def test_run_refuses_a_study_and_names_the_command_that_serves_it():
+    done = forcekit_cli("run", "popov-fig6.2", "--clock", "simulated", "--json")
+    assert done.returncode == 2 and done.stdout == ""
+    assert "forcekit reproduce --scenario popov-fig6.2" in done.stderr
+
+
+def test_scenarios_shows_the_commands_that_accept_each():
+    done = forcekit_cli("scenarios", "--json")
+    listed = {s["name"]: s["commands"] for s in json.loads(done.stdout)}
+    assert listed["fig5.4"] == ["simulate", "run", "reproduce"] and listed["ch4"] == ["reproduce"]
+    assert all("reproduce" in c for c in listed.values())
+    table = forcekit_cli("scenarios").stdout
+    assert "commands" in table and "simulate, run, reproduce" in table
+
+
+def test_a_users_scenario_without_a_citation_simulates(tmp_path):
+    path = short_scenario(tmp_path)
+    path.write_text(path.read_text().replace('source = "test"\n', "", 1))
+    done = forcekit_cli("simulate", str(path), "--json")
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("name", ["../escaped", "/tmp/forcekit-absolute"])
+def test_a_scenario_name_cannot_write_outside_out(tmp_path, name):
+    path = short_scenario(tmp_path)
+    path.write_text(path.read_text().replace('name = "short"', f'name = "{name}"'))
+    out = tmp_path / "D" / "sub"
+    for args in (["simulate", str(path), "--out", str(out)],
+                 ["reproduce", "--scenario", str(path), "--out", str(out)]):
+        done = forcekit_cli(*args)
+        assert done.returncode == 2, done.stderr
+        assert "scenario.name" in done.stderr and "letters, digits" in done.stderr
+        assert not (tmp_path / "D").exists() and not Path("/tmp/forcekit-absolute.json").exists()
+
+
+def test_reproduce_shows_checks_in_natural_form(tmp_path):
+    path = short_scenario(tmp_path)
+    path.write_text(path.read_text().replace("thesis = 0.1\natol = 1.0", "bound = 1.0"))
+    done = forcekit_cli("reproduce", "--scenario", str(path), "--out", str(tmp_path / "r"))
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"final\.x3 [0-9.e-]+ rad <= 1 rad", done.stdout), done.stdout
+    assert "All checks pass: 1 of 1" in done.stdout and "1 reproduced" in done.stdout
+
+
+def test_reproduce_without_data_counts_skipped_checks_and_exits_3(tmp_path):
+    empty = tmp_path / "no-data"
+    empty.mkdir()
+    done = forcekit_cli("reproduce", "--scenario", "measured-data", "--out", str(tmp_path / "r"),
+                        env_extra={"FORCEKIT_DATA": str(empty)})
+    assert done.returncode == 3, done.stderr
+    assert "all checks pass" not in done.stdout.lower()
+    assert "4 skipped" in done.stdout and "FORCEKIT_DATA" in done.stdout and str(empty) in done.stdout
+    doc = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert doc["counts"]["skipped"] == 4 and doc["exit_status"] == 3
+    assert {c["outcome"] for c in doc["checks"]} == {"skipped"}
+    html = (tmp_path / "r" / "index.html").read_text()
+    assert "were skipped" in html and "FORCEKIT_DATA" in html and "All checks pass" not in html

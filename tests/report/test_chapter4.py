@@ -37,7 +37,7 @@ def test_every_check_passes(outcome):
     assert any("ARMAX" in i for i in ids) and any("rank 6" in i for i in ids)
     for c in outcome.checks:
         assert c.scenario == "ch4" and c.tolerance and isinstance(c.value, float)
-        assert c.thesis is not None or "bound" in c.tolerance
+        assert c.thesis is not None or "bound" in c.tolerance or "min" in c.tolerance
 
 
 def test_parameters_within_2_percent_and_fits(outcome):

@@ -75,12 +75,12 @@ def test_results_json_records_every_check(report):
     assert doc["forcekit_version"] and re.match(r"\d{4}-\d\d-\d\dT", doc["generated"])
     assert len(doc["checks"]) == len(report.checks) >= 6
     for c in doc["checks"]:
-        for key in ("id", "scenario", "quantity", "value", "thesis", "tolerance", "passed", "source"):
+        for key in ("id", "name", "scenario", "quantity", "value", "unit", "comparison", "bound",
+                    "thesis", "tolerance", "pass", "passed", "status", "outcome", "source", "text"):
             assert key in c, key
-        assert isinstance(c["value"], float) and c["tolerance"]
-        assert (c["thesis"] is not None or "bound" in c["tolerance"]
-                or {"min", "max"} <= c["tolerance"].keys())
-    fig54 = [c for c in doc["checks"] if c["scenario"] == "fig5.4"]
+        assert c["tolerance"] and (isinstance(c["value"], float) or c["status"] == "skipped")
+        assert (c["thesis"] is not None or "bound" in c["tolerance"] or "min" in c["tolerance"])
+    fig54 = [c for c in doc["checks"] if c["scenario"] == "fig5.4" and c["thesis"] is not None]
     # Henriksson 2000, eqs. (5.5)-(5.6): x_inf = 8.5 / 7.5 rad, F_inf = 7.5 / 2.5 N
     assert sorted(c["thesis"] for c in fig54) == [2.5, 2.5, 7.5, 7.5, 7.5, 8.5]
     scen = {s["name"]: s for s in doc["scenarios"]}
@@ -98,7 +98,10 @@ def test_index_html_is_offline_and_complete(report):
             assert f'src="{stem}.png"' in html
     assert not re.search(r"""(src|href)=["']?(https?:)?//""", html)
     assert html.count("<tr>") >= len(report.checks)
-    assert "All checks pass" in html
+    # Figs 6.4-6.6's deflections and the thesis observer are declared not reproduced:
+    # the banner counts them and never says "All checks pass"
+    assert "All checks pass" not in html and "not reproduced (declared, with the reason)" in html
+    assert 'href="#fig6.4"' in html and 'id="contents"' in html  # a table of contents
 
 
 def test_failing_check_is_reported_and_text_is_escaped(tmp_path):
@@ -158,3 +161,41 @@ def test_outcome_without_figures_is_fine(tmp_path):
 
     summary = reproduce(tmp_path, scenarios=[Empty()], progress=False)
     assert summary.passed and (tmp_path / "index.html").exists()
+
+
+def test_every_check_has_a_class_and_the_banner_counts_each(report):
+    from forcekit.simulation import STATUSES
+
+    doc = json.loads((report.out_dir / "results.json").read_text())
+    counts = report.counts
+    assert doc["counts"] == counts and doc["exit_status"] == report.exit_status
+    assert counts["total"] == len(report.checks) == sum(
+        counts[k] for k in ("reproduced", "assumption", "consistency", "not-reproduced", "failed",
+                            "skipped"))
+    assert counts["failed"] == 0 and min(counts[k] for k in (
+        "reproduced", "assumption", "consistency", "not-reproduced")) > 0
+    for c in doc["checks"]:
+        assert c["status"] in STATUSES
+        assert c["status"] != "assumption" or c["assumption"]
+        assert c["status"] not in ("consistency", "not-reproduced", "skipped") or c["reason"]
+        if c["status"] == "not-reproduced":  # never presented as a pass of the thesis number
+            assert c["pass"] is False and c["outcome"] == "not reproduced"
+    # what the notes admit is declared: Figs 6.4-6.6's deflections, the thesis' observer
+    declared = {(c["scenario"], c["quantity"]) for c in doc["checks"] if c["status"] == "not-reproduced"}
+    assert {("fig6.4", "deflection_at"), ("fig6.6", "deflection_at")} <= declared
+    assert any(s == "velocity-estimation" for s, _ in declared)
+    html = (report.out_dir / "index.html").read_text()
+    for key, label in (("reproduced", "reproduced"), ("not-reproduced", "not reproduced (declared")):
+        assert f"<li>{counts[key]} {label}" in html
+
+
+def test_bounds_read_in_natural_form(report):
+    by_id = {(c.scenario, c.id): c for c in report.checks}
+    from forcekit.report._check_text import natural_form
+
+    overshoot = by_id[("fig6.9", "overshoot of every force step < 20 % of the step")]
+    assert re.fullmatch(r"step_overshoot [0-9.]+ % <= 20 %", natural_form(overshoot))
+    fit = by_id[("ch4", "validation simulation fit >= 90 %")]
+    assert re.fullmatch(r"simulation fit .* [0-9.]+ % >= 90 %", natural_form(fit))
+    html = (report.out_dir / "index.html").read_text()
+    assert "step_overshoot" in html and "&le; 20 %" in html and "&ge; 90 %" in html

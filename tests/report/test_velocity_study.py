@@ -72,7 +72,10 @@ def test_rms_numbers_are_positive_and_consistent(outcome):
 
 
 def test_the_check_is_the_ratio_criterion(outcome):
-    (check,) = outcome.checks  # the thesis observer's ratio is informational, not a check
+    check, thesis_check = outcome.checks  # the thesis observer's: declared not reproduced
+    assert thesis_check.status == "not-reproduced" and thesis_check.outcome == "not reproduced"
+    assert thesis_check.value == pytest.approx(1 / outcome.estimates.thesis_ratio, rel=1e-12)
+    assert check.status == "assumption" and "load" in check.assumption
     est = outcome.estimates
     assert check.value == pytest.approx(1 / est.ratio, rel=1e-12)
     assert check.thesis is None and check.tolerance == {"bound": pytest.approx(1 / 3)}

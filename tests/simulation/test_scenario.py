@@ -95,7 +95,8 @@ def test_fig54_is_registered_and_loads():
         assert isinstance(r.controller, ImpedanceController)
         assert (r.controller.Kc, r.controller.Ti) == (0.02, 2.0)
         assert r.contact.k == 5.0 and r.surface == Constant(7.0) and r.reference == Constant(10.0)
-    assert len(sc.checks) == 6 and sc.plot_until == 5.0
+    assert len(sc.checks) == 7 and sc.plot_until == 5.0
+    assert [c.status for c in sc.checks] == ["reproduced"] * 6 + ["not-reproduced"]
 
 
 def test_fig54_loads_by_path_too():
@@ -117,10 +118,14 @@ def test_fig54_reaches_the_thesis_equilibrium(fig54_outcome, label, x_inf, F_inf
 
 
 def test_fig54_checks_all_pass(fig54_outcome):
-    assert len(fig54_outcome.checks) == 6 and fig54_outcome.passed
-    for c in fig54_outcome.checks:
+    *equilibria, peak = fig54_outcome.checks
+    assert len(equilibria) == 6 and fig54_outcome.passed
+    for c in equilibria:
         assert c.scenario == "fig5.4" and c.thesis in (8.5, 7.5, 2.5) and "(5." in c.source
-        assert c.tolerance in ({"rtol": 0.005}, {"rtol": 0.01})
+        assert c.tolerance in ({"rtol": 0.005}, {"rtol": 0.01}) and c.outcome == "pass"
+    # Fig 5.4's velocity axis (0-6 rad/s) is not reproduced with the assumed 0.6 Nm:
+    # declared, counted apart, not a pass
+    assert peak.outcome == "not reproduced" and peak.value > 6.0 and "torque limit" in peak.reason
     stems = [stem for stem, _ in fig54_outcome.figures]
     assert stems == ["fig5.4"]
 
@@ -343,3 +348,110 @@ def test_model_file_from_identify_is_accepted(tmp_path):
     path.write_text(text.replace('preset = "irb2000_joint1"', 'file = "missing.toml"', 1))
     with pytest.raises(ScenarioError, match="missing.toml"):
         Scenario.from_file(path)
+
+
+# --- check classes, user files without a citation, safe names --------------------
+
+CHECK = """
+[[checks]]
+id = "x3 of b"
+run = "b"
+quantity = "final.x3"
+bound = 100.0
+source = "test"
+"""
+
+
+def test_a_check_declares_its_class_with_the_text_it_needs(tmp_path):
+    sc = load_scenario(write(tmp_path, BASE + CHECK + 'status = "assumption"\nassumption = """a  stated\n guess"""\n'))
+    assert [c.status for c in sc.checks] == ["reproduced", "assumption"]
+    assert sc.checks[1].assumption == "a stated guess" and sc.checks[1].unit == "rad"
+    sc = load_scenario(write(tmp_path, BASE + CHECK + 'status = "not-reproduced"\nreason = "why"\n'))
+    assert (sc.checks[1].status, sc.checks[1].reason) == ("not-reproduced", "why")
+    for extra, match in [('status = "assumption"\n', r"checks\[1\]\.assumption is missing"),
+                         ('status = "not-reproduced"\n', r"checks\[1\]\.reason is missing"),
+                         ('status = "consistency"\nassumption = "x"\n', r"checks\[1\]\.assumption"),
+                         ('reason = "x"\n', r"checks\[1\]\.reason = 'x': expected nothing"),
+                         ('status = "fine"\n', r"checks\[1\]\.status = 'fine'.*not-reproduced")]:
+        with pytest.raises(ScenarioError, match=match):
+            load_scenario(write(tmp_path, BASE + CHECK + extra))
+
+
+def test_minimum_is_a_lower_bound(tmp_path):
+    sc = load_scenario(write(tmp_path, BASE + CHECK.replace("bound = 100.0", "minimum = 1.0")))
+    spec = sc.checks[1]
+    assert spec.tolerance == {"min": 1.0} and spec.passes(1.0) and not spec.passes(0.99)
+    assert not spec.passes(math.nan)
+    with pytest.raises(ScenarioError, match=r"checks\[1\]\.minimum = 2.0: expected at most bound"):
+        load_scenario(write(tmp_path, BASE + CHECK.replace("bound = 100.0", "bound = 1.0\nminimum = 2.0")))
+
+
+def _result(status="reproduced", passed=True, **kw):
+    from forcekit.simulation import CheckResult
+
+    return CheckResult("c", "s", "q", 1.0, None, {"bound": 2.0}, passed, "", status=status, **kw)
+
+
+def test_a_declared_not_reproduced_check_is_neither_pass_nor_failure():
+    missing = _result("not-reproduced", passed=False, reason="the model differs")
+    assert missing.outcome == "not reproduced" and not missing.failed
+    assert ScenarioOutcome("s", "t", "", (), (missing,)).passed
+    # one that meets its tolerance is out of date: a failure, so the declaration gets fixed
+    stale = _result("not-reproduced", passed=True, reason="the model differs")
+    assert stale.outcome == "fail" and not ScenarioOutcome("s", "t", "", (), (stale,)).passed
+    assert _result(passed=False).outcome == "fail"
+    with pytest.raises(ScenarioError, match="needs a reason"):
+        _result("not-reproduced", passed=False)
+    with pytest.raises(ScenarioError, match="assumption"):
+        _result("assumption")
+
+
+def test_a_users_scenario_needs_no_citation(tmp_path):
+    sc = load_scenario(write(tmp_path, BASE.replace('source = "test"\n', "", 1)))
+    assert sc.source == ""
+
+
+def test_a_built_in_scenario_keeps_its_citation(tmp_path, monkeypatch):
+    monkeypatch.setattr(_scenario, "scenario_directory", lambda: tmp_path)
+    with pytest.raises(ScenarioError, match=r"scenario\.source is missing"):
+        load_scenario(write(tmp_path, BASE.replace('source = "test"\n', "", 1)))
+
+
+def test_every_built_in_check_declares_its_class():
+    import tomllib
+
+    for path in sorted(_scenario.scenario_directory().glob("*.toml")):
+        data = tomllib.loads(path.read_text())
+        assert data["scenario"].get("source"), path.name
+        for chk in data.get("checks", []):
+            assert chk.get("status") in ("reproduced", "assumption", "consistency", "not-reproduced"), (
+                path.name, chk["id"])
+
+
+@pytest.mark.parametrize("name", ["../escaped", "/tmp/abs", ".hidden", "a/b", "a\\\\b", "x y"])
+def test_a_scenario_name_must_be_a_safe_file_name(tmp_path, name):
+    with pytest.raises(ScenarioError, match=r"scenario\.name = .*letters, digits and \. _ \+ -"):
+        load_scenario(write(tmp_path, BASE.replace('name = "tiny"', f'name = "{name}"')))
+
+
+def test_a_name_taken_from_the_file_name_is_checked_too(tmp_path):
+    with pytest.raises(ScenarioError, match=r"scenario\.name \(from the file name\) = 'my case'"):
+        load_scenario(write(tmp_path, BASE.replace('name = "tiny"\n', ""), name="my case.toml"))
+
+
+@pytest.mark.parametrize("label", ["../up", "a/b", "a\\\\b", "..", "tab\\there"])
+def test_a_run_label_has_no_path_separator(tmp_path, label):
+    with pytest.raises(ScenarioError, match=r"runs\[0\]\.label = .*without / or"):
+        load_scenario(write(tmp_path, BASE.replace('label = "a"', f'label = "{label}"')
+                            .replace('run = "a"', f'run = "{label}"')))
+
+
+def test_a_registered_name_is_checked(clean_registry):
+    with pytest.raises(ScenarioError, match=r"name = '\.\./x'"):
+        register_scenario("../x", lambda: None)
+
+
+def test_metrics_carry_units():
+    assert (METRICS["final.x3"].unit, METRICS["final.force"].unit, METRICS["design.c"].unit) == (
+        "rad", "N", "Nm/N")
+    assert METRICS["step_overshoot"].unit == "fraction" and METRICS["peak_velocity"].unit == "rad/s"

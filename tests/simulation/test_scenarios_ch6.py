@@ -90,11 +90,13 @@ def model():
 def test_scenario_loads_and_its_checks_pass(outcomes, name):
     outcome = outcomes[name]
     assert outcome.checks, name
-    failed = [(c.id, c.value) for c in outcome.checks if not c.passed]
+    failed = [(c.id, c.value) for c in outcome.checks if c.outcome == "fail"]
     assert not failed, failed
     for c in outcome.checks:
         assert math.isfinite(c.value) and c.source
-        assert c.thesis is not None or "bound" in c.tolerance
+        assert c.thesis is not None or "bound" in c.tolerance or "min" in c.tolerance
+        # a declared not-reproduced check fails its comparison and says why
+        assert c.passed == (c.status != "not-reproduced") and (c.reason or c.status != "not-reproduced")
     assert [stem for stem, _ in outcome.figures] == [name]
 
 

@@ -57,7 +57,7 @@ def run_command(
     exit status 0 when the run completes, 1 after a protective stop, 2 on bad input.
     """
     from ..runtime import SafetyLimits, SimulatedJoint, run_loop
-    from ..simulation import load_scenario
+    from ..simulation import list_scenarios, load_scenario, require_command
     from ..simulation._plan import sample_count
 
     with _errors_exit_2():
@@ -66,7 +66,10 @@ def run_command(
         limits = SafetyLimits(torque=torque, torque_rate=torque_rate, force=force,
                               position=_limits_range(position), velocity=velocity,
                               stale_cycles=stale, missed_deadlines=missed)
+        if scenario not in list_scenarios() and not scenario.endswith(".toml"):
+            from .. import report  # noqa: F401  (registers the studies, so a refusal can name its command)
         sc = load_scenario(scenario)
+        require_command(sc, "run", scenario)  # a Python-defined study: name the command that serves it
         runs = {r.label: r for r in getattr(sc, "runs", ())}
         if not runs:
             raise ParameterError(f"scenario {scenario!r} has no simulation runs to execute")

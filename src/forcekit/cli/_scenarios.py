@@ -20,18 +20,25 @@ from ._base import _console, _errors_exit_2, _fmt, _progress_bar, app, slug
 def scenarios_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:
-    """List the registered scenarios."""
+    """List the registered scenarios and the commands that accept each.
+
+    Scenario files take simulate, run and reproduce; the Python-defined studies
+    (identification, certificates, measured data, ...) are evaluated by
+    ``forcekit reproduce --scenario NAME``.
+    """
     from .. import report  # noqa: F401  (registers the Python-defined scenarios)
-    from ..simulation import list_scenarios, load_scenario
+    from ..simulation import list_scenarios, load_scenario, scenario_commands
 
     with _errors_exit_2():
         found = [load_scenario(name) for name in list_scenarios()]
     if as_json:
-        typer.echo(json.dumps([{"name": s.name, "title": s.title, "source": s.source} for s in found]))
+        typer.echo(json.dumps([{"name": s.name, "title": s.title, "source": s.source,
+                                "commands": list(scenario_commands(s))} for s in found]))
         return
-    table = Table("name", "title", "source", title="forcekit scenarios")
+    table = Table("name", "title", "commands", "source", title="forcekit scenarios")
     for s in found:
-        table.add_row(escape(s.name), escape(s.title), escape(s.source))
+        table.add_row(escape(s.name), escape(s.title), escape(", ".join(scenario_commands(s))),
+                      escape(s.source))
     _console().print(table)
 
 
@@ -42,23 +49,32 @@ def simulate_command(
     out: Annotated[Optional[Path], typer.Option("--out", help="Write signals, figure and JSON here.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
-    """Run a scenario and show each run's final state and predicted equilibrium."""
-    from ..report import figure_png, jsonable, run_record
-    from ..simulation import load_scenario
+    """Run a scenario, show each run's final state, predicted equilibrium and the checks.
+
+    Exit status 0 when no check fails, 1 when one does, 2 on bad input (also for
+    a Python-defined study, which ``forcekit reproduce --scenario NAME`` serves).
+    """
+    from ..report import check_record, figure_png, jsonable, run_record
+    from ..simulation import load_scenario, require_command
 
     with _errors_exit_2():
         sc = load_scenario(scenario)
+        require_command(sc, "simulate", scenario)
         bar, advance = _progress_bar(int(getattr(sc, "run_count", 1)), sys.stderr.isatty())
         with bar:
             outcome = sc.run(progress=advance)
-        document = jsonable({"scenario": outcome.name, "runs": [run_record(r) for r in outcome.runs]})
+        document = jsonable({"scenario": outcome.name, "passed": outcome.passed,
+                             "runs": [run_record(r) for r in outcome.runs],
+                             "checks": [check_record(c) for c in outcome.checks]})
         text = json.dumps(document, allow_nan=False)
         if out is not None:
             _write_outputs(out, outcome, json.dumps(document, indent=2, allow_nan=False), figure_png)
     if as_json:
         typer.echo(text)
-        return
-    _print_outcome(outcome)
+    else:
+        _print_outcome(outcome)
+    if not outcome.passed:
+        raise typer.Exit(code=1)
 
 
 def _write_outputs(out: Path, outcome: Any, text: str, figure_png) -> None:
@@ -91,19 +107,32 @@ def _print_outcome(outcome: Any) -> None:
                       _fmt(pred.get("x_inf")), _fmt(pred.get("F_inf")))
     console.print(table)
     if outcome.checks:
+        from ..report._check_text import breakdown, tally, verdict
+
         console.print(_checks_table(outcome.checks, with_scenario=False))
+        counts = tally(outcome.checks)
+        kind, headline = verdict(counts)
+        style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]
+        console.print(f"[{style}]{escape(headline)}[/] ({escape(breakdown(counts))})")
 
 
 def _checks_table(checks, with_scenario: bool = True) -> Table:
-    columns = ("check", "reproduced", "thesis", "tolerance", "result", "source")
+    """Each check in natural form ("step_overshoot 8.24 % <= 20 %"), its class and result."""
+    from ..report._check_text import natural_form, status_label
+
+    styles = {"pass": "[green]pass[/]", "fail": "[bold red]FAIL[/]",
+              "not reproduced": "[yellow]not reproduced[/]", "skipped": "[dim]skipped[/]"}
+    columns = ("check", "reproduced value and what it is held to", "class", "result",
+               "source, assumption or reason")
     table = Table(*(("scenario",) if with_scenario else ()), *columns)
     for c in checks:
-        tol = ", ".join(f"rtol {v * 100:g} %" if k == "rtol" else f"{k} {v:g}"
-                        for k, v in c.tolerance.items())
-        if c.after is not None:
-            tol += f", t >= {c.after:g} s"
-        cells = (escape(c.id), _fmt(c.value), _fmt(c.thesis), tol,
-                 "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", escape(c.source))
+        basis = [c.source] if c.source else []
+        if c.assumption:
+            basis.append(f"assumption: {c.assumption}")
+        if c.reason:
+            basis.append(f"{status_label(c.status)}: {c.reason}")
+        cells = (escape(c.id), escape(natural_form(c)), escape(status_label(c.status)),
+                 styles[c.outcome], escape("; ".join(basis)))
         table.add_row(*((escape(c.scenario),) if with_scenario else ()), *cells)
     return table
 
@@ -117,16 +146,27 @@ def reproduce_command(
     progress: Annotated[Optional[bool], typer.Option(
         "--progress/--no-progress", help="Progress bar (default: when stderr is a terminal).")] = None,
 ) -> None:
-    """Run every scenario, write DIR/index.html, results.json and figures; exit 1 if a check fails."""
+    """Run every scenario, write DIR/index.html, results.json and figures.
+
+    Every check is counted by its class (reproduced, under a stated assumption,
+    internal consistency, declared not reproduced) and outcome.  Exit status 0
+    when no check fails and none is skipped, 1 when a check fails, 3 when none
+    fails but some were skipped (their data are missing: set FORCEKIT_DATA), 2 on
+    bad input.
+    """
     from ..report import reproduce
+    from ..report._check_text import breakdown, verdict
 
     with _errors_exit_2():
         summary = reproduce(out, scenarios=only or None,
                             progress=True if progress is None else ("always" if progress else False))
     console = _console()
     console.print(_checks_table(summary.checks))
-    n_pass = sum(c.passed for c in summary.checks)
-    verdict = "[green]all checks pass[/]" if summary.passed else "[bold red]some checks fail[/]"
-    console.print(f"{verdict}: {n_pass}/{len(summary.checks)}; report: "
+    counts = summary.counts
+    kind, headline = verdict(counts)
+    style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]
+    console.print(f"[{style}]{escape(headline)}[/] ({escape(breakdown(counts))}); report: "
                   f"{escape(str(summary.out_dir / 'index.html'))}")
-    raise typer.Exit(code=0 if summary.passed else 1)
+    for reason in dict.fromkeys(c.reason for c in summary.checks if c.status == "skipped"):
+        console.print(f"[yellow]skipped[/]: {escape(reason)}")
+    raise typer.Exit(code=summary.exit_status)

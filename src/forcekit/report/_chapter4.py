@@ -67,6 +67,9 @@ RIPPLE_SENSOR = dataclasses.replace(CH4_SENSOR, ripple=((2, 3e-3, 0.5),))
 
 PHYSICAL = ("J1", "J2", "k", "d", "D1", "D2")
 TRANSFER = ("K", "T", "zz", "wz", "zp", "wp")
+_SIMULATED = ("the thesis' measured records are not published: the data are simulated from the "
+              "(4.7)-consistent joint, so this checks that the method recovers a known plant, not "
+              "a thesis number")
 _SOURCE_PARAM = ("true value of the simulated plant: the consistent joint with the transfer "
                  "function of (4.7); thesis sec. 4.4 fits (4.5) with pem at 5 ms")
 
@@ -237,6 +240,8 @@ class Chapter4Study:
                      (f"{self.name}-pzmap", lambda: plot_pole_zero(outcome))))
 
     def _checks(self, o: Chapter4Outcome) -> tuple[CheckResult, ...]:
+        # The thesis identified the real robot from measurements that are not published:
+        # these checks hold the methods to a simulated plant whose truth is known.
         checks = []
         tp, te = o.plant.physical(), o.pem.model_.physical()
         fp, fe = o.plant.transfer_parameters(), o.pem.model_.transfer_parameters()
@@ -249,15 +254,14 @@ class Chapter4Study:
                     quantity=f"estimated {n} ({group} parameter)", value=e, thesis=t,
                     tolerance={"rtol": self.rtol},
                     passed=bool(abs(e - t) <= self.rtol * abs(t)), source=_SOURCE_PARAM,
-                    run="grey-box PEM"))
-        bound = 100.0 - self.min_fit
+                    run="grey-box PEM", status="consistency", reason=_SIMULATED))
         checks.append(CheckResult(
             id=f"validation simulation fit >= {self.min_fit:g} %", scenario=self.name,
-            quantity="100 - simulation fit (%) of the grey-box model on the validation record",
-            value=100.0 - o.validation_fit, thesis=None, tolerance={"bound": bound},
-            passed=bool(100.0 - o.validation_fit <= bound),
-            source=f"thesis sec. 4.5, Fig 4.7 (validation by simulation); fit "
-                   f"{o.validation_fit:.3f} %", run="grey-box PEM"))
+            quantity="simulation fit of the grey-box model on the validation record",
+            value=o.validation_fit, thesis=None, tolerance={"min": self.min_fit},
+            passed=bool(o.validation_fit >= self.min_fit),
+            source="thesis sec. 4.5, Fig 4.7 (validation by simulation)", run="grey-box PEM",
+            unit="%", status="consistency", reason=_SIMULATED))
         ident = o.identifiability
         null = ", ".join(f"{n} {x:+.3f}" for n, x in zip(ident.names, ident.null_space_absolute[0])
                          ) if ident.null_space.size else "none"
@@ -267,16 +271,21 @@ class Chapter4Study:
             value=float(ident.rank), thesis=6.0, tolerance={"atol": 0.0},
             passed=bool(ident.rank == 6 and not ident.identifiable),
             source=f"(4.4) has six coefficients for seven thetas; null direction (absolute, "
-                   f"unit norm): {null}", run="identifiability"))
+                   f"unit norm): {null}", run="identifiability", status="consistency",
+            reason="a structural property of the thesis' form (4.5), found here: the thesis "
+                   "estimated all seven thetas freely and states no rank"))
         if o.armax_fit is not None:
             checks.append(CheckResult(
                 id=f"ARMAX [4 2 2 1] one-step prediction fit >= {self.min_fit:g} %",
                 scenario=self.name,
-                quantity="100 - one-step prediction fit (%) on the Appendix B.1 validation part",
-                value=100.0 - o.armax_fit, thesis=None, tolerance={"bound": bound},
-                passed=bool(100.0 - o.armax_fit <= bound),
-                source=f"thesis Appendix B.1 (armax(zi, [4 2 2 1]), h = 10 ms); fit "
-                       f"{o.armax_fit:.3f} %", run="ARMAX"))
+                quantity="one-step prediction fit on the Appendix B.1 validation part",
+                value=o.armax_fit, thesis=None, tolerance={"min": self.min_fit},
+                passed=bool(o.armax_fit >= self.min_fit),
+                source="thesis Appendix B.1 (armax(zi, [4 2 2 1]), h = 10 ms)", run="ARMAX",
+                unit="%", status="consistency",
+                reason="simulated PRBS data of the (4.7)-consistent joint stand in for the thesis' "
+                       "measured record (its orders, decimation and split); the thesis prints no "
+                       "fit, so the 90 % is this reproduction's criterion"))
         return tuple(checks)
 
     def _notes(self, o: Chapter4Outcome) -> str:

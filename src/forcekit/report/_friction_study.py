@@ -59,8 +59,13 @@ class _OpenLoop:
         return torque_ramp(t)
 
 
-def _check(id_, run, quantity, value, thesis, tolerance, passed, source) -> CheckResult:
-    return CheckResult(id_, NAME, quantity, float(value), thesis, tolerance, bool(passed), source, run)
+_LEVELS = ("the stick-slip friction of Fig 7.3 (static 0.3 Nm, Coulomb 0.1 Nm) on the motor; the "
+           "thesis' model (4.7) has none")
+
+
+def _check(id_, run, quantity, value, thesis, tolerance, passed, source, unit="", **status) -> CheckResult:
+    return CheckResult(id_, NAME, quantity, float(value), thesis, tolerance, bool(passed), source, run,
+                       unit=unit, **status)
 
 
 class FrictionStudy:
@@ -83,10 +88,14 @@ class FrictionStudy:
         checks.append(_check("breakaway torque (Fig 7.3)", "ramp", "torque at which the joint starts (Nm)",
                              start, 0.3, {"atol": step}, abs(start - 0.3) <= step,
                              "Fig 7.3: 'does not start to move until the input torque exceeds "
-                             "0.3 Nm' (Fs is read off this figure)"))
+                             "0.3 Nm' (Fs is read off this figure)", "Nm", status="consistency",
+                             reason="the static level 0.3 Nm is set from this figure: the check "
+                                    "verifies that the simulated joint breaks away at it"))
         checks.append(_check("sticking torque (Fig 7.3)", "ramp", "torque at which the joint sticks (Nm)",
                              stop, 0.1, {"atol": 0.02}, abs(stop - 0.1) <= 0.02,
-                             "Fig 7.3: 'gets stuck at a lower level (0.1 Nm)', read off a figure"))
+                             "Fig 7.3: 'gets stuck at a lower level (0.1 Nm)', read off a figure",
+                             "Nm", status="assumption",
+                             assumption="Coulomb level 0.1 Nm read off Fig 7.3, static 0.3 Nm"))
         notes.append(f"Fig 7.3 ramp: starts at {start:.4f} Nm (t = {ramp.t[k0]:.3f} s), sticks at "
                      f"{stop:.4f} Nm (t = {ramp.t[k1]:.3f} s): below Fc = 0.1 Nm, because the motor "
                      "coasts while u - Fc < 0 brakes it.")
@@ -104,12 +113,15 @@ class FrictionStudy:
             checks.append(_check(f"returns without friction ({name})", law,
                                  "|final arm position| / |deflection before release|", free, None,
                                  {"bound": 1e-3}, free <= 1e-3,
-                                 "the frictionless model returns (see the scenario's own checks)"))
+                                 "the frictionless model returns (see the scenario's own checks)",
+                                 "fraction", status="consistency",
+                                 reason="the model without friction, for comparison"))
             checks.append(_check(f"does not return with friction ({name})", law,
                                  "0.1 - |final| / |deflection before release|", 0.1 - with_f, None,
                                  {"bound": 0.0}, with_f > 0.1,
                                  f"Henriksson 2000, sec. 6.3 ({'Fig 6.4' if name == 'fig6.4' else 'Fig 6.7'})"
-                                 ": friction keeps the arm from returning"))
+                                 ": friction keeps the arm from returning", "fraction",
+                                 status="assumption", assumption=_LEVELS))
             notes.append(f"{law} ({name}): deflection {fractions[True][2]:.3f} rad before the release, "
                          f"{fractions[True][1].x[-1, 2]:.3f} rad left 9 s after it with friction "
                          f"({100 * with_f:.0f} %); without friction {fractions[False][2]:.3f} rad, "
@@ -121,7 +133,8 @@ class FrictionStudy:
                              "residual fraction, impedance minus compliance", imp - comp, None,
                              {"bound": 0.0}, comp > imp,
                              "Fig 6.7 'does not move when the force is released' against Fig 6.4 "
-                             "'does not fully return'"))
+                             "'does not fully return'", "fraction", status="assumption",
+                             assumption=_LEVELS))
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks),
                                ((NAME, lambda r=ramp, rel=releases: _plot(r, rel)),),
                                notes=" ".join(notes))

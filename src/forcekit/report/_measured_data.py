@@ -1,8 +1,9 @@
 """The measured data sets in the report: EMPS (IDIM-LS) and the DaISy robot arm (ARX/ARMAX).
 
 Registered as the scenario ``measured-data``.  It runs only what the data folder
-holds: without ``../shared/data`` (or ``FORCEKIT_DATA``) it reports that nothing
-was measured instead of failing.
+holds (``FORCEKIT_DATA``, else ``../shared/data`` beside the project): a data
+set that is absent makes its checks *skipped*, each naming the files it looked
+for and how to point ``FORCEKIT_DATA`` at them, and the report counts them.
 
 References
 ----------
@@ -24,6 +25,7 @@ import numpy as np
 from ..identification import ARMAX, ARX, IODataset, RigidJointIDIM, load_emps
 from ..identification._idim import simulate_emps
 from ..simulation import CheckResult, ScenarioOutcome, register_scenario
+from ..simulation._scenario import within_tolerance
 
 __all__ = ["MeasuredDataStudy", "data_directory"]
 
@@ -36,9 +38,29 @@ def data_directory() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
 
 
-def _check(id_: str, run: str, quantity: str, value: float, bound: float, source: str) -> CheckResult:
-    return CheckResult(id_, NAME, quantity, float(value), None, {"bound": bound},
-                       bool(value <= bound), source, run)
+_CRITERION = ("a criterion of this project on a public benchmark data set, not a thesis number "
+              "(the thesis' own measurements are not published)")
+_EMPS_CHECKS = (("IDIM-LS relative errors below 10 %", "EMPS", "max relative error", {"bound": 10.0},
+                 "issue: IDIM-LS on EMPS"),
+                ("closed-loop simulation follows the pulses file", "EMPS pulses", "position fit",
+                 {"min": 95.0}, "issue: validate by closed-loop simulation on the pulses file"))
+_ARM_CHECKS = tuple((f"{label} simulates the validation half", "DaISy robot arm", "simulation fit",
+                     {"min": 90.0}, "order chosen by validation fit (tests/identification)")
+                    for label in ("ARX [8 8 1]", "ARMAX [8 8 2 1]"))
+
+
+def _check(spec: tuple, value: float) -> CheckResult:
+    id_, run, quantity, tolerance, source = spec
+    return CheckResult(id_, NAME, quantity, float(value), None, dict(tolerance),
+                       within_tolerance(float(value), None, tolerance), source, run, unit="%",
+                       status="consistency", reason=_CRITERION)
+
+
+def _skipped(specs: tuple, missing: list[Path], directory: Path) -> list[CheckResult]:
+    reason = (f"data not found: {', '.join(str(p) for p in missing)}; set FORCEKIT_DATA to the folder "
+              f"that holds emps/ and daisy/ (now {directory})")
+    return [CheckResult.skipped(id_, NAME, quantity, reason, run=run, source=source, unit="%",
+                                tolerance=tolerance) for id_, run, quantity, tolerance, source in specs]
 
 
 class MeasuredDataStudy:
@@ -62,39 +84,37 @@ class MeasuredDataStudy:
             est = load_emps(emps)
             idim = RigidJointIDIM().fit(est.dataset())
             worst = max(idim.relative_error_.values())
-            checks.append(_check("IDIM-LS relative errors below 10 %", "EMPS", "max relative error (%)",
-                                 worst, 10.0, "issue: IDIM-LS on EMPS"))
+            checks.append(_check(_EMPS_CHECKS[0], worst))
             val = load_emps(pulses)
             sim = simulate_emps(idim.model_, val)
             fit = sim.fit_percent(val.qm)
-            checks.append(_check("closed-loop simulation follows the pulses file", "EMPS pulses",
-                                 "100 - position fit (%)", 100.0 - fit, 5.0,
-                                 "issue: validate by closed-loop simulation on the pulses file"))
+            checks.append(_check(_EMPS_CHECKS[1], fit))
             params = ", ".join(f"{n} = {idim.params_[n]:.4g} +- {idim.std_[n]:.2g}" for n in idim.params_)
             notes.append(f"EMPS IDIM-LS: {params} (condition number {idim.condition_number_:.3g}); "
                          f"pulses file: position fit {fit:.3f} %, max error "
                          f"{1e6 * sim.max_error(val.qm):.1f} um.")
             figures.append(("measured-data", lambda rec=val, s=sim: _plot_emps(rec, s)))
         else:
-            notes.append(f"EMPS files not found under {self.directory}: not run.")
+            checks += _skipped(_EMPS_CHECKS, [p for p in (emps, pulses) if not p.is_file()],
+                               self.directory)
+            notes.append(f"EMPS files not found under {self.directory}: not run (set FORCEKIT_DATA).")
         if progress is not None:
             progress(1)
         if arm.is_file():
             data = IODataset.from_text(arm, columns=(0, 1), Ts=1.0)
             est, val = data.split(data.N // 2)
             models = {"ARX [8 8 1]": ARX(8, 8, 1).fit(est), "ARMAX [8 8 2 1]": ARMAX(8, 8, 2, 1).fit(est)}
-            for label, m in models.items():
-                sim_fit = m.fit_percent(val, "simulation")
-                checks.append(_check(f"{label} simulates the validation half", "DaISy robot arm",
-                                     "100 - simulation fit (%)", 100.0 - sim_fit, 10.0,
-                                     "order chosen by validation fit (tests/identification)"))
+            for spec, m in zip(_ARM_CHECKS, models.values()):
+                checks.append(_check(spec, m.fit_percent(val, "simulation")))
             notes.append("DaISy robot arm (Ts taken as 1 sample): first half estimation, second half "
                          "validation; " + "; ".join(
                              f"{k}: simulation fit {m.fit_percent(val, 'simulation'):.1f} %, prediction "
                              f"{m.fit_percent(val, 'prediction'):.2f} %" for k, m in models.items()) + ".")
             figures.append(("measured-data-robot-arm", lambda d=val, ms=models: _plot_arm(d, ms)))
         else:
-            notes.append(f"DaISy robot_arm.dat not found under {self.directory}: not run.")
+            checks += _skipped(_ARM_CHECKS, [arm], self.directory)
+            notes.append(f"DaISy robot_arm.dat not found under {self.directory}: not run "
+                         "(set FORCEKIT_DATA).")
         if progress is not None:
             progress(1)
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks), tuple(figures),

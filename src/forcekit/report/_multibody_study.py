@@ -30,6 +30,8 @@ NAME = "multibody-2d"
 STIFFNESSES = (100.0, 200.0, 500.0)     # N/m
 DEPTH = 0.05                            # m: the reference behind the screen
 _SRC = "Henriksson 2000, eqs. (5.5)-(5.6), applied along the screen's normal (MuJoCo arm)"
+_TWO_D = ("the thesis' future work (ch. 8): (5.5)-(5.6) carried to the task space of a two-link arm "
+          "in MuJoCo; the arm, the screen on its spring and the gains are this scenario's")
 
 
 class MultibodyStudy:
@@ -53,13 +55,17 @@ class MultibodyStudy:
             F = res.force[-1]
             label = f"K = {K:g} N/m"
             checks += [
-                CheckResult(f"x_inf ({label})", NAME, "final tip x (m)", float(x), float(x_inf),
-                            {"atol": 1e-5}, bool(abs(x - x_inf) <= 1e-5), _SRC, label),
-                CheckResult(f"F_inf ({label})", NAME, "final contact force (N)", float(F), float(F_inf),
-                            {"rtol": 1e-3}, bool(abs(F - F_inf) <= 1e-3 * abs(F_inf)), _SRC, label),
-                CheckResult(f"z held ({label})", NAME, "final |z - z_r| (m)", float(abs(z)), None,
+                CheckResult(f"x_inf ({label})", NAME, "final tip x", float(x), float(x_inf),
+                            {"atol": 1e-5}, bool(abs(x - x_inf) <= 1e-5), _SRC, label, unit="m",
+                            status="assumption", assumption=_TWO_D),
+                CheckResult(f"F_inf ({label})", NAME, "final contact force", float(F), float(F_inf),
+                            {"rtol": 1e-3}, bool(abs(F - F_inf) <= 1e-3 * abs(F_inf)), _SRC, label,
+                            unit="N", status="assumption", assumption=_TWO_D),
+                CheckResult(f"z held ({label})", NAME, "final |z - z_r|", float(abs(z)), None,
                             {"bound": 1e-9}, bool(abs(z) <= 1e-9),
-                            "frictionless screen: no force along it", label),
+                            "frictionless screen: no force along it", label, unit="m",
+                            status="consistency", reason="the arm's own task-space law holds the "
+                            "coordinate along the screen; the thesis has no second dimension"),
             ]
             runs.append((K, res, x_inf, F_inf))
             if progress is not None:

@@ -4,6 +4,10 @@
 ``DIR/index.html`` (opens offline).  Everything is simulated and rendered
 before the first file is written, and each file is written atomically, so an
 error never leaves a half-written report.
+
+Every check carries its status (reproduced, under a stated assumption, an
+internal consistency, declared not reproduced, skipped) and the report counts
+each; see :mod:`forcekit.report._check_text` for the words and the exit status.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from .. import __version__
 from .._errors import ScenarioError
 from .._io import atomic_write_bytes, atomic_write_text
 from ..simulation import CheckResult, ScenarioOutcome, list_scenarios, load_scenario
+from ..simulation._scenario import validate_name
+from ._check_text import comparison, exit_status, natural_form, tally
 from ._figures import figure_png
 from ._html import render_index
 
@@ -36,7 +42,8 @@ class ReproduceSummary:
     Attributes
     ----------
     passed : bool
-        True iff every check of every scenario passed.
+        True iff no check of any scenario failed (declared not-reproduced and
+        skipped checks are counted apart, see ``counts``).
     checks : tuple of CheckResult
     scenarios : tuple of ScenarioOutcome
     out_dir : Path
@@ -49,6 +56,17 @@ class ReproduceSummary:
     scenarios: tuple[ScenarioOutcome, ...]
     out_dir: Path
     files: tuple[Path, ...] = ()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Checks by status (reproduced, assumption, consistency, not-reproduced), failed,
+        skipped and total."""
+        return tally(self.checks)
+
+    @property
+    def exit_status(self) -> int:
+        """0: no failure and nothing skipped; 1: a check fails; 3: none fails, some skipped."""
+        return exit_status(self.counts)
 
 
 def jsonable(obj: Any) -> Any:
@@ -71,10 +89,27 @@ def jsonable(obj: Any) -> Any:
 
 
 def check_record(c: CheckResult) -> dict[str, Any]:
-    """A check as stored in ``results.json``."""
-    return jsonable({"id": c.id, "scenario": c.scenario, "run": c.run, "quantity": c.quantity,
-                     "value": c.value, "thesis": c.thesis, "tolerance": c.tolerance,
-                     "after": c.after, "passed": c.passed, "source": c.source})
+    """A check as stored in ``results.json`` and printed by ``forcekit simulate --json``.
+
+    ``name`` (= ``id``), ``quantity``, ``value``, ``unit``, ``comparison`` (``"<="``,
+    ``">="``, ``"in"`` or ``"~"`` for a thesis value with its tolerance) and
+    ``bound``; ``pass`` (= ``passed``) is true only for an evaluated check within
+    its tolerance that is not declared not reproduced; ``within_tolerance`` is the
+    bare comparison; ``status`` with its ``assumption`` or ``reason``;
+    ``outcome`` (pass, fail, not reproduced, skipped); ``text``, the natural form.
+    """
+    op, bound = comparison(c.tolerance, c.thesis)
+    ok = c.outcome == "pass"
+    record = {"id": c.id, "name": c.id, "scenario": c.scenario, "run": c.run, "quantity": c.quantity,
+              "value": c.value, "unit": c.unit, "thesis": c.thesis, "tolerance": c.tolerance,
+              "comparison": op, "bound": bound, "after": c.after, "pass": ok, "passed": ok,
+              "within_tolerance": c.passed, "status": c.status, "outcome": c.outcome,
+              "source": c.source, "text": natural_form(c)}
+    if c.status == "assumption":
+        record["assumption"] = c.assumption
+    if c.reason:
+        record["reason"] = c.reason
+    return jsonable(record)
 
 
 def run_record(run: Any) -> dict[str, Any]:
@@ -133,6 +168,7 @@ def reproduce(out_dir: str | Path = "reproduce", scenarios: Iterable[Any] | None
     figures: dict[str, list[str]] = {}
     for outcome in outcomes:
         for stem, draw in outcome.figures:
+            validate_name(f"scenario {outcome.name!r}", "figure", stem)
             file_name = f"{stem}.png"
             if file_name in pngs:
                 raise ScenarioError(f"scenario {outcome.name!r}: figure {file_name} is "
@@ -140,11 +176,14 @@ def reproduce(out_dir: str | Path = "reproduce", scenarios: Iterable[Any] | None
             pngs[file_name] = figure_png(draw())
             figures.setdefault(outcome.name, []).append(file_name)
     checks = tuple(c for o in outcomes for c in o.checks)
-    passed = all(c.passed for c in checks)
+    counts = tally(checks)
+    passed = counts["failed"] == 0
     document = {
         "forcekit_version": __version__,
         "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "passed": passed,
+        "counts": counts,
+        "exit_status": exit_status(counts),
         "checks": [check_record(c) for c in checks],
         "scenarios": [{"name": o.name, "title": o.title, "source": o.source,
                        "notes": getattr(o, "notes", ""),

@@ -43,8 +43,10 @@ _SOURCE_SAME = "the very same controller object in the loop and in the simulator
 
 
 def _check(id_: str, run: str, quantity: str, value: float, bound: float, source: str) -> CheckResult:
+    # the thesis runs its laws on the robot's real-time system (ch. 3); none of these is its number
     return CheckResult(id_, NAME, quantity, float(value), None, {"bound": bound},
-                       bool(value <= bound), source, run)
+                       bool(value <= bound), source, run, status="consistency",
+                       reason="forcekit's runtime against its own simulator, supervisor and log")
 
 
 def _same_trajectory(name: str, duration: float) -> tuple[CheckResult, Any]:

@@ -188,7 +188,8 @@ class PiecewiseQuadraticStudy:
                 quantity="largest relative increase of V between output samples of the PWA flow",
                 value=rise, thesis=None, tolerance={"bound": 1e-6}, passed=bool(rise <= 1e-6),
                 source="Theorem A.1 (a second check of the certificate: the flow of (5.9) from rest "
-                       "at x = 0, integrated by LSODA, as Fig 5.4's start)"))
+                       "at x = 0, integrated by LSODA, as Fig 5.4's start)", unit="fraction",
+                status="consistency", reason="the certificate checked against the integrated flow"))
         rate = self._decay_rate_checks(system, contact, checks) if ok else None
         if progress is not None:
             progress(1)
@@ -223,7 +224,8 @@ class PiecewiseQuadraticStudy:
             passed=bool(0.97 <= ratio <= 1.0),
             source="The contact cell holds the equilibrium in its interior, so no V can decay "
                    "faster than its slowest mode allows; bisection on the LMIs' decay rate "
-                   "(Boyd et al. 1994, sec. 5.1.1)"))
+                   "(Boyd et al. 1994, sec. 5.1.1)", status="consistency",
+            reason="the thesis gives no decay rate: the LMIs' rate against the contact cell's bound"))
         traj = self.trajectory(system, search.certificate)
         V, t = traj["V"], traj["t"]
         excess = float(np.max(np.log(V / V[0]) + search.alpha * t))
@@ -231,7 +233,8 @@ class PiecewiseQuadraticStudy:
             id="V(t) <= exp(-alpha t) V(0) along the trajectory from rest", scenario=self.name,
             quantity="largest log(V(t) / V(0)) + alpha t on the PWA flow",
             value=excess, thesis=None, tolerance={"bound": 1e-6}, passed=bool(excess <= 1e-6),
-            source="The decay-rate certificate checked on the flow of (5.9), integrated by LSODA"))
+            source="The decay-rate certificate checked on the flow of (5.9), integrated by LSODA",
+            status="consistency", reason="the decay-rate certificate against the integrated flow"))
         return float(search.alpha)
 
 
@@ -351,20 +354,25 @@ class PopovStudy:
             CheckResult(id="c = (l1 + l3)/K", scenario=self.name, quantity="force scaling c (Nm/N)",
                         value=res.c, thesis=self.thesis_c, tolerance={"rtol": 0.01},
                         passed=abs(res.c - self.thesis_c) <= 0.01 * self.thesis_c,
-                        source="Henriksson 2000, sec. 6.3: 'In this case we get c = 0.005'"),
+                        source="Henriksson 2000, sec. 6.3: 'In this case we get c = 0.005'",
+                        unit="Nm/N"),
             CheckResult(id=f"(c k)/kmax <= {self.margin_bound:g}", scenario=self.name,
                         quantity=f"contact slope c k = {res.slope:.4g} over kmax = {res.kmax:.4g}",
                         value=ratio, thesis=None, tolerance={"bound": self.margin_bound},
                         passed=bool(math.isfinite(ratio) and ratio <= self.margin_bound),
                         source="Henriksson 2000, sec. 6.3 and Fig 6.2: kmax far above c k, 'a large "
-                               "stability margin' (bound of this reproduction)"),
+                               "stability margin' (bound of this reproduction)",
+                        status="assumption",
+                        assumption="'far above' read as kmax at least ten times c k; the thesis "
+                                   "prints the plot, not the number"),
             CheckResult(id="kmax: sweep vs LMI", scenario=self.name,
                         quantity="|kmax_sweep - kmax_lmi| / kmax_sweep",
                         value=a.relative_difference, thesis=None, tolerance={"bound": self.agreement},
                         passed=bool(a.status != "numerical trouble"
                                     and a.relative_difference <= self.agreement),
                         source="two computations of the Popov limit (refined frequency sweep; KYP/LMI "
-                               "with CVXPY and Clarabel)"),
+                               "with CVXPY and Clarabel)", unit="fraction", status="consistency",
+                        reason="two computations of the same limit agree; not a thesis number"),
         )
         if progress is not None:
             progress(1)

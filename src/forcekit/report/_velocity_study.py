@@ -380,14 +380,31 @@ class VelocityEstimationStudy:
             quantity="rms(w_observer - w) / rms(w_derivative - w), forcekit observer (force input)",
             value=value, thesis=None, tolerance={"bound": bound}, passed=bool(value <= bound),
             source=("criterion of this study; the thesis' claim is qualitative (sec. 6.3: "
-                    "'improved a lot', Fig 6.3 vs Fig 5.5). Thesis observer (no force input), "
-                    f"informational: rms ratio derivative/observer = {est.thesis_ratio:.3g}"),
-            run="nominal")
+                    "'improved a lot', Fig 6.3 vs Fig 5.5)"),
+            run="nominal", status="assumption",
+            assumption=("the observer is told the contact load through the measured force "
+                        "(load_gain), which the thesis' observer lacks; the resolver ripple, "
+                        "quantisation and noise are this study's; 'improved a lot' read as a third "
+                        "of the derivative's RMS error"))
+        thesis_value = est.rms_thesis_observer / est.rms_derivative
+        thesis_check = CheckResult(
+            id=f"the thesis' observer velocity error <= 1/{self.required_ratio:g} of the derivative's",
+            scenario=self.name,
+            quantity="rms(w_observer - w) / rms(w_derivative - w), thesis' observer (no force input)",
+            value=thesis_value, thesis=None, tolerance={"bound": bound},
+            passed=bool(thesis_value <= bound),
+            source="sec. 6.3: 'the velocity signal from the observer is improved a lot' (Fig 6.3 "
+                   "vs Fig 5.5)", run="nominal", status="not-reproduced",
+            reason=("the thesis' observer has no model of the contact load on the arm, so in "
+                    "contact its estimate settles at a bias (about 0.5 rad/s of motor velocity "
+                    "while the motor stands still) and over the run its RMS error exceeds the "
+                    "filtered derivative's; before the contact settles it is the better estimate"))
         bias = observer_load_bias(self.model, self.observer(0.0), float(result.force[-1]),
                                   self.load_gain)
         rows_t = tuple(rows)
         return VelocityStudyOutcome(
-            name=self.name, title=self.title, source=self.source, runs=runs, checks=(check,),
+            name=self.name, title=self.title, source=self.source, runs=runs,
+            checks=(check, thesis_check),
             figures=((self.name, lambda: plot_velocity_estimates(est, result, self.required_ratio)),
                      (f"{self.name}-sensitivity",
                       lambda: plot_sensitivity(rows_t, self.required_ratio))),

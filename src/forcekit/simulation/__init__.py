@@ -6,6 +6,7 @@ from ._result import SimulationResult
 from ._simulator import simulate
 from ._scenario import (
     METRICS,
+    STATUSES,
     CheckResult,
     CheckSpec,
     Metric,
@@ -16,6 +17,8 @@ from ._scenario import (
     list_scenarios,
     load_scenario,
     register_scenario,
+    require_command,
+    scenario_commands,
     scenario_directory,
 )
 
@@ -33,4 +36,7 @@ __all__ += [
     "list_scenarios",
     "register_scenario",
     "scenario_directory",
+    "STATUSES",
+    "scenario_commands",
+    "require_command",
 ]

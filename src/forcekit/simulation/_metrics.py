@@ -41,6 +41,8 @@ class Metric:
     ``at`` (s). ``needs_other``: it must name a second run, ``other``.
     ``takes_step``: it may give ``step`` (an interval index). ``suits(run_spec)``
     returns None if the metric applies to the run, else the reason it does not.
+    ``unit``: of the value: ``"rad"``, ``"N"``, ... ; ``"fraction"`` for a relative
+    value (shown as a percentage), ``""`` for a pure number.
     """
 
     compute: Callable[..., float]
@@ -50,6 +52,7 @@ class Metric:
     needs_at: bool = False
     needs_other: bool = False
     takes_step: bool = False
+    unit: str = ""
 
     def evaluate(self, run: RunSpec, result: SimulationResult, *, after: float | None = None,
                  at: float | None = None, step: int | None = None,
@@ -131,6 +134,11 @@ def u_at(run: RunSpec, result: SimulationResult, after: float | None, *, at: flo
     """Torque command (Nm) held from the last sample at or before ``at``."""
     i = min(_index_at(result, at), result.t.size - 2)
     return float(result.u[i])
+
+
+def peak_velocity(run: RunSpec, result: SimulationResult, after: float | None) -> float:
+    """Largest |x2| (rad/s): the peak motor velocity of the run."""
+    return float(np.nanmax(np.abs(result.x[:, 1])))
 
 
 def return_error(run: RunSpec, result: SimulationResult, after: float | None) -> float:
@@ -334,27 +342,33 @@ def _metric(f: Callable, **kw) -> Metric:
     return Metric(f, _first_line(f), **kw)
 
 
+_FINAL_UNITS = {"x1": "rad", "x2": "rad/s", "x3": "rad", "x4": "rad/s", "force": "N"}
+
 METRICS: dict[str, Metric] = {
-    **{f"final.{n}": Metric(_final(n), f"{n} at the end of the run")
-       for n in ("x1", "x2", "x3", "x4", "force")},
+    **{f"final.{n}": Metric(_final(n), f"{n} at the end of the run", unit=u)
+       for n, u in _FINAL_UNITS.items()},
     "max_force_error_after": Metric(max_force_error_after, max_force_error_after.__doc__,
-                                    needs_after=True, suits=_is_force_law),
+                                    needs_after=True, suits=_is_force_law, unit="fraction"),
     "max_quasi_static_force_error_after": Metric(
         max_quasi_static_force_error_after, max_quasi_static_force_error_after.__doc__,
-        needs_after=True, suits=_is_impedance_in_contact),
-    "final.x3_vs_predicted": _metric(_predicted_value("x_inf"), suits=_has_prediction),
-    "final.force_vs_predicted": _metric(_predicted_value("F_inf"), suits=_has_prediction),
-    "x3_at": _metric(x3_at, needs_at=True),
-    "force_at": _metric(force_at, needs_at=True),
-    "u_at": _metric(u_at, needs_at=True),
-    "return_error": _metric(return_error),
-    "deflection_at": _metric(deflection_at, needs_at=True, suits=_is_observer),
-    "deflection_error_at": _metric(deflection_error_at, needs_at=True, suits=_is_observer),
+        needs_after=True, suits=_is_impedance_in_contact, unit="fraction"),
+    "final.x3_vs_predicted": _metric(_predicted_value("x_inf"), suits=_has_prediction, unit="fraction"),
+    "final.force_vs_predicted": _metric(_predicted_value("F_inf"), suits=_has_prediction,
+                                        unit="fraction"),
+    "x3_at": _metric(x3_at, needs_at=True, unit="rad"),
+    "force_at": _metric(force_at, needs_at=True, unit="N"),
+    "u_at": _metric(u_at, needs_at=True, unit="Nm"),
+    "peak_velocity": _metric(peak_velocity, unit="rad/s"),
+    "return_error": _metric(return_error, unit="rad"),
+    "deflection_at": _metric(deflection_at, needs_at=True, suits=_is_observer, unit="rad"),
+    "deflection_error_at": _metric(deflection_error_at, needs_at=True, suits=_is_observer,
+                                   unit="fraction"),
     "deflection_ratio_at": _metric(deflection_ratio_at, needs_at=True, needs_other=True,
                                    suits=_is_observer),
-    "step_settling_error": _metric(step_settling_error, takes_step=True, suits=_is_force_law),
-    "step_overshoot": _metric(step_overshoot, takes_step=True, suits=_is_force_law),
-    "torque_headroom": _metric(torque_headroom, suits=_has_torque_limit),
-    "position_limit_headroom": _metric(position_limit_headroom, suits=_has_position_limits),
-    "design.c": _metric(force_scaling, suits=_is_observer_impedance),
+    "step_settling_error": _metric(step_settling_error, takes_step=True, suits=_is_force_law,
+                                   unit="fraction"),
+    "step_overshoot": _metric(step_overshoot, takes_step=True, suits=_is_force_law, unit="fraction"),
+    "torque_headroom": _metric(torque_headroom, suits=_has_torque_limit, unit="Nm"),
+    "position_limit_headroom": _metric(position_limit_headroom, suits=_has_position_limits, unit="rad"),
+    "design.c": _metric(force_scaling, suits=_is_observer_impedance, unit="Nm/N"),
 }

@@ -3,7 +3,8 @@
 A scenario is a TOML file in the ``scenarios/`` directory (registered under its
 file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
 
-    [scenario]    name, title, source, duration (s); optional: notes (what is assumed
+    [scenario]    name, title, duration (s); optional: source (a citation; required of
+                  the built-in scenarios only), notes (what is assumed
                   and what is not reproduced, shown in the report), plot_until (s, the
                   figure's time axis), x0 = [phi1, w1, phi2, w2] (initial state,
                   default at rest at 0), dt (internal simulation step, s)
@@ -25,9 +26,17 @@ file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
     [[runs]]      label, controller = {...}, and optionally reference, surface,
                   contact, external_force, duration
     [[checks]]    id, run, quantity, thesis with rtol and/or atol -- or bound
-                  (pass iff value <= bound) -- and source; a metric's options:
-                  after (s, windowed metrics), at (s, a time), step (an interval
-                  of a stepped reference, 0 = the start), other (a second run)
+                  (pass iff value <= bound) and/or minimum (pass iff value >=
+                  minimum) -- and source; a metric's options: after (s, windowed
+                  metrics), at (s, a time), step (an interval of a stepped
+                  reference, 0 = the start), other (a second run); its status:
+                  "reproduced" (default), "assumption" (with assumption = "..."),
+                  "consistency" (an internal consistency, not a thesis number,
+                  with reason = "...") or "not-reproduced" (with reason = "...")
+
+A scenario's ``name`` (and a run's ``label``) name output files: a name is
+letters, digits and ``. _ + -``, starting with a letter or digit; a label has
+no path separator or control character.
 
 A ``<signal>`` is a number or a table ``{type = "constant", value}``,
 ``{type = "sinusoid", mean, amplitude, period, phase, start}``,
@@ -79,15 +88,30 @@ from ._simulator import simulate
 
 __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
            "Metric", "METRICS", "load_scenario", "list_scenarios", "register_scenario",
-           "scenario_directory"]
+           "scenario_directory", "STATUSES", "scenario_commands", "require_command",
+           "within_tolerance"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
 DEFAULT_PANELS = ("position", "velocity", "force")
 _TOP_KEYS = {"scenario", "model", "contact", "surface", "reference", "external_force", "controller",
              "sensors", "friction", "figure", "runs", "checks"}
 _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external_force", "duration"}
-_CHECK_KEYS = {"id", "run", "quantity", "thesis", "rtol", "atol", "bound", "after", "at", "step",
-               "other", "source"}
+_CHECK_KEYS = {"id", "run", "quantity", "thesis", "rtol", "atol", "bound", "minimum", "after", "at",
+               "step", "other", "source", "status", "assumption", "reason"}
+STATUSES = ("reproduced", "assumption", "consistency", "not-reproduced", "skipped")
+"""How a check relates to the thesis.
+
+* ``reproduced``: the thesis' number or claim, reproduced as it stands;
+* ``assumption``: reproduced under a stated assumption (``assumption``);
+* ``consistency``: an internal consistency of forcekit (a simulation against its
+  own model, two computations of one thing), not a thesis number (``reason``);
+* ``not-reproduced``: the thesis' number or claim is not reproduced (``reason``);
+  the comparison is expected to fail, and one that passes is a failure (the
+  declaration is out of date);
+* ``skipped``: not evaluated (``reason``, e.g. the measured data are absent).
+"""
+_NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
+NAME_RULE = "letters, digits and . _ + - only, starting with a letter or digit (it names output files)"
 _NO_FORCE = Constant(0.0)
 
 
@@ -162,15 +186,48 @@ class CheckSpec:
     at: float | None = None
     step: int | None = None
     other: str | None = None
+    status: str = "reproduced"
+    assumption: str = ""
+    reason: str = ""
+    unit: str = ""
 
     def passes(self, value: float) -> bool:
-        """``|value - thesis| <= atol + rtol |thesis|``, or ``value <= bound``; NaN fails."""
-        if not math.isfinite(value):
-            return False
-        if "bound" in self.tolerance:
-            return value <= self.tolerance["bound"]
-        allowed = self.tolerance.get("atol", 0.0) + self.tolerance.get("rtol", 0.0) * abs(self.thesis)
-        return abs(value - self.thesis) <= allowed
+        """``|value - thesis| <= atol + rtol |thesis|``, or ``value <= bound`` and/or
+        ``value >= min``; NaN fails."""
+        return within_tolerance(value, self.thesis, self.tolerance)
+
+
+def within_tolerance(value: float, thesis: float | None, tolerance: Mapping[str, float]) -> bool:
+    """Whether ``value`` meets ``tolerance``: ``{"rtol", "atol"}`` about ``thesis``,
+    an upper ``"bound"`` and/or a lower ``"min"`` (and ``"max"``); NaN never does."""
+    if not math.isfinite(value):
+        return False
+    if "bound" in tolerance and not value <= tolerance["bound"]:
+        return False
+    if "max" in tolerance and not value <= tolerance["max"]:
+        return False
+    if "min" in tolerance and not value >= tolerance["min"]:
+        return False
+    if thesis is not None and ("rtol" in tolerance or "atol" in tolerance):
+        allowed = tolerance.get("atol", 0.0) + tolerance.get("rtol", 0.0) * abs(thesis)
+        return abs(value - thesis) <= allowed
+    return True
+
+
+def validate_name(origin: str, path: str, value: str) -> str:
+    """``value`` if it is a safe output-file name (see :data:`NAME_RULE`), else ScenarioError."""
+    if not isinstance(value, str) or not _NAME_PATTERN.fullmatch(value) or len(value) > 120:
+        raise _fail(origin, path, value, f"a name of {NAME_RULE}")
+    return value
+
+
+def validate_label(origin: str, path: str, value: str) -> str:
+    """A run label: any text without a path separator or control character, not '.' or '..'."""
+    if (any(ch in value for ch in "/\\") or any(ord(ch) < 32 or ord(ch) == 127 for ch in value)
+            or value.strip() in (".", "..")):
+        raise _fail(origin, path, value, "a label without / or \\ or control characters "
+                    "(labels name output files)")
+    return value
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,6 +262,44 @@ class CheckResult:
     at: float | None = None
     step: int | None = None
     other: str | None = None
+    unit: str = ""
+    status: str = "reproduced"
+    assumption: str = ""
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ScenarioError(f"check {self.id!r}: status = {self.status!r}: expected one of "
+                                f"{', '.join(STATUSES)}")
+        if self.status == "assumption" and not self.assumption.strip():
+            raise ScenarioError(f"check {self.id!r}: status 'assumption' needs the assumption stated")
+        if self.status in ("consistency", "not-reproduced", "skipped") and not self.reason.strip():
+            raise ScenarioError(f"check {self.id!r}: status {self.status!r} needs a reason")
+
+    @property
+    def outcome(self) -> str:
+        """'pass', 'fail', 'not reproduced' or 'skipped'.
+
+        A declared not-reproduced check is 'not reproduced' while its comparison
+        fails and 'fail' once it passes (its declaration is then out of date).
+        """
+        if self.status == "skipped":
+            return "skipped"
+        if self.status == "not-reproduced":
+            return "fail" if self.passed else "not reproduced"
+        return "pass" if self.passed else "fail"
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome == "fail"
+
+    @classmethod
+    def skipped(cls, id: str, scenario: str, quantity: str, reason: str, *, run: str = "",
+                source: str = "", unit: str = "", tolerance: Mapping[str, float] | None = None,
+                thesis: float | None = None) -> CheckResult:
+        """A check that could not be evaluated, and why (e.g. its data are missing)."""
+        return cls(id, scenario, quantity, math.nan, thesis, dict(tolerance or {}), False, source,
+                   run, unit=unit, status="skipped", reason=reason)
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,7 +320,8 @@ class ScenarioOutcome:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        """True iff no check fails (declared not-reproduced and skipped checks do not)."""
+        return not any(c.failed for c in self.checks)
 
 
 # --- the scenario -------------------------------------------------------------
@@ -257,6 +353,9 @@ class Scenario:
     path: Path | None = None
     friction: JointFriction | None = None
 
+    #: The commands that take a scenario file (see :func:`scenario_commands`).
+    commands = ("simulate", "run", "reproduce")
+
     @property
     def run_count(self) -> int:
         """Number of simulations :meth:`run` makes (for progress bars)."""
@@ -277,7 +376,9 @@ class Scenario:
         head = _table(origin, data, "scenario", "scenario", required=True)
         _only_keys(origin, head, "scenario",
                    {"name", "title", "source", "duration", "plot_until", "x0", "dt", "notes"})
-        name = _text(origin, head, "name", "scenario.name", default=default_name)
+        name = validate_name(origin, "scenario.name" if "name" in head else
+                             "scenario.name (from the file name)",
+                             _text(origin, head, "name", "scenario.name", default=default_name))
         duration = _number(origin, head, "duration", "scenario.duration", positive=True)
         plot_until = (_number(origin, head, "plot_until", "scenario.plot_until", positive=True)
                       if "plot_until" in head else None)
@@ -328,7 +429,7 @@ class Scenario:
             if not isinstance(run, dict):
                 raise _fail(origin, p, run, "a table")
             _only_keys(origin, run, p, _RUN_KEYS)
-            label = _text(origin, run, "label", f"{p}.label")
+            label = validate_label(origin, f"{p}.label", _text(origin, run, "label", f"{p}.label"))
             if any(r.label == label for r in runs):
                 raise _fail(origin, f"{p}.label", label, "a label no other run has")
             parsed = parse_controller(origin, base_type, base_controller, run.get("controller", {}),
@@ -369,7 +470,7 @@ class Scenario:
         panels, figure_title = _figure_table(origin, data)
         return cls(
             name=name, title=_text(origin, head, "title", "scenario.title"),
-            source=_text(origin, head, "source", "scenario.source"), duration=duration,
+            source=_source(origin, head, path), duration=duration,
             model=model, runs=tuple(runs),
             checks=_checks(origin, data, runs), plot_until=plot_until, panels=panels,
             figure_title=figure_title, position_sensor=position_sensor, force_sensor=force_sensor,
@@ -418,7 +519,9 @@ class Scenario:
             value = METRICS[c.quantity].evaluate(spec, outcome.result, after=c.after, at=c.at,
                                                  step=c.step, other=other)
             checks.append(CheckResult(c.id, self.name, c.quantity, value, c.thesis, dict(c.tolerance),
-                                      c.passes(value), c.source, c.run, c.after, c.at, c.step, c.other))
+                                      c.passes(value), c.source, c.run, c.after, c.at, c.step, c.other,
+                                      unit=c.unit, status=c.status, assumption=c.assumption,
+                                      reason=c.reason))
         runs = tuple(outcomes)
         return ScenarioOutcome(self.name, self.title, self.source, runs, tuple(checks),
                                figures=((self.name, self._figure_maker(runs)),), notes=self.notes)
@@ -429,6 +532,22 @@ class Scenario:
             return plot_runs(runs, panels=self.panels, title=self.figure_title or self.title,
                              plot_until=self.plot_until)
         return draw
+
+
+def _source(origin: str, head: Mapping, path: Path | None) -> str:
+    """The citation: required of the built-in scenarios, optional in a user's file."""
+    if "source" in head or _is_builtin(path):
+        return _text(origin, head, "source", "scenario.source")
+    return ""
+
+
+def _is_builtin(path: Path | None) -> bool:
+    if path is None:
+        return False
+    try:
+        return Path(path).resolve().parent == scenario_directory().resolve()
+    except OSError:
+        return False
 
 
 def _initial_state(origin: str, head: Mapping) -> tuple[float, ...] | None:
@@ -535,21 +654,45 @@ def _checks(origin: str, data: Mapping, runs: list[RunSpec]) -> tuple[CheckSpec,
         thesis = _number(origin, chk, "thesis", f"{p}.thesis") if "thesis" in chk else None
         tolerance = {k: _number(origin, chk, k, f"{p}.{k}", minimum=0.0)
                      for k in ("rtol", "atol") if k in chk}
-        if "bound" in chk:
+        bounds = {name: _number(origin, chk, key, f"{p}.{key}")
+                  for key, name in (("bound", "bound"), ("minimum", "min")) if key in chk}
+        if bounds:
             if thesis is not None or tolerance:
-                raise _fail(origin, f"{p}.bound", chk["bound"],
-                            "either a thesis value with rtol/atol, or a bound alone")
-            tolerance["bound"] = _number(origin, chk, "bound", f"{p}.bound")
+                key = "bound" if "bound" in chk else "minimum"
+                raise _fail(origin, f"{p}.{key}", chk[key],
+                            "either a thesis value with rtol/atol, or bound and/or minimum alone")
+            if "bound" in bounds and "min" in bounds and bounds["min"] > bounds["bound"]:
+                raise _fail(origin, f"{p}.minimum", chk["minimum"], f"at most bound = {chk['bound']!r}")
+            tolerance.update(bounds)
         elif thesis is None:
-            raise _missing(origin, f"{p}.thesis", "a number (with rtol or atol), or a bound")
+            raise _missing(origin, f"{p}.thesis", "a number (with rtol or atol), or a bound or minimum")
         elif not tolerance:
             raise _missing(origin, f"{p}.rtol", "rtol and/or atol for the thesis value")
         after, at, step, other = _options(origin, chk, p, metric, quantity, by_label[label], by_label)
         source = chk.get("source", "")
         if not isinstance(source, str):
             raise _fail(origin, f"{p}.source", source, "a string")
-        checks.append(CheckSpec(cid, label, quantity, thesis, tolerance, after, source, at, step, other))
+        status, assumption, reason = _status(origin, chk, p)
+        checks.append(CheckSpec(cid, label, quantity, thesis, tolerance, after, source, at, step, other,
+                                status, assumption, reason, metric.unit))
     return tuple(checks)
+
+
+def _status(origin: str, chk: Mapping, p: str) -> tuple[str, str, str]:
+    """(status, assumption, reason) of a check table: each status with the text it needs."""
+    status = chk.get("status", "reproduced")
+    declared = tuple(s for s in STATUSES if s != "skipped")
+    if not isinstance(status, str) or status not in declared:
+        raise _fail(origin, f"{p}.status", status, f"one of {', '.join(declared)}")
+    needs = {"assumption": "assumption", "consistency": "reason", "not-reproduced": "reason"}.get(status)
+    for key in ("assumption", "reason"):
+        if key in chk and key != needs:
+            raise _fail(origin, f"{p}.{key}", chk[key], "nothing: status = "
+                        f"{status!r} takes {'no text' if needs is None else needs + ' only'}")
+    if needs is not None and needs not in chk:
+        raise _missing(origin, f"{p}.{needs}", f"a string: status = {status!r} states its {needs}")
+    text = " ".join(_text(origin, chk, needs, f"{p}.{needs}").split()) if needs else ""
+    return status, text if needs == "assumption" else "", text if needs == "reason" else ""
 
 
 # --- the registry ---------------------------------------------------------------
@@ -595,6 +738,7 @@ def register_scenario(name: str, factory: Callable[[], Any], *, replace: bool = 
     """
     if not isinstance(name, str) or not name or not callable(factory):
         raise ScenarioError(f"register_scenario({name!r}, {factory!r}): expected a name and a callable")
+    validate_name("register_scenario", "name", name)
     if name in _scenario_files():
         raise ScenarioError(f"scenario name {name!r}: already taken by {_scenario_files()[name]}")
     if name in _REGISTERED and not replace:
@@ -619,3 +763,38 @@ def load_scenario(name_or_path: str | os.PathLike) -> Any:
         return Scenario.from_file(files[text])
     known = ", ".join(list_scenarios()) or "(none)"
     raise ScenarioError(f"unknown scenario {text!r}: expected one of {known}, or a path to a .toml file")
+
+
+#: What each command does with a scenario (for :func:`scenario_commands`).
+COMMANDS = {
+    "simulate": "simulate its runs, print final states and checks (forcekit simulate NAME)",
+    "run": "step one of its runs in the real-time loop (forcekit run NAME)",
+    "reproduce": "evaluate it in the report (forcekit reproduce --scenario NAME)",
+}
+
+
+def scenario_commands(scenario: Any) -> tuple[str, ...]:
+    """The commands that accept ``scenario``: a scenario file takes simulate, run and
+    reproduce; a Python-defined study only reproduce unless it lists its ``commands``."""
+    return tuple(getattr(scenario, "commands", ("reproduce",)))
+
+
+def require_command(scenario: Any, command: str, given: str | None = None) -> None:
+    """Refuse a scenario ``command`` cannot serve, naming the command that can.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the scenario, what it is and the command line that serves it.
+    """
+    accepted = scenario_commands(scenario)
+    if command in accepted:
+        return
+    name = getattr(scenario, "name", given)
+    serving = [c for c in ("reproduce", "simulate", "run") if c in accepted]
+    how = {"reproduce": f"forcekit reproduce --scenario {name} --out DIR",
+           "simulate": f"forcekit simulate {name}", "run": f"forcekit run {name}"}
+    raise ScenarioError(
+        f"scenario {given or name!r} is a Python-defined study with no simulation runs for "
+        f"`forcekit {command}`: use " + (" or ".join(f"`{how[c]}`" for c in serving) or "none")
+        + " (`forcekit scenarios` lists which commands accept each scenario)")
