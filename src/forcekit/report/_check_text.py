@@ -134,11 +134,11 @@ def verdict(counts: Mapping[str, int]) -> tuple[str, str]:
     return "ok", f"All checks pass: {total} of {total}"
 
 
-def breakdown(counts: Mapping[str, int]) -> str:
-    """``"60 reproduced, 30 reproduced under a stated assumption, ..."`` (zero counts left out
-    except failed)."""
+def breakdown(counts: Mapping[str, int], *, always_failed: bool = True) -> str:
+    """``"60 reproduced, 30 reproduced under a stated assumption, ..."``: zero counts are
+    left out, except failed when ``always_failed``."""
     parts = [f"{counts[k]} {label}" for k, label in TALLY_LABELS.items()
-             if counts[k] or k == "failed"]
+             if counts[k] or (k == "failed" and always_failed)]
     return ", ".join(parts)
 
 

@@ -90,9 +90,10 @@ def _banner(checks: Sequence[Mapping[str, Any]], n_scenarios: int) -> str:
     skipped = [c for c in checks if c.get("status") == "skipped"]
     extra = ""
     if skipped:
+        reasons = dict.fromkeys(str(c.get("reason", "")) for c in skipped)
         extra = ("<p>Skipped: " + "; ".join(
-            f"{escape(str(c['scenario']))}: {escape(str(c['id']))}" for c in skipped)
-            + f". {escape(str(skipped[0].get('reason', '')))}</p>")
+            f"{escape(str(c['scenario']))}: {escape(str(c['id']))}" for c in skipped) + ".</p>"
+            + "".join(f"<p>{escape(r)}</p>" for r in reasons if r))
     return (f'<div class="summary {css}"><p><b>{escape(headline)}</b>, over {n_scenarios} '
             f"scenarios.</p><ul>{items}</ul>{extra}</div>")
 
@@ -103,7 +104,7 @@ def _contents(document: Mapping[str, Any], checks: Sequence[Mapping[str, Any]]) 
         name = str(sc["name"])
         own = [c for c in checks if c["scenario"] == name]
         counts = tally(own)
-        summary = breakdown(counts) if own else "no checks"
+        summary = breakdown(counts, always_failed=False) if own else "no checks"
         rows.append(f'<li><a href="#{escape(name, quote=True)}">{escape(name)}</a>: '
                     f"{escape(str(sc['title']))} <span class=source>({escape(summary)})</span></li>")
     return '<nav class=toc><h2 id="contents">Contents</h2><ol>' + "".join(rows) + "</ol></nav>"
