@@ -117,7 +117,12 @@ def _print_outcome(outcome: Any) -> None:
 
 
 def _checks_table(checks, with_scenario: bool = True) -> Table:
-    """Each check in natural form ("step_overshoot 8.24 % <= 20 %"), its class and result."""
+    """Each check in natural form ("step_overshoot 8.24 % <= 20 %"), its class and result.
+
+    One scenario's table (``simulate``) states every assumption and reason; the
+    report's (``reproduce``, ``with_scenario``) those of not-reproduced and skipped
+    checks only, the rest being in index.html and results.json.
+    """
     from ..report._check_text import natural_form, status_label
 
     styles = {"pass": "[green]pass[/]", "fail": "[bold red]FAIL[/]",
@@ -127,9 +132,9 @@ def _checks_table(checks, with_scenario: bool = True) -> Table:
     table = Table(*(("scenario",) if with_scenario else ()), *columns)
     for c in checks:
         basis = [c.source] if c.source else []
-        if c.assumption:
+        if c.assumption and not with_scenario:
             basis.append(f"assumption: {c.assumption}")
-        if c.reason:
+        if c.reason and (not with_scenario or c.status in ("not-reproduced", "skipped")):
             basis.append(f"{status_label(c.status)}: {c.reason}")
         cells = (escape(c.id), escape(natural_form(c)), escape(status_label(c.status)),
                  styles[c.outcome], escape("; ".join(basis)))

@@ -24,8 +24,7 @@ import numpy as np
 
 from ..identification import ARMAX, ARX, IODataset, RigidJointIDIM, load_emps
 from ..identification._idim import simulate_emps
-from ..simulation import CheckResult, ScenarioOutcome, register_scenario
-from ..simulation._scenario import within_tolerance
+from ..simulation import CheckResult, ScenarioOutcome, register_scenario, within_tolerance
 
 __all__ = ["MeasuredDataStudy", "data_directory"]
 

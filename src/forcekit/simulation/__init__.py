@@ -20,6 +20,8 @@ from ._scenario import (
     require_command,
     scenario_commands,
     scenario_directory,
+    validate_name,
+    within_tolerance,
 )
 
 __all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
@@ -39,4 +41,6 @@ __all__ += [
     "STATUSES",
     "scenario_commands",
     "require_command",
+    "validate_name",
+    "within_tolerance",
 ]

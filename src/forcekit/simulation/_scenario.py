@@ -89,7 +89,7 @@ from ._simulator import simulate
 __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
            "Metric", "METRICS", "load_scenario", "list_scenarios", "register_scenario",
            "scenario_directory", "STATUSES", "scenario_commands", "require_command",
-           "within_tolerance"]
+           "within_tolerance", "validate_name"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
 DEFAULT_PANELS = ("position", "velocity", "force")
