@@ -6,6 +6,7 @@ from ._result import SimulationResult
 from ._simulator import simulate
 from ._scenario import (
     METRICS,
+    STATUSES,
     CheckResult,
     CheckSpec,
     Metric,
@@ -16,7 +17,11 @@ from ._scenario import (
     list_scenarios,
     load_scenario,
     register_scenario,
+    require_command,
+    scenario_commands,
     scenario_directory,
+    validate_name,
+    within_tolerance,
 )
 
 __all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
@@ -33,4 +38,9 @@ __all__ += [
     "list_scenarios",
     "register_scenario",
     "scenario_directory",
+    "STATUSES",
+    "scenario_commands",
+    "require_command",
+    "validate_name",
+    "within_tolerance",
 ]
