@@ -124,8 +124,10 @@ def test_simulate_out_writes_signals_figure_and_json(tmp_path):
     done = forcekit_cli("simulate", str(short_scenario(tmp_path)), "--out", str(out), "--json")
     assert done.returncode == 0, done.stderr
     names = {p.name for p in out.iterdir()}
-    assert names == {"short.json", "short.png", "short_K-5-D-1.csv", "short_K-5-D-1.parquet",
-                     "short_K-1-D-1.csv", "short_K-1-D-1.parquet"}
+    written = {"short.json", "short.png", "short_K-5-D-1.csv", "short_K-5-D-1.parquet",
+               "short_K-1-D-1.csv", "short_K-1-D-1.parquet"}
+    assert names == written | {".forcekit-outputs"}      # the record of what forcekit wrote
+    assert set(json.loads((out / ".forcekit-outputs").read_text())["files"]) == written
     assert json.loads((out / "short.json").read_text()) == json.loads(done.stdout)
     header = (out / "short_K-5-D-1.csv").read_text().splitlines()[0]
     assert header.startswith("t_s,phi1_rad")

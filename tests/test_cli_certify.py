@@ -20,12 +20,12 @@ import forcekit
 from forcekit.cli import app
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
-THESIS_PI = ["--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--K", "5", "--D", "1", "--k", "5",
+THESIS_PI = ["--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--stiffness", "5", "--damping", "1", "--wall-stiffness", "5",
              "--xc", "7", "--xr", "10"]
 SUBPROCESS = {
     "pwq": ["certify", "pwq", *THESIS_PI, "--json"],
-    "popov": ["certify", "popov", "--K", "40", "--D", "1", "--R", "1000", "--json"],
-    "bad-solver": ["certify", "popov", "--K", "40", "--D", "1", "--solver", "NO_SUCH", "--json"],
+    "popov": ["certify", "popov", "--weight-K", "40", "--weight-D", "1", "--weight-R", "1000", "--json"],
+    "bad-solver": ["certify", "popov", "--weight-K", "40", "--weight-D", "1", "--solver", "NO_SUCH", "--json"],
 }
 
 
@@ -74,14 +74,14 @@ def test_popov_json_contract_and_thesis_numbers(runs):
 
 
 def test_popov_table_and_plot(tmp_path):
-    r = invoke("certify", "popov", "--K", "40", "--D", "1", "--plot", str(tmp_path / "popov.png"))
+    r = invoke("certify", "popov", "--weight-K", "40", "--weight-D", "1", "--plot", str(tmp_path / "popov.png"))
     assert r.exit_code == 0, r.stderr
     assert "kmax" in r.stdout and "circle_kmax" in r.stdout
     assert (tmp_path / "popov.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_popov_not_certified_exits_1():
-    r = invoke("certify", "popov", "--K", "40", "--D", "1", "--k", "1000", "--json")
+    r = invoke("certify", "popov", "--weight-K", "40", "--weight-D", "1", "--wall-stiffness", "1000", "--json")
     doc = json.loads(r.stdout)
     assert r.exit_code == 1 and doc["certified"] is False and doc["slope"] > doc["kmax"]
 
@@ -93,7 +93,7 @@ def test_unknown_solver_exits_2_naming_the_installed(runs):
 
 
 def test_solver_that_cannot_do_sdps_exits_2():
-    r = invoke("certify", "popov", "--K", "40", "--D", "1", "--solver", "HIGHS")
+    r = invoke("certify", "popov", "--weight-K", "40", "--weight-D", "1", "--solver", "HIGHS")
     assert r.exit_code == 2 and "semidefinite" in r.stderr and "CLARABEL" in r.stderr
 
 
@@ -104,17 +104,17 @@ def test_popov_solver_failure_is_numerical_trouble(monkeypatch):
         raise cvxpy.error.SolverError("simulated breakdown")
 
     monkeypatch.setattr(cvxpy.Problem, "solve", fail)
-    r = invoke("certify", "popov", "--K", "40", "--D", "1", "--json")
+    r = invoke("certify", "popov", "--weight-K", "40", "--weight-D", "1", "--json")
     doc = json.loads(r.stdout)
     assert r.exit_code == 1
     assert doc["status"] == "numerical trouble" and doc["kmax_lmi"] is None and doc["certified"] is False
 
 
 @pytest.mark.parametrize("args, text", [
-    (["--K", "0", "--D", "1"], "--K"),
-    (["--K", "40", "--D", "1", "--R", "-1"], "R = -1"),
-    (["--K", "40", "--D", "1", "--k", "0"], "k = 0"),
-    (["--K", "40", "--D", "1", "--model", "/nonexistent/joint.toml"], "model"),
+    (["--weight-K", "0", "--weight-D", "1"], "--weight-K"),
+    (["--weight-K", "40", "--weight-D", "1", "--weight-R", "-1"], "--weight-R = -1"),
+    (["--weight-K", "40", "--weight-D", "1", "--wall-stiffness", "0"], "--wall-stiffness = 0"),
+    (["--weight-K", "40", "--weight-D", "1", "--model", "/nonexistent/joint.toml"], "model"),
 ])
 def test_popov_bad_input_exits_2(args, text):
     r = invoke("certify", "popov", *args, "--json")
@@ -124,7 +124,7 @@ def test_popov_bad_input_exits_2(args, text):
 # --- certify separation ------------------------------------------------------------------------
 
 def test_separation_json():
-    r = invoke("certify", "separation", "--K", "40", "--D", "1", "--R", "1000", "--json")
+    r = invoke("certify", "separation", "--weight-K", "40", "--weight-D", "1", "--weight-R", "1000", "--json")
     doc = ok_json(r)
     assert doc["positive_definite"] is True and doc["verified"] is True
     assert doc["margin_P"] > doc["threshold"] and doc["margin_Q"] > doc["threshold"]
@@ -134,9 +134,9 @@ def test_separation_json():
 
 
 def test_separation_table_and_bad_observer():
-    r = invoke("certify", "separation", "--K", "40", "--D", "1", "--observer", "kalman:1e-2,5e-11")
+    r = invoke("certify", "separation", "--weight-K", "40", "--weight-D", "1", "--observer", "kalman:1e-2,5e-11")
     assert r.exit_code == 0, r.stderr and "margin_P" in r.stdout
-    r = invoke("certify", "separation", "--K", "40", "--D", "1", "--observer", "luenberger:3", "--json")
+    r = invoke("certify", "separation", "--weight-K", "40", "--weight-D", "1", "--observer", "luenberger:3", "--json")
     assert r.exit_code == 2 and "luenberger" in r.stderr
 
 
@@ -158,7 +158,7 @@ def test_pwq_json_contract_and_thesis_matrices(runs):
 
 
 def test_pwq_quadratic_and_p_control():
-    r = invoke("certify", "pwq", "--controller", "p", "--Kc", "0.02", "--K", "5", "--D", "1", "--k", "5",
+    r = invoke("certify", "pwq", "--controller", "p", "--Kc", "0.02", "--stiffness", "5", "--damping", "1", "--wall-stiffness", "5",
                "--xc", "7", "--xr", "10", "--method", "quadratic", "--json")
     assert r.exit_code in (0, 1), r.stderr
     doc = json.loads(r.stdout)
@@ -203,8 +203,8 @@ def test_pwq_bad_input_exits_2(args, text):
 # --- map ---------------------------------------------------------------------------------------------
 
 def test_map_popov_writes_figure_table_and_resumes(tmp_path):
-    args = ["map", "popov", "--K", "5,40", "--k", "5,3000", "--duration", "2", "--out", str(tmp_path),
-            "--executor", "serial", "--json"]
+    args = ["map", "popov", "--weight-K", "5,40", "--wall-stiffness", "5,3000", "--duration", "2",
+            "--out", str(tmp_path), "--executor", "serial", "--json"]
     r = invoke(*args)
     doc = ok_json(r)
     assert doc["points"] == 4 and doc["computed"] == 4 and doc["reused"] == 0
@@ -212,21 +212,23 @@ def test_map_popov_writes_figure_table_and_resumes(tmp_path):
     lines = (tmp_path / "map.csv").read_text().splitlines()
     assert lines[0].startswith("K,k,certified") and len(lines) == 5
     assert len((tmp_path / "map.jsonl").read_text().splitlines()) == 5
-    again = ok_json(invoke(*args))
+    refused = invoke(*args)             # a finished map's files are replaced only when asked
+    assert refused.exit_code == 2 and "--overwrite" in refused.stderr
+    again = ok_json(invoke(*args, "--overwrite"))
     assert again["computed"] == 0 and again["reused"] == 4
-    fresh = ok_json(invoke(*args, "--no-resume"))
+    fresh = ok_json(invoke(*args, "--no-resume", "--overwrite"))
     assert fresh["computed"] == 4
 
 
 @pytest.mark.parametrize("args, text", [
-    (["popov", "--K", "5"], "no axis"),
-    (["popov", "--K", "5,40", "--Kc", "0.02"], "--Kc"),
-    (["popov", "--K", "1:2"], "--K"),
-    (["nyquist", "--K", "5,40"], "KIND"),
-    (["popov", "--K", "5,40", "--executor", "threads"], "--executor"),
-    (["popov", "--K", "5,40", "--solver", "NO_SUCH"], "CLARABEL"),
-    (["popov", "--K", "5,40", "--controller", "pi"], "--controller"),
-    (["pwq", "--K", "1,2", "--D", "1,2", "--k", "1,2"], "at most two"),
+    (["popov", "--weight-K", "5"], "no axis"),
+    (["popov", "--weight-K", "5,40", "--Kc", "0.02"], "--Kc"),
+    (["popov", "--weight-K", "1:2"], "--weight-K"),
+    (["nyquist", "--weight-K", "5,40"], "KIND"),
+    (["popov", "--weight-K", "5,40", "--executor", "threads"], "--executor"),
+    (["popov", "--weight-K", "5,40", "--solver", "NO_SUCH"], "CLARABEL"),
+    (["popov", "--weight-K", "5,40", "--controller", "pi"], "--controller"),
+    (["pwq", "--stiffness", "1,2", "--damping", "1,2", "--wall-stiffness", "1,2"], "at most two"),
 ])
 def test_map_bad_input_exits_2(args, text, tmp_path):
     r = invoke("map", *args, "--out", str(tmp_path / "out"))
@@ -235,8 +237,8 @@ def test_map_bad_input_exits_2(args, text, tmp_path):
 
 @pytest.mark.slow
 def test_map_through_a_local_dask_cluster(tmp_path):
-    r = invoke("map", "popov", "--K", "5,40", "--k", "5,3000", "--duration", "2", "--out", str(tmp_path),
-               "--executor", "dask", "--workers", "2", "--json")
+    r = invoke("map", "popov", "--weight-K", "5,40", "--wall-stiffness", "5,3000", "--duration", "2",
+               "--out", str(tmp_path), "--executor", "dask", "--workers", "2", "--json")
     doc = ok_json(r)
     assert doc["computed"] == 4
 
@@ -284,8 +286,8 @@ def test_pwq_user_system_file_errors(tmp_path):
 
 
 def test_map_pwq_table(tmp_path):
-    r = invoke("map", "pwq", "--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--K", "2,5", "--D", "1",
-               "--k", "5", "--xc", "7", "--xr", "10", "--duration", "5", "--out", str(tmp_path),
+    r = invoke("map", "pwq", "--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--stiffness", "2,5", "--damping", "1",
+               "--wall-stiffness", "5", "--xc", "7", "--xr", "10", "--duration", "5", "--out", str(tmp_path),
                "--executor", "serial", "--json")
     doc = ok_json(r)
     assert doc["points"] == 2 and doc["counts"]["certified / settled"] + doc["counts"].get(

@@ -26,15 +26,15 @@ from forcekit.models import TwoMassJoint, irb2000_joint1, save_model
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 PHYS = dict(J1=1 / 700, J2=0.0019, k=16.4, d=0.003, D1=0.008, D2=0.014)
-BASE = ["--K", "40", "--D", "1", "--R", "1000"]
+BASE = ["--weight-K", "40", "--weight-D", "1", "--weight-R", "1000"]
 
 GOOD = {
     "impedance": ["design", "impedance", *BASE, "--json"],
     "impedance-table": ["design", "impedance", *BASE],
     "kalman": ["design", "impedance", *BASE, "--observer", "kalman:1e-2,5e-11", "--json"],
     "model-file": ["design", "impedance", *BASE, "--model", "{model}", "--json"],
-    "compliance": ["design", "compliance", "--K", "5", "--D", "1", "--json"],
-    "direct-force": ["design", "direct-force", *BASE, "--q3", "0.02", "--Ts", "0.002", "--json"],
+    "compliance": ["design", "compliance", "--weight-K", "5", "--weight-D", "1", "--json"],
+    "direct-force": ["design", "direct-force", *BASE, "--weight-q3", "0.02", "--Ts", "0.002", "--json"],
 }
 # case -> (extra arguments, text the error message must contain)
 BAD = {
@@ -43,9 +43,9 @@ BAD = {
     "observer-kalman-one-number": (["--observer", "kalman:1e-2"], "kalman"),
     "radius-negative": (["--observer", "butterworth:-5"], "radius"),
     "radius-zero": (["--observer", "butterworth:0"], "radius"),
-    "R-zero": (["--R", "0"], "R = 0"),
-    "R-negative": (["--R", "-1"], "R = -1"),
-    "K-negative": (["--K", "-1"], "--K = -1"),
+    "R-zero": (["--weight-R", "0"], "--weight-R = 0"),
+    "R-negative": (["--weight-R", "-1"], "--weight-R = -1"),
+    "K-negative": (["--weight-K", "-1"], "--weight-K = -1"),
     "Ts-zero": (["--Ts", "0"], "--Ts"),
     "model-missing": (["--model", "{missing}"], "no such model file"),
     "model-malformed": (["--model", "{malformed}"], "malformed TOML"),

@@ -106,10 +106,10 @@ def files(tmp_path_factory) -> dict[str, Path]:
 # --- good runs -------------------------------------------------------------------------
 
 def test_arx_json_recovers_the_coefficients_and_writes_the_model(files, tmp_path):
-    out = tmp_path / "m" / "arx.toml"
+    out = tmp_path / "m" / "model.toml"      # --out DIR writes DIR/model.toml
     doc = ok_json(files["csv"], "--structure", "arx", "--orders", "2,2,1", "--input", "torque",
                   "--output", "angle", "--estimation", "0:2000", "--validation", "2000:3000",
-                  "--out", out)
+                  "--out", out.parent)
     assert doc["structure"] == "arx" and doc["Ts"] == pytest.approx(0.01)   # Ts from the column t
     assert doc["orders"] == {"na": 2, "nb": 2, "nc": 0, "nk": 1}
     assert list(doc["params"]) == ["a1", "a2", "b1", "b2"]
@@ -151,10 +151,10 @@ def test_text_table_columns_and_sample_time(files):
 
 def test_thesis_preprocessing_matches_the_python_api(files, tmp_path):
     """Appendix B.1: 10 ms (decimate 2), dtrend twice, z(300:1400) / z(1401:2500), [4 2 2 1]."""
-    out = tmp_path / "armax.toml"
+    out = tmp_path / "armax" / "model.toml"
     doc = ok_json(files["prbs"], "--structure", "armax", "--orders", "4,2,2,1", "--decimate", "2",
                   "--detrend", "linear", "--estimation", "299:1400", "--validation", "1400:2500",
-                  "--out", out)
+                  "--out", out.parent)
     data = IODataset.from_csv(files["prbs"]).decimate(2).detrend("constant").detrend("linear")
     m = ARMAX(4, 2, 2, 1).fit(data.window(299, 1400))
     val = data.window(1400, 2500)
@@ -178,9 +178,9 @@ def test_table_output(files):
 @pytest.mark.skipif(importlib.util.find_spec("forcekit.identification._greybox") is None,
                     reason="the grey-box estimator is not installed")
 def test_two_mass_writes_a_joint_model_file(files, tmp_path):
-    out = tmp_path / "joint.toml"
+    out = tmp_path / "joint" / "model.toml"
     doc = ok_json(files["prbs"], "--structure", "two-mass", "--estimation", "0:2500",
-                  "--validation", "2500:5000", "--out", out)
+                  "--validation", "2500:5000", "--out", out.parent)
     assert doc["structure"] == "two-mass" and doc["Ts"] == pytest.approx(0.005)
     assert set(doc["params"]) >= {"J1", "J2", "k"}
     assert doc["params"]["J1"]["value"] == pytest.approx(1 / 700, rel=0.02)
@@ -199,8 +199,8 @@ def test_rigid_friction_is_wired_or_reported_unavailable(tmp_path):
     if importlib.util.find_spec("forcekit.identification._idim") is None:
         bad(*args, needle="structure 'rigid-friction' is not available")
         return
-    out = tmp_path / "rigid.toml"
-    doc = ok_json(*args, "--validation", "12000:24841", "--out", out)
+    out = tmp_path / "rigid" / "model.toml"
+    doc = ok_json(*args, "--validation", "12000:24841", "--out", out.parent)
     table = tomllib.loads(out.read_text())["model"]
     assert table["structure"] == "rigid-friction"
     assert table["params"]["M"]["value"] == doc["params"]["M"]["value"]
@@ -232,11 +232,11 @@ def test_robot_arm_as_a_separate_process():
 # --- bad input: message on stderr, exit 2, nothing on stdout, --out untouched -----------------
 
 def test_nan_sample_names_its_index(files, tmp_path):
-    out = tmp_path / "never.toml"
+    out = tmp_path / "never" / "model.toml"
     msg = bad(files["nan"], "--structure", "arx", "--input", "torque", "--output", "angle",
-              "--Ts", "0.01", "--out", out, needle="1234")
+              "--Ts", "0.01", "--out", out.parent, needle="1234")
     assert "non-finite" in msg or "nan" in msg
-    assert not out.exists()
+    assert not out.parent.exists()        # not even the folder
 
 
 def test_too_few_samples_for_the_orders(files):

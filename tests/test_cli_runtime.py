@@ -67,8 +67,8 @@ def test_realtime_run_table():
     (["run", "fig5.4", "--position-limits", "3"], "--position-limits"),
     (["run", "fig5.4", "--run", "nope"], "--run"),
     (["run", "no-such-scenario"], "no-such-scenario"),
-    (["run", "fig5.4", "--torque-limit", "-1"], "SafetyLimits.torque"),
-    (["run", "fig5.4", "--stale-cycles", "0"], "stale_cycles"),
+    (["run", "fig5.4", "--torque-limit", "-1"], "--torque-limit = -1"),
+    (["run", "fig5.4", "--stale-cycles", "0"], "--stale-cycles = 0"),
     (["run", "fig5.4", "--duration", "0"], "duration"),
     (["log", "/nonexistent/run.fklog"], "run.fklog"),
 ])

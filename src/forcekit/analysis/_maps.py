@@ -70,6 +70,37 @@ STORE_VERSION = 1
 
 # --- the store --------------------------------------------------------------------------
 
+def check_store(path: str | os.PathLike, *, option: str = "store") -> None:
+    """Refuse ``path`` when it exists and is not a map store (so it is never truncated).
+
+    A new or empty file is fine; otherwise its first line must be a store header.
+
+    Raises
+    ------
+    ParameterError
+        ``path`` is a folder, unreadable, or a file whose first line is no store header.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError(f"{option} {path}: is a folder; expected a map store file (.jsonl)")
+    try:
+        with open(path, "rb") as f:
+            first = f.readline(1 << 16)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise ParameterError(f"{option} {path}: cannot read it: {exc.strerror or exc}") from None
+    if not first:
+        return
+    try:
+        header = json.loads(first)
+    except ValueError:
+        header = None
+    if not isinstance(header, dict) or "forcekit_map" not in header:
+        raise ParameterError(f"{option} {path}: not a forcekit map store (first line {first[:60]!r}); "
+                             "it is left untouched: give a new file or an earlier map's store")
+
+
 def _read_store(path: Path, spec: MapSpec) -> dict[str, dict]:
     """Records already in ``path`` (a truncated last line is dropped, and cut from the file)."""
     if not path.exists() or path.stat().st_size == 0:
@@ -228,6 +259,8 @@ def run_map(spec: MapSpec, *, store: str | os.PathLike | None = None, resume: bo
         raise ParameterError(f"spec = {spec!r}: expected a MapSpec")
     t0 = time.perf_counter()
     path = Path(store) if store is not None else None
+    if path is not None:
+        check_store(path)
     done = _read_store(path, spec) if (path is not None and resume) else {}
     points = spec.points()
     keys = [point_key(p) for p in points]

@@ -13,9 +13,10 @@ from rich.table import Table
 
 from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, _plain, app
-from ._design import (_OBSERVER_SYNTAX, _WeightD, _WeightK, _WeightQ3, _WeightQ4, _WeightR, _finite,
-                      _pairs, parse_observer)
+from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, app, flags_named,
+                    output_file_option, renamed_flags)
+from ._design import (WEIGHT_RENAMES, _OBSERVER_SYNTAX, _WeightD, _WeightK, _WeightQ3, _WeightQ4,
+                      _WeightR, _finite, _pairs, parse_observer)
 
 
 # --- certify: stability certificates (sec. 5.4, Appendix A; sec. 6.2-6.3) -------------------
@@ -36,6 +37,15 @@ _ModelOption = Annotated[Optional[Path], typer.Option(
 _JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 _SolverOption = Annotated[str, typer.Option(
     "--solver", metavar="NAME", help="CVXPY solver of the LMIs (CLARABEL, SCS, ...).")]
+# the environment's contact stiffness k (N/rad), the same flag in every command
+_WALL_HELP = "Contact (wall) stiffness k of the environment (N/rad)"
+#: chapter 5's desired stiffness and damping, and the wall, before one vocabulary
+IMPEDANCE_RENAMES = {"--K": "--stiffness", "--D": "--damping", "--k": "--wall-stiffness"}
+# the library's parameter names -> the flags (errors name what the user typed)
+_LOOP_FLAGS = {"Kc": "--Kc", "Ti": "--Ti", "K": "--stiffness", "D": "--damping", "k": "--wall-stiffness",
+               "xc": "--xc", "xr": "--xr"}
+_WEIGHT_FLAGS = {"K": "--weight-K", "D": "--weight-D", "R": "--weight-R", "q3": "--weight-q3",
+                 "q4": "--weight-q4", "k": "--wall-stiffness", "Ts": "--Ts"}
 
 
 def _model(path: Path | None):
@@ -82,15 +92,17 @@ def _pwq_certified(cert) -> bool:
     return bool(_is_certified(cert))
 
 
-@certify_app.command("pwq")
+@certify_app.command("pwq", cls=renamed_flags(IMPEDANCE_RENAMES))
 def certify_pwq_command(
     controller: Annotated[Optional[str], typer.Option(
         "--controller", metavar="{p,pi}", help="P control (5.3)/(5.8) or PI control (5.4)/(5.9).")] = None,
     Kc: Annotated[Optional[float], typer.Option("--Kc", help="Regulator gain (Nm/N).")] = None,
     Ti: Annotated[Optional[float], typer.Option("--Ti", help="Integral time (s), PI only.")] = None,
-    K: Annotated[Optional[float], typer.Option("--K", help="Desired stiffness (N/rad).")] = None,
-    D: Annotated[Optional[float], typer.Option("--D", help="Desired damping (N s/rad).")] = None,
-    k: Annotated[Optional[float], typer.Option("--k", help="Environment stiffness (N/rad).")] = None,
+    K: Annotated[Optional[float], typer.Option(
+        "--stiffness", help="Desired stiffness K of the impedance law (N/rad), eq. (5.2).")] = None,
+    D: Annotated[Optional[float], typer.Option(
+        "--damping", help="Desired damping D of the impedance law (N s/rad), eq. (5.2).")] = None,
+    k: Annotated[Optional[float], typer.Option("--wall-stiffness", help=f"{_WALL_HELP}.")] = None,
     xc: Annotated[Optional[float], typer.Option("--xc", help="Surface position (rad).")] = None,
     xr: Annotated[Optional[float], typer.Option("--xr", help="Position reference (rad).")] = None,
     system: Annotated[Optional[Path], typer.Option(
@@ -113,7 +125,7 @@ def certify_pwq_command(
     """A Lyapunov certificate of the impedance loop (5.8)/(5.9) or of SYSTEM.toml."""
     from ..analysis._popov_margins import check_solver
 
-    with _errors_exit_2():
+    with _errors_exit_2(), flags_named(_LOOP_FLAGS):
         if method not in ("quadratic", "piecewise"):
             raise ParameterError(f"--method = {method!r}: expected quadratic or piecewise")
         solver = check_solver(solver)
@@ -123,8 +135,8 @@ def certify_pwq_command(
             raise ParameterError(f"--decay-rate = {decay_rate} and --max-decay-rate: give one of them")
         from .. import analysis
 
-        loop = {"--controller": controller, "--Kc": Kc, "--Ti": Ti, "--K": K, "--D": D, "--k": k,
-                "--xc": xc, "--xr": xr}
+        loop = {"--controller": controller, "--Kc": Kc, "--Ti": Ti, "--stiffness": K, "--damping": D,
+                "--wall-stiffness": k, "--xc": xc, "--xr": xr}
         if system is not None:
             given = [name for name, value in loop.items() if value is not None]
             if given:
@@ -134,7 +146,8 @@ def certify_pwq_command(
         else:
             if controller not in ("p", "pi"):
                 raise ParameterError(f"--controller = {controller!r}: expected p or pi (or give --system)")
-            missing = [name for name in ("--Kc", "--K", "--D", "--k", "--xc", "--xr") if loop[name] is None]
+            missing = [name for name in ("--Kc", "--stiffness", "--damping", "--wall-stiffness", "--xc", "--xr")
+                       if loop[name] is None]
             if controller == "pi" and Ti is None:
                 missing.append("--Ti")
             if missing:
@@ -190,28 +203,30 @@ def _print_pwq(doc: dict[str, Any]) -> None:
         console.print(f"decay rate {_fmt(doc['decay_rate'])} 1/s: V(t) <= exp(-{_fmt(doc['decay_rate'])} t) V(0)")
 
 
-@certify_app.command("popov")
+@certify_app.command("popov", cls=renamed_flags({**WEIGHT_RENAMES, "--k": "--wall-stiffness"}))
 def certify_popov_command(
     K: _WeightK,
     D: _WeightD,
     R: _WeightR = 1000.0,
-    k: Annotated[float, typer.Option("--k", help="Environment stiffness (N/rad; thesis: 5).")] = 5.0,
+    k: Annotated[float, typer.Option("--wall-stiffness", help=f"{_WALL_HELP}; thesis: 5.")] = 5.0,
     q3: _WeightQ3 = 0.01,
     q4: _WeightQ4 = 0.01,
     solver: _SolverOption = "CLARABEL",
     plot: Annotated[Optional[Path], typer.Option(
-        "--plot", metavar="FILE.png", help="Also write the Popov plot (Fig 6.2).")] = None,
+        "--plot", metavar="FILE.png", callback=output_file_option,
+        help="Also write the Popov plot (Fig 6.2); its folder must exist.")] = None,
     model: _ModelOption = None,
     as_json: _JsonOption = False,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Popov criterion for the contact loop of (6.8): kmax, its multiplier and the slope c k (Fig 6.2)."""
     from ..analysis import impedance_popov, plot_popov
     from ..analysis._popov_margins import check_solver
 
-    with _errors_exit_2():
+    with _errors_exit_2(), flags_named(_WEIGHT_FLAGS):
         solver = check_solver(solver)
         if not K > 0:
-            raise ParameterError(f"--K = {K!r}: expected a number > 0 (c = (l1 + l3)/K, eq. (6.8))")
+            raise ParameterError(f"--weight-K = {K!r}: expected a number > 0 (c = (l1 + l3)/K, eq. (6.8))")
         result = impedance_popov(_model(model), K, D, R, q3, q4, k=k, solver=solver)
         doc = result.to_dict()
         if plot is not None:
@@ -232,7 +247,7 @@ def certify_popov_command(
     raise typer.Exit(code=0 if doc["certified"] and doc["status"] != "numerical trouble" else 1)
 
 
-@certify_app.command("separation")
+@certify_app.command("separation", cls=renamed_flags(WEIGHT_RENAMES))
 def certify_separation_command(
     K: _WeightK,
     D: _WeightD,
@@ -252,7 +267,7 @@ def certify_separation_command(
     from .. import _validate, design
     from ..analysis import separation_certificate
 
-    with _errors_exit_2():
+    with _errors_exit_2(), flags_named(_WEIGHT_FLAGS):
         Ts = _validate.positive("--Ts", Ts)
         obs = parse_observer(observer)
         m = _model(model)
@@ -290,21 +305,36 @@ def certify_separation_command(
 # --- map: certified regions beside simulated outcomes -------------------------------------
 
 _AXIS_HELP = "a number, a list a,b,c, START:STOP:NUM or START:STOP:NUM:log"
+#: kind -> {flag: the parameter of forcekit.analysis's MapSpec}
+_MAP_FLAGS = {
+    "pwq": {"--Kc": "Kc", "--Ti": "Ti", "--stiffness": "K", "--damping": "D", "--wall-stiffness": "k",
+            "--xc": "xc", "--xr": "xr"},
+    "popov": {"--weight-K": "K", "--weight-D": "D", "--weight-R": "R", "--wall-stiffness": "k",
+              "--xc": "xc", "--xr": "xr"},
+}
 
 
-@app.command("map")
+@app.command("map", cls=renamed_flags({"--R": "--weight-R", "--k": "--wall-stiffness"}))
 def map_command(
     kind: Annotated[str, typer.Argument(metavar="KIND", help="pwq (chapter-5 impedance, Lyapunov) "
                                                              "or popov (observer-based (6.8), Popov).")],
-    out: Annotated[Path, typer.Option("--out", help="Directory for map.png, map.csv and the store.")],
+    out: Annotated[Path, typer.Option("--out", metavar="DIR",
+                                      help="Folder (created) for map.png, map.csv, map.json and the store.")],
     controller: Annotated[Optional[str], typer.Option("--controller", metavar="{p,pi}",
                                                       help="pwq: P or PI control.")] = None,
     Kc: Annotated[Optional[str], typer.Option("--Kc", help=f"pwq: regulator gain; {_AXIS_HELP}.")] = None,
     Ti: Annotated[Optional[str], typer.Option("--Ti", help=f"pwq: integral time (s); {_AXIS_HELP}.")] = None,
-    K: Annotated[Optional[str], typer.Option("--K", help=f"Stiffness (weight); {_AXIS_HELP}.")] = None,
-    D: Annotated[Optional[str], typer.Option("--D", help=f"Damping (weight); {_AXIS_HELP}.")] = None,
-    R: Annotated[Optional[str], typer.Option("--R", help=f"popov: torque weight; {_AXIS_HELP}.")] = None,
-    k: Annotated[Optional[str], typer.Option("--k", help=f"Environment stiffness; {_AXIS_HELP}.")] = None,
+    K: Annotated[Optional[str], typer.Option(
+        "--stiffness", help=f"pwq: desired stiffness (N/rad); {_AXIS_HELP}.")] = None,
+    D: Annotated[Optional[str], typer.Option(
+        "--damping", help=f"pwq: desired damping (N s/rad); {_AXIS_HELP}.")] = None,
+    weight_K: Annotated[Optional[str], typer.Option(
+        "--weight-K", help=f"popov: LQR weight on the motor position; {_AXIS_HELP}.")] = None,
+    weight_D: Annotated[Optional[str], typer.Option(
+        "--weight-D", help=f"popov: LQR weight on the motor velocity; {_AXIS_HELP}.")] = None,
+    R: Annotated[Optional[str], typer.Option(
+        "--weight-R", help=f"popov: LQR weight on the torque; {_AXIS_HELP}.")] = None,
+    k: Annotated[Optional[str], typer.Option("--wall-stiffness", help=f"{_WALL_HELP}; {_AXIS_HELP}.")] = None,
     xc: Annotated[Optional[str], typer.Option("--xc", help=f"Surface (rad); {_AXIS_HELP}.")] = None,
     xr: Annotated[Optional[str], typer.Option("--xr", help=f"Reference (rad); {_AXIS_HELP}.")] = None,
     method: Annotated[Optional[str], typer.Option(
@@ -318,21 +348,26 @@ def map_command(
     scheduler: Annotated[Optional[str], typer.Option(
         "--scheduler", metavar="ADDRESS", help="A running Dask scheduler, e.g. tcp://host:8786.")] = None,
     store: Annotated[Optional[Path], typer.Option(
-        "--store", metavar="FILE", help="JSON-lines store of finished points (default OUT/map.jsonl).")] = None,
+        "--store", metavar="FILE", help="JSON-lines store of finished points (default OUT/map.jsonl); "
+                                        "an existing file must be a map store; its folder must exist.")] = None,
     resume: Annotated[bool, typer.Option("--resume/--no-resume",
                                          help="Reuse the points already in the store.")] = True,
     progress: Annotated[Optional[bool], typer.Option(
         "--progress/--no-progress", help="Progress bar (default: when stderr is a terminal).")] = None,
     model: _ModelOption = None,
     as_json: _JsonOption = False,
+    overwrite: OverwriteOption = False,
+    old_K: Annotated[Optional[str], typer.Option("--K", hidden=True)] = None,
+    old_D: Annotated[Optional[str], typer.Option("--D", hidden=True)] = None,
 ) -> None:
     """Certify every point of a parameter grid and simulate it; write OUT/map.png and OUT/map.csv."""
-    from .._io import atomic_write_bytes, atomic_write_text
+    from .._io import atomic_write_bytes, atomic_write_text, join_under, output_folder
+    from ..analysis._maps import check_store
     from ..analysis._map_values import MAP_KINDS, MapSpec, parse_axis
     from ..analysis._maps import run_map
     from ..analysis._popov_margins import check_solver
 
-    with _errors_exit_2():
+    with _errors_exit_2(), flags_named({v: k for k, v in _MAP_FLAGS.get(kind, {}).items()}):
         if kind not in MAP_KINDS:
             raise ParameterError(f"KIND = {kind!r}: expected one of {', '.join(MAP_KINDS)}")
         if executor not in ("process", "dask", "serial"):
@@ -340,22 +375,34 @@ def map_command(
         if workers < 1:
             raise ParameterError(f"--workers = {workers}: expected an integer >= 1")
         solver = check_solver(solver)
-        _, sweepable = MAP_KINDS[kind]
-        given = {"Kc": Kc, "Ti": Ti, "K": K, "D": D, "R": R, "k": k, "xc": xc, "xr": xr}
+        flags = _MAP_FLAGS[kind]
+        given = {"--Kc": Kc, "--Ti": Ti, "--stiffness": K, "--damping": D, "--weight-K": weight_K,
+                 "--weight-D": weight_D, "--weight-R": R, "--wall-stiffness": k, "--xc": xc, "--xr": xr}
+        for old, text in (("--K", old_K), ("--D", old_D)):
+            if text is not None:       # --K/--D meant the stiffness for pwq, the weight for popov
+                new = "--stiffness" if (kind, old) == ("pwq", "--K") else \
+                      "--damping" if kind == "pwq" else old.replace("--", "--weight-")
+                typer.echo(f"warning: {old} is deprecated; use {new} (the old spelling goes in the "
+                           "next release)", err=True)
+                if given[new] is not None:
+                    raise ParameterError(f"{old} and {new}: the same parameter twice; give {new}")
+                given[new] = text
         axes, fixed = {}, {"solver": solver}
-        for name, text in given.items():
+        for flag, text in given.items():
             if text is None:
                 continue
-            if name not in sweepable:
-                raise ParameterError(f"--{name}: not a parameter of a {kind!r} map "
-                                     f"(those are {', '.join('--' + s for s in sweepable)})")
-            values = parse_axis(name, text)
+            if flag not in flags:
+                raise ParameterError(f"{flag}: not a parameter of a {kind!r} map "
+                                     f"(those are {', '.join(flags)})")
+            name = flags[flag]
+            values = parse_axis(flag[2:], text)
             if len(values) > 1:
                 axes[name] = values
             else:
                 fixed[name] = values[0]
         if not axes:
-            raise ParameterError("no axis: give at least one parameter as a range or list, e.g. --K 1:20:10")
+            example = "--stiffness 1:20:10" if kind == "pwq" else "--weight-K 1:100:10"
+            raise ParameterError(f"no axis: give at least one parameter as a range or list, e.g. {example}")
         if controller is not None:
             if kind != "pwq":
                 raise ParameterError("--controller: only for a pwq map")
@@ -367,18 +414,25 @@ def map_command(
         spec = MapSpec(kind, axes, fixed, model=_model(model))
         if len(axes) > 2:
             raise ParameterError(f"{len(axes)} axes ({', '.join(axes)}): the figure shows at most two")
-        out.mkdir(parents=True, exist_ok=True)
-        show = sys.stderr.isatty() if progress is None else progress
-        smap = run_map(spec, store=store or out / "map.jsonl", resume=resume, executor=executor,
-                       workers=workers, scheduler=scheduler, progress=show)
-        from ..report import figure_png
+        if store is not None and not store.parent.is_dir():
+            raise ParameterError(f"--store {store}: folder {store.parent} does not exist (create it "
+                                 "first: an output file's folder is not created)")
+        names = ("map.png", "map.csv", "map.json")
+        with output_folder(out, overwrite=overwrite, names=names):
+            store = store or join_under(out, "map.jsonl")
+            check_store(store, option="--store")
+            show = sys.stderr.isatty() if progress is None else progress
+            smap = run_map(spec, store=store, resume=resume, executor=executor,
+                           workers=workers, scheduler=scheduler, progress=show)
+            from ..report import figure_png
 
-        atomic_write_bytes(out / "map.png", figure_png(smap.plot()))
-        smap.to_csv(out / "map.csv")
-        summary = {"kind": kind, "points": spec.size, "computed": smap.computed, "reused": smap.reused,
-                   "seconds": smap.seconds, "counts": smap.counts, "figure": str(out / "map.png"),
-                   "table": str(out / "map.csv"), "store": str(smap.store)}
-        atomic_write_text(out / "map.json", json.dumps(_plain({**spec.to_dict(), **summary}), indent=2) + "\n")
+            figure, csv_table, doc = (join_under(out, name) for name in names)
+            atomic_write_bytes(figure, figure_png(smap.plot()))
+            smap.to_csv(csv_table)
+            summary = {"kind": kind, "points": spec.size, "computed": smap.computed, "reused": smap.reused,
+                       "seconds": smap.seconds, "counts": smap.counts, "figure": str(figure),
+                       "table": str(csv_table), "store": str(smap.store)}
+            atomic_write_text(doc, json.dumps(_plain({**spec.to_dict(), **summary}), indent=2) + "\n")
     if as_json:
         typer.echo(json.dumps(_plain(summary), allow_nan=False))
         return

@@ -13,7 +13,7 @@ from rich.table import Table
 
 from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, app
+from ._base import _console, _errors_exit_2, _fmt, app, flags_named, renamed_flags
 
 
 # --- design: the observer-based laws of chapter 6 -----------------------------------
@@ -34,12 +34,19 @@ _LAWS: dict[str, tuple[str, str]] = {
 }
 _OBSERVER_SYNTAX = "butterworth[:RADIUS] or kalman:PROCESS,MEASUREMENT"
 
-# LQR weights of (6.1)-(6.2), shared by `design` and `certify`
-_WeightK = Annotated[float, typer.Option("--K", help="Weight on the motor position (stiffness), Qc[0,0].")]
-_WeightD = Annotated[float, typer.Option("--D", help="Weight on the motor velocity (damping), Qc[1,1].")]
-_WeightR = Annotated[float, typer.Option("--R", help="Weight on the torque (thesis: 1000).")]
-_WeightQ3 = Annotated[float, typer.Option("--q3", help="Weight on the arm position.")]
-_WeightQ4 = Annotated[float, typer.Option("--q4", help="Weight on the arm velocity.")]
+# LQR weights of (6.1)-(6.2), Qc = diag(K, D, q3, q4), shared by `design` and `certify`:
+# named as weights, apart from the desired stiffness and damping of chapter 5 (--stiffness)
+_WeightK = Annotated[float, typer.Option(
+    "--weight-K", help="LQR weight on the motor position, Qc[0,0] (the thesis' K; it sets the "
+                       "servo stiffness l1 + l3).")]
+_WeightD = Annotated[float, typer.Option(
+    "--weight-D", help="LQR weight on the motor velocity, Qc[1,1] (the thesis' D).")]
+_WeightR = Annotated[float, typer.Option("--weight-R", help="LQR weight on the torque (thesis: 1000).")]
+_WeightQ3 = Annotated[float, typer.Option("--weight-q3", help="LQR weight on the arm position, Qc[2,2].")]
+_WeightQ4 = Annotated[float, typer.Option("--weight-q4", help="LQR weight on the arm velocity, Qc[3,3].")]
+#: the spellings before one vocabulary (--K was also the desired stiffness elsewhere)
+WEIGHT_RENAMES = {"--K": "--weight-K", "--D": "--weight-D", "--R": "--weight-R",
+                  "--q3": "--weight-q3", "--q4": "--weight-q4"}
 
 
 def parse_observer(spec: str) -> dict[str, Any]:
@@ -98,7 +105,7 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
     if law not in _LAWS:
         raise ParameterError(f"law = {law!r}: expected one of {', '.join(_LAWS)}")
     if law == "impedance" and not K > 0:
-        raise ParameterError(f"--K = {K!r}: expected a number > 0 for impedance control "
+        raise ParameterError(f"--weight-K = {K!r}: expected a number > 0 for impedance control "
                              "(c = (l1 + l3)/K, eq. (6.8))")
     Ts = _validate.positive("--Ts", Ts)
     obs = parse_observer(observer)
@@ -180,7 +187,8 @@ def _design_command(law: str):
         )] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     ) -> None:
-        with _errors_exit_2():
+        with _errors_exit_2(), flags_named({"K": "--weight-K", "D": "--weight-D", "R": "--weight-R",
+                                            "q3": "--weight-q3", "q4": "--weight-q4", "Ts": "--Ts"}):
             doc = design_document(law, K=K, D=D, R=R, q3=q3, q4=q4, observer=observer, Ts=Ts,
                                   model_path=model)
         if as_json:
@@ -198,4 +206,4 @@ _DESIGN_HELP = {
                     "gain), observer; c is 0.",
 }
 for _law, _help in _DESIGN_HELP.items():
-    design_app.command(_law, help=_help)(_design_command(_law))
+    design_app.command(_law, help=_help, cls=renamed_flags(WEIGHT_RENAMES))(_design_command(_law))

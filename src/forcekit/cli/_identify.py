@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -13,7 +14,7 @@ from rich.table import Table
 
 from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, app
+from ._base import OverwriteOption, _console, _errors_exit_2, _fmt, app
 
 
 # --- identify: black-box and grey-box models from measured data (chapter 4) ----------------
@@ -333,13 +334,28 @@ def identify_command(
         help="Validation samples; the fits are computed on them when given.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     out: Annotated[Optional[Path], typer.Option(
-        "--out", metavar="FILE", help="Write the model as TOML (two-mass: forcekit.models."
-                                      "save_model; arx/armax: polynomials, Ts, orders).")] = None,
+        "--out", metavar="DIR", help="Folder (created) for DIR/model.toml, the model file that "
+                                     "design --model and scenarios read (two-mass: forcekit.models."
+                                     "save_model; arx/armax: polynomials, Ts, orders).")] = None,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Identify a model from measured data: parameters with standard deviations and the
     one-step prediction and simulation fits (%) on the validation samples."""
     import numpy as np
 
+    from .._io import check_output_file, join_under, output_folder
+
+    model_file = folder = None
+    with _errors_exit_2():
+        if out is not None and out.suffix.lower() == ".toml" and not out.is_dir():
+            # the old meaning of --out (a file), kept one release
+            typer.echo(f"warning: --out {out}: a model FILE is deprecated; give a folder (--out DIR "
+                       "writes DIR/model.toml)", err=True)
+            model_file = check_output_file(out, option="--out", overwrite=overwrite)
+        elif out is not None:
+            with output_folder(out, overwrite=overwrite, names=("model.toml",)):
+                pass                     # refused now, before the fit, if it may not be written
+            folder, model_file = out, join_under(out, "model.toml")
     try:
         with _errors_exit_2():
             doc, estimator = identify_document(
@@ -347,9 +363,11 @@ def identify_command(
                 input_scale=input_scale, Ts=Ts, time=time, decimate=decimate, detrend=detrend,
                 estimation=estimation, validation=validation)
             text = json.dumps(doc, allow_nan=False)
-            if out is not None:
-                _write_identified_model(out, structure, estimator,
-                                        source=f"forcekit identify {data.name} --structure {structure}")
+            if model_file is not None:
+                with (output_folder(folder, overwrite=overwrite) if folder is not None
+                      else contextlib.nullcontext()):
+                    _write_identified_model(model_file, structure, estimator,
+                                            source=f"forcekit identify {data.name} --structure {structure}")
     except (ValueError, np.linalg.LinAlgError) as exc:   # the numerical libraries' own errors
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(code=2) from None
@@ -365,5 +383,5 @@ def identify_command(
     fits = ", ".join(f"{kind} {value:.6g} %" for kind, value in doc["fit_percent"].items()
                      if value is not None)
     console.print(escape(f"fit on {doc['fit_on']} data: {fits or '-'}"))
-    if out is not None:
-        console.print(escape(f"model: {out}"))
+    if model_file is not None:
+        console.print(escape(f"model: {model_file}"))

@@ -13,7 +13,14 @@ from rich.markup import escape
 from rich.table import Table
 
 from .._errors import ParameterError
-from ._base import _console, _errors_exit_2, _fmt, _plain, _progress_bar, app
+from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, _progress_bar, app,
+                    flags_named, output_file_option)
+
+# SafetyLimits' fields and run_loop's parameters -> the flags (errors name what the user typed)
+_RUN_FLAGS = {"torque": "--torque-limit", "torque_rate": "--torque-rate", "force": "--force-limit",
+              "position": "--position-limits", "velocity": "--velocity-limit",
+              "stale_cycles": "--stale-cycles", "missed_deadlines": "--missed-deadlines",
+              "duration": "--duration", "clock": "--clock"}
 
 
 def _limits_range(text: str | None) -> tuple[float, float]:
@@ -24,6 +31,23 @@ def _limits_range(text: str | None) -> tuple[float, float]:
     except ValueError:
         raise ParameterError(f"--position-limits = {text!r}: expected LOW:HIGH in rad, e.g. -1:12") from None
     return lo, hi
+
+
+def _new_log_option(ctx: typer.Context, param: typer.CallbackParam, value: Path | None):
+    """--log: a new file in an existing folder; with --overwrite an earlier flight log is replaced
+    (only a flight log: any other file is refused)."""
+    value = output_file_option(ctx, param, value)
+    if value is not None and ctx.params.get("overwrite") and value.exists():
+        from ..runtime import read_log
+
+        try:
+            read_log(value)
+        except Exception:        # whatever is wrong with it, it is not ours to delete
+            typer.echo(f"error: --log {value}: exists and is not a forcekit flight log; it is not "
+                       "replaced", err=True)
+            raise typer.Exit(code=2) from None
+        value.unlink()           # the recorder opens a log exclusively: never over a file
+    return value
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -39,7 +63,9 @@ def run_command(
     clock: Annotated[str, typer.Option(
         "--clock", metavar="{realtime,simulated}",
         help="Keep the wall-clock schedule, or step as fast as possible.")] = "realtime",
-    log: Annotated[Optional[Path], typer.Option("--log", help="Write a flight log (a new file).")] = None,
+    log: Annotated[Optional[Path], typer.Option(
+        "--log", callback=_new_log_option,
+        help="Write a flight log (a new file; its folder must exist).")] = None,
     torque: Annotated[float, typer.Option("--torque-limit", help="Torque saturation (Nm).")] = math.inf,
     torque_rate: Annotated[float, typer.Option("--torque-rate", help="Torque slew limit (Nm/s).")] = math.inf,
     force: Annotated[float, typer.Option("--force-limit", help="Protective stop above this force (N).")] = math.inf,
@@ -50,6 +76,7 @@ def run_command(
     stale: Annotated[int, typer.Option("--stale-cycles", help="Tolerated cycles without a measurement.")] = 3,
     missed: Annotated[int, typer.Option("--missed-deadlines", help="Tolerated consecutive late cycles.")] = 5,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Run a scenario's controller in the fixed-rate loop against the simulated joint.
 
@@ -60,7 +87,7 @@ def run_command(
     from ..simulation import load_scenario
     from ..simulation._plan import sample_count
 
-    with _errors_exit_2():
+    with _errors_exit_2(), flags_named(_RUN_FLAGS):
         if clock not in ("realtime", "simulated"):
             raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
         limits = SafetyLimits(torque=torque, torque_rate=torque_rate, force=force,
@@ -114,9 +141,13 @@ def _print_run(doc: dict) -> None:
 @app.command("log")
 def log_command(
     path: Annotated[Path, typer.Argument(metavar="LOG", help="A flight log written by forcekit run.")],
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Export the rows as CSV.")] = None,
-    parquet: Annotated[Optional[Path], typer.Option("--parquet", help="Export the rows as Parquet.")] = None,
+    csv: Annotated[Optional[Path], typer.Option(
+        "--csv", callback=output_file_option, help="Export the rows as CSV (its folder must exist).")] = None,
+    parquet: Annotated[Optional[Path], typer.Option(
+        "--parquet", callback=output_file_option,
+        help="Export the rows as Parquet (its folder must exist).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Summarise a flight log (also one cut short by a crash) and export its rows."""
     from ..runtime import read_log

@@ -1,23 +1,26 @@
-"""Sampled-data hybrid simulation of force-controlled joints."""
+"""Sampled-data hybrid simulation of force-controlled joints.
 
-from ._batch import STATUS_NAMES, BatchResult, simulate_batch
-from ._replay import replay
-from ._result import SimulationResult
-from ._simulator import simulate
-from ._scenario import (
-    METRICS,
-    CheckResult,
-    CheckSpec,
-    Metric,
-    RunOutcome,
-    RunSpec,
-    Scenario,
-    ScenarioOutcome,
-    list_scenarios,
-    load_scenario,
-    register_scenario,
-    scenario_directory,
-)
+The names below load on first use (PEP 562), so that importing the registry
+(``list_scenarios``, ``load_scenario``, ...) does not compile the kernels.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from ._registry import list_scenarios, load_scenario, register_scenario, scenario_directory
+
+# name -> the submodule that defines it
+_LAZY = {
+    "STATUS_NAMES": "._batch", "BatchResult": "._batch", "simulate_batch": "._batch",
+    "replay": "._replay",
+    "SimulationResult": "._result",
+    "simulate": "._simulator",
+    "METRICS": "._scenario", "CheckResult": "._scenario", "CheckSpec": "._scenario",
+    "Metric": "._scenario", "RunOutcome": "._scenario", "RunSpec": "._scenario",
+    "Scenario": "._scenario", "ScenarioOutcome": "._scenario",
+}
 
 __all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
 __all__ += [
@@ -34,3 +37,15 @@ __all__ += [
     "register_scenario",
     "scenario_directory",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})

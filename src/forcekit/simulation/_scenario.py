@@ -51,8 +51,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -552,70 +550,7 @@ def _checks(origin: str, data: Mapping, runs: list[RunSpec]) -> tuple[CheckSpec,
     return tuple(checks)
 
 
-# --- the registry ---------------------------------------------------------------
+# --- the registry (in ._registry: cheap to import) ----------------------------------
 
-_REGISTERED: dict[str, Callable[[], Any]] = {}
-
-
-def scenario_directory() -> Path:
-    """Where the scenario files live: packaged ``forcekit/scenarios``, else the repo's."""
-    here = Path(__file__).resolve()
-    packaged = here.parents[1] / "scenarios"
-    return packaged if packaged.is_dir() else here.parents[3] / "scenarios"
-
-
-def _scenario_files() -> dict[str, Path]:
-    directory = scenario_directory()
-    if not directory.is_dir():
-        return {}
-    return {p.stem: p for p in sorted(directory.glob("*.toml"))}
-
-
-def _natural(name: str) -> list:
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
-
-
-def list_scenarios() -> tuple[str, ...]:
-    """Names of every registered scenario (scenario files and Python-defined ones)."""
-    return tuple(sorted({*_scenario_files(), *_REGISTERED}, key=_natural))
-
-
-def register_scenario(name: str, factory: Callable[[], Any], *, replace: bool = False) -> None:
-    """Register a Python-defined scenario under ``name``.
-
-    Parameters
-    ----------
-    name : str
-        The name ``forcekit reproduce`` and :func:`load_scenario` know it by.
-    factory : callable
-        Returns an object with ``name``, ``title``, ``source`` and
-        ``run(progress=None) -> ScenarioOutcome``; called when the scenario is loaded.
-    replace : bool
-        Allow replacing an earlier registration under the same name.
-    """
-    if not isinstance(name, str) or not name or not callable(factory):
-        raise ScenarioError(f"register_scenario({name!r}, {factory!r}): expected a name and a callable")
-    if name in _scenario_files():
-        raise ScenarioError(f"scenario name {name!r}: already taken by {_scenario_files()[name]}")
-    if name in _REGISTERED and not replace:
-        raise ScenarioError(f"scenario name {name!r}: already registered (pass replace=True)")
-    _REGISTERED[name] = factory
-
-
-def load_scenario(name_or_path: str | os.PathLike) -> Any:
-    """A registered scenario by name (``"fig5.4"``) or a scenario file by path."""
-    text = os.fspath(name_or_path)
-    if (isinstance(name_or_path, os.PathLike) or text.endswith(".toml")
-            or "/" in text or os.sep in text):
-        return Scenario.from_file(text)
-    if text in _REGISTERED:
-        scenario = _REGISTERED[text]()
-        if not all(hasattr(scenario, a) for a in ("name", "title", "source", "run")):
-            raise ScenarioError(f"scenario {text!r}: its factory returned {scenario!r}: expected an "
-                                "object with name, title, source and run()")
-        return scenario
-    files = _scenario_files()
-    if text in files:
-        return Scenario.from_file(files[text])
-    known = ", ".join(list_scenarios()) or "(none)"
-    raise ScenarioError(f"unknown scenario {text!r}: expected one of {known}, or a path to a .toml file")
+from ._registry import (_REGISTERED, _natural, _scenario_files, list_scenarios,  # noqa: E402,F401
+                        load_scenario, register_scenario, scenario_directory)
