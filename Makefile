@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 reproduce: $(STAMP)
-	$(BIN)/forcekit reproduce --out $(OUT)
+	$(BIN)/forcekit reproduce --out $(OUT) --overwrite
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q
@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_identification.py
 	$(BIN)/python benchmarks/bench_certify.py
 	$(BIN)/python benchmarks/bench_runtime.py
+	$(BIN)/python benchmarks/bench_cli.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

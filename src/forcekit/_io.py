@@ -28,12 +28,11 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from ._errors import ParameterError, ScenarioError
 
@@ -82,8 +81,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp_path, path)
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
-        if exc.filename in (str(tmp_path), tmp, None):
-            raise _named(exc, path) from None
+        if exc.filename is None or Path(os.fsdecode(exc.filename)).name.startswith(f".{path.stem}.tmp-"):
+            raise _named(exc, path) from None     # about our temporary file: name the target
         raise
     except BaseException:
         tmp_path.unlink(missing_ok=True)
@@ -263,7 +262,8 @@ def json_safe(obj: Any, fallback: Callable[[Any], Any] | None = None) -> Any:
     """
     if isinstance(obj, Mapping):
         return {str(k): json_safe(v, fallback) for k, v in obj.items()}
-    if isinstance(obj, (np.ndarray, np.generic)):
+    np = sys.modules.get("numpy")     # an array exists only if NumPy is loaded: no import here
+    if np is not None and isinstance(obj, (np.ndarray, np.generic)):
         obj = obj.tolist()
     if isinstance(obj, (list, tuple)):
         return [json_safe(v, fallback) for v in obj]

@@ -14,5 +14,5 @@ __all__ = ["app", "main"]
 
 
 def main() -> None:
-    """Run the command line (the ``forcekit`` entry point)."""
-    app()
+    """Run the command line (the ``forcekit`` entry point, ``python -m forcekit``)."""
+    app(prog_name="forcekit")

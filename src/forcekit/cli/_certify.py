@@ -203,6 +203,28 @@ def _print_pwq(doc: dict[str, Any]) -> None:
         console.print(f"decay rate {_fmt(doc['decay_rate'])} 1/s: V(t) <= exp(-{_fmt(doc['decay_rate'])} t) V(0)")
 
 
+# the Popov table: what each number is, with its unit (the JSON keeps the bare keys)
+_POPOV_LABELS = {
+    "c": "force scaling c = (l1 + l3)/K (Nm/N)",
+    "slope": "sector slope c k of the contact (Nm/rad)",
+    "kmax": "Popov limit kmax on c k (Nm/rad)",
+    "multiplier": "Popov multiplier q (s)",
+    "kmax_lmi": "kmax by the KYP LMI (Nm/rad)",
+    "relative_difference": "sweep vs LMI kmax, relative difference (-)",
+    "circle_kmax": "circle-criterion limit (Nm/rad)",
+    "hurwitz_kmax": "Hurwitz limit, linear contact (Nm/rad)",
+    "margin": "margin kmax / (c k) (-)",
+    "certified": "certified (c k < kmax)",
+}
+_SEPARATION_LABELS = {
+    "positive_definite": "P and Q positive definite (both margins > threshold)",
+    "verified": "verified (residuals recomputed)",
+    "margin_P": "margin of P: smallest eigenvalue, unit diagonal (-)",
+    "margin_Q": "margin of Q: smallest eigenvalue, unit diagonal (-)",
+    "threshold": "threshold: max(rtol, 10 x largest residual) (-)",
+}
+
+
 @certify_app.command("popov", cls=renamed_flags({**WEIGHT_RENAMES, "--k": "--wall-stiffness"}))
 def certify_popov_command(
     K: _WeightK,
@@ -237,12 +259,12 @@ def certify_popov_command(
     if as_json:
         typer.echo(json.dumps(doc, allow_nan=False))
     else:
-        table = Table("quantity", "value", title=escape(
-            f"Popov criterion, K = {K:g}, D = {D:g}, R = {R:g}, k = {k:g}: {doc['status']}"))
-        for name in ("c", "slope", "kmax", "multiplier", "kmax_lmi", "relative_difference",
-                     "circle_kmax", "hurwitz_kmax", "margin", "certified"):
+        table = Table("quantity (unit)", "value", title=escape(
+            f"Popov criterion, weights K = {K:g}, D = {D:g}, R = {R:g}, wall k = {k:g} N/rad: "
+            f"{doc['status']}"))
+        for name, label in _POPOV_LABELS.items():
             value = doc.get(name)
-            table.add_row(escape(name), escape(str(value) if isinstance(value, bool) else _fmt(value)))
+            table.add_row(escape(label), escape(str(value) if isinstance(value, bool) else _fmt(value)))
         _console().print(table)
     raise typer.Exit(code=0 if doc["certified"] and doc["status"] != "numerical trouble" else 1)
 
@@ -293,9 +315,9 @@ def certify_separation_command(
     else:
         table = Table("quantity", "value", title=escape(
             f"separation certificate (6.4)-(6.7): {'holds' if verified else 'does not hold'}"))
-        for name in ("positive_definite", "verified", "margin_P", "margin_Q", "threshold"):
+        for name, label in _SEPARATION_LABELS.items():
             value = doc[name]
-            table.add_row(name, escape(str(value) if isinstance(value, bool) else _fmt(value)))
+            table.add_row(escape(label), escape(str(value) if isinstance(value, bool) else _fmt(value)))
         for name, value in doc["residuals"].items():
             table.add_row(escape(f"{name} residual"), _fmt(value))
         _console().print(table)

@@ -170,6 +170,44 @@ def _estimator(structure: str, orders: tuple[int, int, int, int] | None):
     return cls()
 
 
+# parameter -> what it is, with its unit, for the table (the JSON keeps the bare names)
+_PARAMETER_LABELS = {
+    "two-mass": {
+        "J1": "motor inertia J1 (kg m^2)", "J2": "arm inertia J2 (kg m^2)",
+        "k": "joint stiffness k (Nm/rad)", "d": "joint damping d (Nm s/rad)",
+        "D1": "motor viscous friction D1 (Nm s/rad)", "D2": "arm viscous friction D2 (Nm s/rad)",
+        "th1": "th1 = -k/J1 (1/s^2)", "th2": "th2 = -d/J1 (1/s)", "th3": "th3 = -D1/J1 (1/s)",
+        "th4": "th4 = 1/J1 (1/(kg m^2))", "th5": "th5 = -D2/J2 (1/s)", "th6": "th6 = d/J2 (1/s)",
+        "th7": "th7 = k/J2 (1/s^2)", "x0": "initial angle x0 (rad)",
+        "noise_ratio": "noise ratio (measurement / process)",
+    },
+    # u and y: the units of the data's input and output columns
+    "rigid-friction": {
+        "M": "inertia M (u s^2/y)", "Fv": "viscous friction Fv (u s/y)", "Fc": "Coulomb friction Fc (u)",
+        "Fc_pos": "Coulomb friction, moving up Fc+ (u)", "Fc_neg": "Coulomb friction, moving down Fc- (u)",
+        "offset": "offset (u)",
+    },
+}
+_POLYNOMIAL_LABELS = {"a": "A(q) coefficient of q^-{i} (-)", "b": "B(q) coefficient of q^-{j} (y/u)",
+                      "c": "C(q) coefficient of q^-{i} (-)"}
+
+
+def parameter_label(structure: str, name: str, nk: int = 0) -> str:
+    """``"k"`` -> ``"joint stiffness k (Nm/rad)"``; ``"b1"`` -> ``"B(q) coefficient of q^-1 (y/u)"``.
+
+    ``u`` and ``y`` stand for the units of the data's input and output; ``nk`` is
+    the input delay of a polynomial model (b1 multiplies u(t - nk)).
+    """
+    labels = _PARAMETER_LABELS.get(structure, {})
+    if name in labels:
+        return labels[name]
+    head, digits = name[:1], name[1:]
+    if structure in _IDENTIFY_DEFAULT_ORDERS and head in _POLYNOMIAL_LABELS and digits.isdigit():
+        i = int(digits)
+        return f"{name}: " + _POLYNOMIAL_LABELS[head].format(i=i, j=i - 1 + nk)
+    return name
+
+
 def _named_values(est: Any, attr: str) -> dict[str, float]:
     values = getattr(est, attr)
     if isinstance(values, dict):
@@ -374,10 +412,12 @@ def identify_command(
     if as_json:
         typer.echo(text)
         return
-    table = Table("parameter", "value", "std",
-                  title=escape(f"forcekit identify {structure}: {data.name}"))
+    table = Table("parameter (unit)", "value", "std",
+                  title=escape(f"forcekit identify {structure}: {data.name} (u: {doc['input']}, "
+                               f"y: {doc['output']})"))
+    nk = doc.get("orders", {}).get("nk", 0)
     for name, p in doc["params"].items():
-        table.add_row(escape(name), _fmt(p["value"]), _fmt(p["std"]))
+        table.add_row(escape(parameter_label(structure, name, nk)), _fmt(p["value"]), _fmt(p["std"]))
     console = _console()
     console.print(table)
     fits = ", ".join(f"{kind} {value:.6g} %" for kind, value in doc["fit_percent"].items()

@@ -1,0 +1,62 @@
+"""Start-up: listing the scenarios, --help and refusing a bad file import none of the heavy
+libraries (they load inside the functions that use them).  Not timed: which modules are
+loaded is what decides the time (benchmarks/bench_cli.py measures it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import forcekit
+
+SRC = str(Path(forcekit.__file__).resolve().parents[1])
+HEAVY = ("scipy", "control", "numba", "cvxpy", "matplotlib", "pandas", "pyarrow", "mujoco")
+PROBE = """
+import json, sys
+from forcekit.cli import app
+try:
+    app({args!r}, prog_name="forcekit")
+except SystemExit as exc:
+    code = exc.code
+print(json.dumps({{"code": code, "heavy": sorted(m for m in {heavy!r} if m in sys.modules)}}), file=sys.stderr)
+"""
+
+
+def _probe(*args: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (SRC, os.environ.get("PYTHONPATH")) if p))
+    done = subprocess.run([sys.executable, "-c", PROBE.format(args=list(args), heavy=HEAVY)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    return json.loads(done.stderr.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("args", [["--help"], ["scenarios"], ["scenarios", "--json"],
+                                  ["simulate", "{bad}"], ["simulate", "{missing}"]])
+def test_no_heavy_import(args, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\nname = ")
+    args = [a.format(bad=bad, missing=tmp_path / "missing.toml") for a in args]
+    result = _probe(*args)
+    assert result["code"] in (0, 2, None)
+    assert result["heavy"] == [], result
+
+
+def test_the_listed_studies_are_the_registered_ones():
+    """report.STUDIES (name, title, source, listed without loading) match the studies."""
+    import importlib
+
+    from forcekit import report
+    from forcekit.simulation import load_scenario
+    from forcekit.simulation._registry import scenario_catalogue
+
+    listed = {e.name: e for e in scenario_catalogue()}
+    for name, (module, factory, title, source) in report.STUDIES.items():
+        study = getattr(importlib.import_module(module, "forcekit.report"), factory)()
+        assert (study.name, study.title, study.source) == (name, title, source)
+        assert (listed[name].title, listed[name].source, listed[name].kind) == (title, source, "study")
+        assert load_scenario(name).name == name
+    assert listed["fig5.4"].kind == "file" and listed["fig5.4"].load().name == "fig5.4"
