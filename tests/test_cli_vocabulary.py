@@ -219,3 +219,15 @@ def test_python_m_forcekit():
     done = subprocess.run([sys.executable, "-m", "forcekit", "--version"], capture_output=True, text=True,
                           env=env, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == f"forcekit {forcekit.__version__}"
+
+
+@pytest.mark.parametrize("name", ["../escaped", "/tmp/forcekit-absolute-name"])
+def test_simulate_never_writes_outside_out(tmp_path, name):
+    scenario = tmp_path / "case.toml"
+    scenario.write_text(SHORT.replace('name = "short"', f'name = "{name}"').replace('run = "short"',
+                                                                                   f'run = "{name}"'))
+    out = tmp_path / "D" / "sub"
+    r = invoke("simulate", scenario, "--out", out)
+    assert r.exit_code == 2, (r.stdout, r.stderr)
+    written = [p for p in tmp_path.rglob("*") if p.is_file() and p != scenario]
+    assert written == [] and not Path("/tmp/forcekit-absolute-name.json").exists()
