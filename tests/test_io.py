@@ -40,13 +40,11 @@ def test_permissions_follow_umask_and_suffix_is_kept(tmp_path):
 # --- one rule for every output path ---------------------------------------------------------
 
 
-def test_a_files_folder_is_not_created(tmp_path):
+def test_a_files_folder_must_exist(tmp_path):
     target = tmp_path / "missing" / "x.csv"
-    with pytest.raises(FileNotFoundError, match="missing"):
-        atomic_write_text(target, "x")
-    assert not target.parent.exists()
     with pytest.raises(ParameterError, match=r"--csv .*does not exist"):
         check_output_file(target, option="--csv")
+    assert not target.parent.exists()
 
 
 def test_an_existing_file_needs_overwrite(tmp_path):

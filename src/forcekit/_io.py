@@ -6,9 +6,9 @@ numbers as null) used by the command line and the flight log.
 
 One rule for every output path:
 
-* a FILE (``--plot p.png``, ``--csv x.csv``, ``--log run.fklog``, ``--store``):
-  its parent folder must exist -- nothing creates it (a typo in a folder name is
-  an error, not a new folder at the filesystem root);
+* a FILE given on the command line (``--plot p.png``, ``--csv x.csv``, ``--log
+  run.fklog``, ``--store``): its parent folder must exist -- nothing creates it (a
+  typo in a folder name is an error, not a new folder at the filesystem root);
 * a FOLDER given with ``--out``: created (with its parents) when missing; every
   file is joined under it by :func:`join_under`, which refuses a name that
   would leave it, and :func:`output_folder` also refuses, while it is active,
@@ -58,15 +58,20 @@ def _named(exc: OSError, path: Path) -> OSError:
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path; on success it replaces ``path``, on error it is removed.
 
-    The parent folder must exist (inside an active :func:`output_folder` its
-    subfolders are created).  An ``OSError`` names ``path``.
+    Missing parent folders are created (the library's writers, e.g.
+    ``result.to_csv("runs/a.csv")``); the command line checks a FILE it is given
+    first (:func:`check_output_file`: its folder must exist).  Inside an active
+    :func:`output_folder` the write is guarded.  An ``OSError`` names ``path``.
     """
     path = Path(path)
     folder = _ACTIVE.get()
     if folder is not None:
         folder.admit(path)
-    elif not path.parent.is_dir():
-        raise FileNotFoundError(2, "no such folder (it is not created for a file)", str(path.parent))
+    else:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _named(exc, path.parent) from None
     try:
         # keep the real suffix: writers such as matplotlib pick the format from it
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)

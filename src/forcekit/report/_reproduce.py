@@ -153,7 +153,6 @@ def reproduce(out_dir: str | Path = "reproduce", scenarios: Iterable[Any] | None
     results_text = json.dumps(document, indent=2, allow_nan=False) + "\n"
     index_text = render_index(document, figures)
 
-    out_dir.mkdir(parents=True, exist_ok=True)     # a folder is created; a file's folder is not
     written = [atomic_write_bytes(out_dir / name, data) for name, data in pngs.items()]
     written.append(atomic_write_text(out_dir / "results.json", results_text))
     written.append(atomic_write_text(out_dir / "index.html", index_text))
