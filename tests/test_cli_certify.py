@@ -76,7 +76,7 @@ def test_popov_json_contract_and_thesis_numbers(runs):
 def test_popov_table_and_plot(tmp_path):
     r = invoke("certify", "popov", "--weight-K", "40", "--weight-D", "1", "--plot", str(tmp_path / "popov.png"))
     assert r.exit_code == 0, r.stderr
-    assert "kmax" in r.stdout and "circle_kmax" in r.stdout
+    assert "kmax" in r.stdout and "circle-criterion limit (Nm/rad)" in r.stdout
     assert (tmp_path / "popov.png").read_bytes()[:4] == b"\x89PNG"
 
 
