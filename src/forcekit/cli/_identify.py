@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -13,7 +14,7 @@ from rich.table import Table
 
 from .._errors import ParameterError
 
-from ._base import _console, _errors_exit_2, _fmt, app
+from ._base import OverwriteOption, _console, _errors_exit_2, _fmt, app
 
 
 # --- identify: black-box and grey-box models from measured data (chapter 4) ----------------
@@ -167,6 +168,44 @@ def _estimator(structure: str, orders: tuple[int, int, int, int] | None):
         raise ParameterError(f"--structure {structure}: structure {structure!r} is not available "
                              f"in this installation (no {name})") from None
     return cls()
+
+
+# parameter -> what it is, with its unit, for the table (the JSON keeps the bare names)
+_PARAMETER_LABELS = {
+    "two-mass": {
+        "J1": "motor inertia J1 (kg m^2)", "J2": "arm inertia J2 (kg m^2)",
+        "k": "joint stiffness k (Nm/rad)", "d": "joint damping d (Nm s/rad)",
+        "D1": "motor viscous friction D1 (Nm s/rad)", "D2": "arm viscous friction D2 (Nm s/rad)",
+        "th1": "th1 = -k/J1 (1/s^2)", "th2": "th2 = -d/J1 (1/s)", "th3": "th3 = -D1/J1 (1/s)",
+        "th4": "th4 = 1/J1 (1/(kg m^2))", "th5": "th5 = -D2/J2 (1/s)", "th6": "th6 = d/J2 (1/s)",
+        "th7": "th7 = k/J2 (1/s^2)", "x0": "initial angle x0 (rad)",
+        "noise_ratio": "noise ratio (measurement / process)",
+    },
+    # u and y: the units of the data's input and output columns
+    "rigid-friction": {
+        "M": "inertia M (u s^2/y)", "Fv": "viscous friction Fv (u s/y)", "Fc": "Coulomb friction Fc (u)",
+        "Fc_pos": "Coulomb friction, moving up Fc+ (u)", "Fc_neg": "Coulomb friction, moving down Fc- (u)",
+        "offset": "offset (u)",
+    },
+}
+_POLYNOMIAL_LABELS = {"a": "A(q) coefficient of q^-{i} (-)", "b": "B(q) coefficient of q^-{j} (y/u)",
+                      "c": "C(q) coefficient of q^-{i} (-)"}
+
+
+def parameter_label(structure: str, name: str, nk: int = 0) -> str:
+    """``"k"`` -> ``"joint stiffness k (Nm/rad)"``; ``"b1"`` -> ``"B(q) coefficient of q^-1 (y/u)"``.
+
+    ``u`` and ``y`` stand for the units of the data's input and output; ``nk`` is
+    the input delay of a polynomial model (b1 multiplies u(t - nk)).
+    """
+    labels = _PARAMETER_LABELS.get(structure, {})
+    if name in labels:
+        return labels[name]
+    head, digits = name[:1], name[1:]
+    if structure in _IDENTIFY_DEFAULT_ORDERS and head in _POLYNOMIAL_LABELS and digits.isdigit():
+        i = int(digits)
+        return f"{name}: " + _POLYNOMIAL_LABELS[head].format(i=i, j=i - 1 + nk)
+    return name
 
 
 def _named_values(est: Any, attr: str) -> dict[str, float]:
@@ -333,13 +372,28 @@ def identify_command(
         help="Validation samples; the fits are computed on them when given.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     out: Annotated[Optional[Path], typer.Option(
-        "--out", metavar="FILE", help="Write the model as TOML (two-mass: forcekit.models."
-                                      "save_model; arx/armax: polynomials, Ts, orders).")] = None,
+        "--out", metavar="DIR", help="Folder (created) for DIR/model.toml, the model file that "
+                                     "design --model and scenarios read (two-mass: forcekit.models."
+                                     "save_model; arx/armax: polynomials, Ts, orders).")] = None,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Identify a model from measured data: parameters with standard deviations and the
     one-step prediction and simulation fits (%) on the validation samples."""
     import numpy as np
 
+    from .._io import check_output_file, join_under, output_folder
+
+    model_file = folder = None
+    with _errors_exit_2():
+        if out is not None and out.suffix.lower() == ".toml" and not out.is_dir():
+            # the old meaning of --out (a file), kept one release
+            typer.echo(f"warning: --out {out}: a model FILE is deprecated; give a folder (--out DIR "
+                       "writes DIR/model.toml)", err=True)
+            model_file = check_output_file(out, option="--out", overwrite=overwrite)
+        elif out is not None:
+            with output_folder(out, overwrite=overwrite, names=("model.toml",)):
+                pass                     # refused now, before the fit, if it may not be written
+            folder, model_file = out, join_under(out, "model.toml")
     try:
         with _errors_exit_2():
             doc, estimator = identify_document(
@@ -347,23 +401,27 @@ def identify_command(
                 input_scale=input_scale, Ts=Ts, time=time, decimate=decimate, detrend=detrend,
                 estimation=estimation, validation=validation)
             text = json.dumps(doc, allow_nan=False)
-            if out is not None:
-                _write_identified_model(out, structure, estimator,
-                                        source=f"forcekit identify {data.name} --structure {structure}")
+            if model_file is not None:
+                with (output_folder(folder, overwrite=overwrite) if folder is not None
+                      else contextlib.nullcontext()):
+                    _write_identified_model(model_file, structure, estimator,
+                                            source=f"forcekit identify {data.name} --structure {structure}")
     except (ValueError, np.linalg.LinAlgError) as exc:   # the numerical libraries' own errors
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(code=2) from None
     if as_json:
         typer.echo(text)
         return
-    table = Table("parameter", "value", "std",
-                  title=escape(f"forcekit identify {structure}: {data.name}"))
+    table = Table("parameter (unit)", "value", "std",
+                  title=escape(f"forcekit identify {structure}: {data.name} (u: {doc['input']}, "
+                               f"y: {doc['output']})"))
+    nk = doc.get("orders", {}).get("nk", 0)
     for name, p in doc["params"].items():
-        table.add_row(escape(name), _fmt(p["value"]), _fmt(p["std"]))
+        table.add_row(escape(parameter_label(structure, name, nk)), _fmt(p["value"]), _fmt(p["std"]))
     console = _console()
     console.print(table)
     fits = ", ".join(f"{kind} {value:.6g} %" for kind, value in doc["fit_percent"].items()
                      if value is not None)
     console.print(escape(f"fit on {doc['fit_on']} data: {fits or '-'}"))
-    if out is not None:
-        console.print(escape(f"model: {out}"))
+    if model_file is not None:
+        console.print(escape(f"model: {model_file}"))

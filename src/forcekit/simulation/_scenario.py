@@ -64,8 +64,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,8 +112,6 @@ STATUSES = ("reproduced", "assumption", "consistency", "not-reproduced", "skippe
   declaration is out of date);
 * ``skipped``: not evaluated (``reason``, e.g. the measured data are absent).
 """
-_NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
-NAME_RULE = "letters, digits and . _ + - only, starting with a letter or digit (it names output files)"
 _NO_FORCE = Constant(0.0)
 _CONTACT_KEYS = ("k", "damping", "lever_arm", "measuring_only")  # and load_gain, deprecated
 
@@ -217,13 +213,6 @@ def within_tolerance(value: float, thesis: float | None, tolerance: Mapping[str,
         allowed = tolerance.get("atol", 0.0) + tolerance.get("rtol", 0.0) * abs(thesis)
         return abs(value - thesis) <= allowed
     return True
-
-
-def validate_name(origin: str, path: str, value: str) -> str:
-    """``value`` if it is a safe output-file name (see :data:`NAME_RULE`), else ScenarioError."""
-    if not isinstance(value, str) or not _NAME_PATTERN.fullmatch(value) or len(value) > 120:
-        raise _fail(origin, path, value, f"a name of {NAME_RULE}")
-    return value
 
 
 def validate_label(origin: str, path: str, value: str) -> str:
@@ -726,106 +715,9 @@ def _status(origin: str, chk: Mapping, p: str) -> tuple[str, str, str]:
     return status, text if needs == "assumption" else "", text if needs == "reason" else ""
 
 
-# --- the registry ---------------------------------------------------------------
 
-_REGISTERED: dict[str, Callable[[], Any]] = {}
+# --- the registry (in ._registry: cheap to import) ----------------------------------
 
-
-def scenario_directory() -> Path:
-    """Where the scenario files live: packaged ``forcekit/scenarios``, else the repo's."""
-    here = Path(__file__).resolve()
-    packaged = here.parents[1] / "scenarios"
-    return packaged if packaged.is_dir() else here.parents[3] / "scenarios"
-
-
-def _scenario_files() -> dict[str, Path]:
-    directory = scenario_directory()
-    if not directory.is_dir():
-        return {}
-    return {p.stem: p for p in sorted(directory.glob("*.toml"))}
-
-
-def _natural(name: str) -> list:
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
-
-
-def list_scenarios() -> tuple[str, ...]:
-    """Names of every registered scenario (scenario files and Python-defined ones)."""
-    return tuple(sorted({*_scenario_files(), *_REGISTERED}, key=_natural))
-
-
-def register_scenario(name: str, factory: Callable[[], Any], *, replace: bool = False) -> None:
-    """Register a Python-defined scenario under ``name``.
-
-    Parameters
-    ----------
-    name : str
-        The name ``forcekit reproduce`` and :func:`load_scenario` know it by.
-    factory : callable
-        Returns an object with ``name``, ``title``, ``source`` and
-        ``run(progress=None) -> ScenarioOutcome``; called when the scenario is loaded.
-    replace : bool
-        Allow replacing an earlier registration under the same name.
-    """
-    if not isinstance(name, str) or not name or not callable(factory):
-        raise ScenarioError(f"register_scenario({name!r}, {factory!r}): expected a name and a callable")
-    validate_name("register_scenario", "name", name)
-    if name in _scenario_files():
-        raise ScenarioError(f"scenario name {name!r}: already taken by {_scenario_files()[name]}")
-    if name in _REGISTERED and not replace:
-        raise ScenarioError(f"scenario name {name!r}: already registered (pass replace=True)")
-    _REGISTERED[name] = factory
-
-
-def load_scenario(name_or_path: str | os.PathLike) -> Any:
-    """A registered scenario by name (``"fig5.4"``) or a scenario file by path."""
-    text = os.fspath(name_or_path)
-    if (isinstance(name_or_path, os.PathLike) or text.endswith(".toml")
-            or "/" in text or os.sep in text):
-        return Scenario.from_file(text)
-    if text in _REGISTERED:
-        scenario = _REGISTERED[text]()
-        if not all(hasattr(scenario, a) for a in ("name", "title", "source", "run")):
-            raise ScenarioError(f"scenario {text!r}: its factory returned {scenario!r}: expected an "
-                                "object with name, title, source and run()")
-        return scenario
-    files = _scenario_files()
-    if text in files:
-        return Scenario.from_file(files[text])
-    known = ", ".join(list_scenarios()) or "(none)"
-    raise ScenarioError(f"unknown scenario {text!r}: expected one of {known}, or a path to a .toml file")
-
-
-#: What each command does with a scenario (for :func:`scenario_commands`).
-COMMANDS = {
-    "simulate": "simulate its runs, print final states and checks (forcekit simulate NAME)",
-    "run": "step one of its runs in the real-time loop (forcekit run NAME)",
-    "reproduce": "evaluate it in the report (forcekit reproduce --scenario NAME)",
-}
-
-
-def scenario_commands(scenario: Any) -> tuple[str, ...]:
-    """The commands that accept ``scenario``: a scenario file takes simulate, run and
-    reproduce; a Python-defined study only reproduce unless it lists its ``commands``."""
-    return tuple(getattr(scenario, "commands", ("reproduce",)))
-
-
-def require_command(scenario: Any, command: str, given: str | None = None) -> None:
-    """Refuse a scenario ``command`` cannot serve, naming the command that can.
-
-    Raises
-    ------
-    ScenarioError
-        Naming the scenario, what it is and the command line that serves it.
-    """
-    accepted = scenario_commands(scenario)
-    if command in accepted:
-        return
-    name = getattr(scenario, "name", given)
-    serving = [c for c in ("reproduce", "simulate", "run") if c in accepted]
-    how = {"reproduce": f"forcekit reproduce --scenario {name} --out DIR",
-           "simulate": f"forcekit simulate {name}", "run": f"forcekit run {name}"}
-    raise ScenarioError(
-        f"scenario {given or name!r} is a Python-defined study with no simulation runs for "
-        f"`forcekit {command}`: use " + (" or ".join(f"`{how[c]}`" for c in serving) or "none")
-        + " (`forcekit scenarios` lists which commands accept each scenario)")
+from ._registry import (_REGISTERED, COMMANDS, NAME_RULE, _natural, _scenario_files,  # noqa: E402,F401
+                        list_scenarios, load_scenario, register_scenario, require_command,
+                        scenario_commands, scenario_directory, validate_name)
