@@ -9,6 +9,7 @@ from ._errors import (
     DivergenceError,
     ForcekitError,
     ModelConsistencyWarning,
+    ModelConversionWarning,
     NotFittedError,
     ParameterError,
     SamplingError,
@@ -24,6 +25,7 @@ __all__ = [
     "ScenarioError",
     "DivergenceError",
     "ModelConsistencyWarning",
+    "ModelConversionWarning",
     "NotFittedError",
     "__version__",
 ]

@@ -15,6 +15,7 @@ __all__ = [
     "ScenarioError",
     "DivergenceError",
     "ModelConsistencyWarning",
+    "ModelConversionWarning",
     "NotFittedError",
 ]
 
@@ -55,3 +56,17 @@ class NotFittedError(ForcekitError, ValueError, AttributeError):
 
 class ModelConsistencyWarning(UserWarning):
     """A grey-box parameter set does not correspond to one physical two-mass model."""
+
+
+class ModelConversionWarning(UserWarning):
+    """A model file held another structure, converted to a two-mass joint by a fit.
+
+    Attributes
+    ----------
+    fit : object
+        The :class:`forcekit.models.TwoMassFit` (model and residual), or None.
+    """
+
+    def __init__(self, message: str, fit: object = None) -> None:
+        super().__init__(message)
+        self.fit = fit

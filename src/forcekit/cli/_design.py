@@ -80,6 +80,41 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def load_design_model(path: Path | None):
+    """(model, fit): the joint of a model file, and the TwoMassFit when the file held a
+    polynomial (ARX/ARMAX) model fitted by a two-mass joint (else None); default (4.7)."""
+    import warnings
+
+    from .._errors import ModelConversionWarning
+    from ..models import irb2000_joint1, load_model
+
+    if path is None:
+        return irb2000_joint1(), None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ModelConversionWarning)
+        model = load_model(path)
+    fit = None
+    for w in caught:
+        if isinstance(w.message, ModelConversionWarning):
+            fit = w.message.fit
+        else:                                   # not ours to swallow
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return model, fit
+
+
+def _check_model_numerics(path: Path | None, model) -> None:
+    """A model whose matrices overflow the linear algebra is bad input, not a crash."""
+    import numpy as np
+
+    with np.errstate(all="ignore"):
+        A = np.asarray(model.A, dtype=float)
+        ctrb = np.column_stack([np.linalg.matrix_power(A, i) @ model.B for i in range(4)])
+    if not np.all(np.isfinite(ctrb)):
+        where = str(path) if path is not None else "the model"
+        raise ParameterError(f"{where}: theta = {list(model.theta)}: the controllability matrix "
+                             "[B AB A^2B A^3B] overflows: expected parameters of a sane size")
+
+
 def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: float = 0.01,
                     q4: float = 0.01, observer: str = "butterworth:110", Ts: float = 0.005,
                     model_path: Path | None = None) -> dict[str, Any]:
@@ -93,7 +128,6 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
     import numpy as np
 
     from .. import _validate, design
-    from ..models import irb2000_joint1, load_model
 
     if law not in _LAWS:
         raise ParameterError(f"law = {law!r}: expected one of {', '.join(_LAWS)}")
@@ -102,8 +136,13 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
                              "(c = (l1 + l3)/K, eq. (6.8))")
     Ts = _validate.positive("--Ts", Ts)
     obs = parse_observer(observer)
-    model = load_model(model_path) if model_path is not None else irb2000_joint1()
-    feedback = design.lqr_design(model, K, D, R, q3, q4)
+    model, fit = load_design_model(model_path)
+    _check_model_numerics(model_path, model)
+    try:
+        feedback = design.lqr_design(model, K, D, R, q3, q4)
+    except np.linalg.LinAlgError as exc:        # the solvers' own, for an extreme model
+        raise ParameterError(f"{model_path or 'model'}: the LQR design failed numerically ({exc}): "
+                             "expected a model of a sane size") from None
     try:
         if obs["method"] == "butterworth":
             est = design.butterworth_observer(model, obs["radius"], Ts=Ts)
@@ -117,6 +156,10 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
         "law": law,
         "equation": equation,
         "model": model.name or "TwoMassJoint",
+        # a polynomial model file fitted by a two-mass joint: how well (else None)
+        "model_fit": None if fit is None else {
+            "residual": fit.residual, "max_error": fit.max_error, "band": list(fit.band),
+            "Ts": fit.Ts, "theta": [float(x) for x in fit.model.theta]},
         "K": feedback.K, "D": feedback.D, "R": feedback.R, "q3": float(feedback.Qc[2, 2]),
         "q4": float(feedback.Qc[3, 3]), "Ts": est.Ts,
         "L": [float(x) for x in feedback.L],
@@ -145,6 +188,10 @@ def _print_design(doc: dict[str, Any]) -> None:
     table = Table("quantity", "value", title=escape(f"forcekit design {doc['law']}: {doc['equation']}"))
     rows = [
         ("model", doc["model"]),
+        *([("model fit (relative residual)",
+            f"{100 * doc['model_fit']['residual']:.3g} % RMS, max {100 * doc['model_fit']['max_error']:.3g} % "
+            f"over {doc['model_fit']['band'][0]:.3g}-{doc['model_fit']['band'][1]:.3g} rad/s")]
+          if doc.get("model_fit") else []),
         ("weights", f"K = {doc['K']:g}, D = {doc['D']:g}, R = {doc['R']:g}, "
                     f"q3 = {doc['q3']:g}, q4 = {doc['q4']:g}"),
         ("L", vec(doc["L"])),
@@ -176,7 +223,9 @@ def _design_command(law: str):
         Ts: Annotated[float, typer.Option("--Ts", help="Sample period of the observer (s).")] = 0.005,
         model: Annotated[Optional[Path], typer.Option(
             "--model", metavar="FILE",
-            help="A TOML model file (forcekit.models.save_model); default the thesis' eq. (4.7).",
+            help="A TOML model file (docs/formats.md: a two-mass joint, or an ARX/ARMAX file of "
+                 "`forcekit identify`, fitted by a two-mass joint with its residual shown); default "
+                 "the thesis' eq. (4.7).",
         )] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     ) -> None:

@@ -18,5 +18,6 @@ __all__ = [
 ]
 
 from ._model_file import load_model, save_model  # noqa: E402  (model files, TOML)
+from ._fit_two_mass import TwoMassFit, fit_two_mass  # noqa: E402  (polynomial -> two-mass)
 
-__all__ += ["save_model", "load_model"]
+__all__ += ["save_model", "load_model", "fit_two_mass", "TwoMassFit"]
