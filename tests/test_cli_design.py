@@ -50,6 +50,9 @@ BAD = {
     "model-missing": (["--model", "{missing}"], "no such model file"),
     "model-malformed": (["--model", "{malformed}"], "malformed TOML"),
     "model-bad-key": (["--model", "{badkey}"], "model.theta[3]"),
+    # an overflow in the LQR's linear algebra ("SVD did not converge") before the limit
+    "model-huge-stiffness": (["--model", "{huge}"], "model.physical.k = 1e+300"),
+    "model-rigid-friction": (["--model", "{rigid}"], "--structure two-mass"),
 }
 SUBPROCESS_GOOD = ("impedance", "kalman", "model-file")
 SUBPROCESS_BAD = ("observer-not-a-number", "model-missing")
@@ -70,7 +73,12 @@ def files(tmp_path_factory) -> dict[str, str]:
         "missing": str(tmp / "nonexistent.toml"),
         "malformed": str(tmp / "malformed.toml"),
         "badkey": str(tmp / "badkey.toml"),
+        "huge": str(tmp / "huge.toml"),
+        "rigid": str(tmp / "rigid.toml"),
     }
+    Path(files["huge"]).write_text("[model.physical]\n" + "".join(
+        f"{k} = {1e300 if k == 'k' else v!r}\n" for k, v in PHYS.items()))
+    Path(files["rigid"]).write_text('[model]\nstructure = "rigid-friction"\n[model.params.M]\nvalue = 95.0\n')
     Path(files["malformed"]).write_text("[model\nform = theta")
     Path(files["badkey"]).write_text('[model]\nform = "theta"\ntheta = [-1.0, 0.0, 0.0, -2.0, 0.0, 0.0, 1.0]\n')
     return files

@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from scipy import signal
 from typer.testing import CliRunner
 
 import forcekit
+from forcekit import ModelConversionWarning
 from forcekit.cli import app
 from forcekit.identification import ARMAX, IODataset, load_polynomial_model
 from forcekit.models import irb2000_joint1, load_model
@@ -283,3 +285,95 @@ def test_bad_options(files, tmp_path):
         "--input-scale", "gtx", needle="no variable 'gtx'")
     bad(files["dat"], "--structure", "arx", "--input", "torque", "--Ts", "1",
         needle="0-based column index")
+
+
+# --- every file `identify --out` writes flows into `design --model` and `simulate` ---------
+
+FLOW_STRUCTURES = ("arx", "armax", "two-mass", "rigid-friction")
+WAY_FORWARD = "forcekit identify DATA --structure two-mass"
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory) -> dict[str, Path]:
+    """One model file per structure, from synthetic data (fast: no measured files)."""
+    from forcekit.identification import (RigidJointModel, open_loop_response,
+                                         simulate_rigid_closed_loop, thesis_prbs)
+
+    tmp = tmp_path_factory.mktemp("flow")
+    joint = open_loop_response(irb2000_joint1(), thesis_prbs(seed=1), noise_std=5e-4)
+    joint.to_csv(tmp / "joint.csv")
+    # a rigid joint with friction under position control (as the EMPS drive), 1 kHz
+    Ts, N = 1e-3, 12000
+    t = np.arange(N) * Ts
+    v = 0.12 * np.sign(np.sin(2 * np.pi * t / 3)) * (np.abs(np.sin(2 * np.pi * t / 3)) > 0.2)
+    q = np.cumsum(np.convolve(v, np.ones(150) / 150, mode="same")) * Ts
+    sim = simulate_rigid_closed_loop(RigidJointModel.symmetric(M=90.0, Fv=180.0, Fc=18.0),
+                                     q, Ts, kp=160.18, kv=243.45, gtau=35.15)
+    IODataset(sim.force, sim.q, Ts, input_names=("force",), output_names=("qm",)).to_csv(tmp / "rigid.csv")
+    files = {}
+    for structure in FLOW_STRUCTURES:
+        data = tmp / ("rigid.csv" if structure == "rigid-friction" else "joint.csv")
+        out = tmp / f"{structure}.toml"
+        r = invoke(data, "--structure", structure, "--out", out, "--json")
+        assert r.exit_code == 0, r.stderr
+        scenario = tmp / f"use-{structure}.toml"
+        scenario.write_text(f'[scenario]\nname = "use-{structure}"\ntitle = "a user\'s joint"\n'
+                            f'source = "identified"\nduration = 1.0\n[model]\nfile = "{out.name}"\n'
+                            '[reference]\nvalue = 1.0\n[controller]\ntype = "impedance"\nK = 5.0\n'
+                            'D = 1.0\nKc = 0.02\nTi = 2.0\nTs = 0.005\ntorque_limit = 0.6\n')
+        files[structure] = out
+        files[f"scenario:{structure}"] = scenario
+    return files
+
+
+def accepted_or_refused(r) -> str:
+    """'accepted', or 'refused' with exit 2 and the way forward; anything else fails."""
+    if r.exit_code == 0:
+        return "accepted"
+    assert r.exit_code == 2, (r.exit_code, r.stdout, r.stderr, r.exception)
+    assert r.stderr.startswith("error: ") and WAY_FORWARD in r.stderr, r.stderr
+    return "refused"
+
+
+@pytest.mark.parametrize("structure", FLOW_STRUCTURES)
+def test_identified_model_flows_into_design_and_simulate(identified, structure):
+    model = identified[structure]
+    design = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+                                      str(model), "--json"])
+    verdict = accepted_or_refused(design)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run = CliRunner().invoke(app, ["simulate", str(identified[f"scenario:{structure}"]), "--json"])
+    # the same file gets the same answer from every command that takes a model
+    assert accepted_or_refused(run) == verdict
+    converted = [w for w in caught if issubclass(w.category, ModelConversionWarning)]
+    if structure in ("arx", "armax") and verdict == "accepted":   # said, not silent
+        assert converted and "residual" in str(converted[0].message)
+    else:
+        assert not converted
+    if verdict == "accepted":
+        doc = json.loads(design.stdout)
+        runs = json.loads(run.stdout)["runs"]
+        assert runs and np.isfinite(runs[0]["final"]["x1"])
+        if structure in ("arx", "armax"):      # no silent approximation: the residual is shown
+            fit = doc["model_fit"]
+            assert 0 <= fit["residual"] <= 0.10 and fit["Ts"] == pytest.approx(0.005)
+            assert "two-mass fit" in doc["model"]
+        else:
+            assert doc["model_fit"] is None
+    if structure == "rigid-friction":
+        assert verdict == "refused" and "no spring" in design.stderr
+    if structure == "two-mass":
+        assert verdict == "accepted"
+
+
+def test_arx_of_the_joint_is_accepted_with_its_fit(identified):
+    # ARX [4 4 0 1] at the 5 ms of the data holds the three zeros of the sampled joint
+    # (4.5): a two-mass joint reproduces it; [4 2 2 1] (one zero) cannot hold the antiresonance
+    r = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+                                 str(identified["arx"])])
+    assert r.exit_code == 0, r.stderr
+    assert "model fit" in r.stdout and "% RMS" in r.stdout
+    r = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+                                 str(identified["armax"])])
+    assert r.exit_code == 2 and "residual" in r.stderr and WAY_FORWARD in r.stderr
