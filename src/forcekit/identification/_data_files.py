@@ -24,6 +24,7 @@ import csv
 import io
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,32 +47,84 @@ _META_KEY = "forcekit.iodataset"      # Parquet schema metadata / CSV comment ta
 def read_csv(cls: type[IODataset], path: str | Path, *, input: str | Sequence[str] | None,
              output: str | Sequence[str] | None, time: str | None, Ts: float | None,
              input_scale: float | Sequence[float], kwargs: dict[str, Any]) -> IODataset:
-    """Body of :meth:`IODataset.from_csv` (parameters and errors there)."""
+    """Body of :meth:`IODataset.from_csv` (parameters and errors there).
+
+    The numbers are parsed by ``pyarrow.csv`` (multi-threaded, ~20x the ``csv``
+    module); a file it refuses (a ragged row, a cell that is not a number, spaces
+    around a number) is read again by the line-by-line parser, which accepts
+    what ``float()`` accepts and names the row and column of what it does not.
+    """
     path = Path(path)
-    text = _read_text(path, "CSV")
+    # numbers that pyarrow parses are ASCII: only the header and the slow path decode
+    data = _read_bytes(path, "CSV", check_utf8=False)
+    meta, header, body = _csv_head(path, data)
+    try:
+        columns = _csv_columns_arrow(header, body)
+    except _ArrowRefused:
+        columns = _csv_columns_python(path, header, body)
+    return _from_columns(cls, path, "column", columns, input, output, time, Ts, input_scale,
+                         meta, kwargs)
+
+
+class _ArrowRefused(Exception):
+    """pyarrow.csv did not parse the body: the exact parser says why (or reads it)."""
+
+
+_COMMENT_OR_BLANK = re.compile(rb"(?m)^[ \t]*(?:#[^\n]*)?\r?(?:\n|\Z)")
+
+
+def _csv_head(path: Path, data: bytes) -> tuple[dict[str, Any], list[str], bytes]:
+    """(forcekit metadata, header names, the bytes after the header line)."""
     meta: dict[str, Any] = {}
-    lines = []
-    for line in text.splitlines():
+    pos = 0
+    while pos < len(data):
+        end = data.find(b"\n", pos)
+        end = len(data) if end < 0 else end + 1
+        line = _decode(path, "CSV", data[pos:end])
         stripped = line.strip()
         if stripped.startswith("#"):
             if stripped.startswith(f"# {_META_KEY}:"):
                 meta = _parse_meta(path, stripped.split(":", 1)[1])
-            continue
-        if stripped:
-            lines.append(line)
-    if not lines:
-        raise ScenarioError(f"{path}: no header row: expected a CSV file with named columns")
+        elif stripped:
+            header = [h.strip() for h in next(csv.reader([line]))]
+            return meta, header, data[end:]
+        pos = end
+    raise ScenarioError(f"{path}: no header row: expected a CSV file with named columns")
+
+
+def _csv_columns_arrow(header: list[str], body: bytes) -> dict[str, np.ndarray]:
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    if b"#" in body:
+        body = _COMMENT_OR_BLANK.sub(b"", body)          # comment lines after the header
+    names = [f"c{i}" for i in range(len(header))]       # the header may repeat a name
+    try:
+        table = pacsv.read_csv(
+            pa.BufferReader(body),
+            read_options=pacsv.ReadOptions(column_names=names),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=True),
+            convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names},
+                                                 null_values=[""], strings_can_be_null=False,
+                                                 quoted_strings_can_be_null=True))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        raise _ArrowRefused from None
+    # a later column of the same name wins, as in the line-by-line parser
+    return {col: table.column(i).to_numpy() for i, col in enumerate(header)}
+
+
+def _csv_columns_python(path: Path, header: list[str], body: bytes) -> dict[str, np.ndarray]:
+    lines = [line for line in _decode(path, "CSV", body).splitlines()
+             if line.strip() and not line.strip().startswith("#")]
     rows = list(csv.reader(io.StringIO("\n".join(lines))))
-    header = [h.strip() for h in rows[0]]
-    columns: dict[str, np.ndarray] = {}
-    body = rows[1:]
-    for r, row in enumerate(body):
+    for r, row in enumerate(rows):
         if len(row) != len(header):
             raise ScenarioError(f"{path}: data row {r + 1} has {len(row)} cells: "
                                 f"expected {len(header)} (one per header column {header})")
+    columns: dict[str, np.ndarray] = {}
     for c, col in enumerate(header):
-        vals = np.empty(len(body))
-        for r, row in enumerate(body):
+        vals = np.empty(len(rows))
+        for r, row in enumerate(rows):
             cell = row[c].strip()
             try:
                 vals[r] = float(cell) if cell else math.nan
@@ -79,8 +132,7 @@ def read_csv(cls: type[IODataset], path: str | Path, *, input: str | Sequence[st
                 raise ScenarioError(f"{path}: data row {r + 1}, column {col!r}: {cell!r:.40} "
                                     "is not a number") from None
         columns[col] = vals
-    return _from_columns(cls, path, "column", columns, input, output, time, Ts, input_scale,
-                         meta, kwargs)
+    return columns
 
 
 def read_parquet(cls: type[IODataset], path: str | Path, *,
@@ -241,7 +293,9 @@ def _as_names(role: str, value: Any) -> tuple[str, ...]:
     return names
 
 
-def _read_text(path: Path, what: str) -> str:
+def _read_bytes(path: Path, what: str, *, check_utf8: bool = True) -> bytes:
+    """The file's bytes without a UTF-8 byte-order mark, checked to be UTF-8 text
+    (unless the caller decodes them itself: ``check_utf8=False``)."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -250,10 +304,20 @@ def _read_text(path: Path, what: str) -> str:
         raise ScenarioError(f"{path}: cannot read the {what} file: {exc}") from None
     if b"\x00" in data[:4096]:
         raise ScenarioError(f"{path}: a binary file: expected a {what} file")
+    if check_utf8:
+        _decode(path, what, data)
+    return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+
+
+def _decode(path: Path, what: str, data: bytes) -> str:
     try:
-        return data.decode("utf-8-sig")
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 {what} file ({exc})") from None
+
+
+def _read_text(path: Path, what: str) -> str:
+    return _decode(path, what, _read_bytes(path, what))
 
 
 def _parse_meta(path: Path, text: str) -> dict[str, Any]:
