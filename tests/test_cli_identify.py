@@ -377,3 +377,13 @@ def test_arx_of_the_joint_is_accepted_with_its_fit(identified):
     r = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
                                  str(identified["armax"])])
     assert r.exit_code == 2 and "residual" in r.stderr and WAY_FORWARD in r.stderr
+
+
+def test_identify_says_what_a_two_mass_consumer_will_make_of_a_polynomial_file(identified, tmp_path):
+    data = identified["arx"].parent / "joint.csv"
+    r = invoke(data, "--structure", "arx", "--out", tmp_path / "arx.toml")
+    assert r.exit_code == 0, r.stderr
+    assert "as a two-mass joint" in r.stdout and "fitted by (4.4)-(4.6)" in r.stdout
+    r = invoke(data, "--structure", "armax", "--out", tmp_path / "armax.toml")
+    assert r.exit_code == 0, r.stderr
+    assert "refused" in r.stdout and "--structure two-mass" in r.stdout

@@ -333,8 +333,9 @@ def identify_command(
         help="Validation samples; the fits are computed on them when given.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     out: Annotated[Optional[Path], typer.Option(
-        "--out", metavar="FILE", help="Write the model as TOML (two-mass: forcekit.models."
-                                      "save_model; arx/armax: polynomials, Ts, orders).")] = None,
+        "--out", metavar="FILE", help="Write the model as TOML (docs/formats.md; two-mass: "
+                                      "forcekit.models.save_model; arx/armax: polynomials, Ts, "
+                                      "orders, and whether a two-mass joint fits them).")] = None,
 ) -> None:
     """Identify a model from measured data: parameters with standard deviations and the
     one-step prediction and simulation fits (%) on the validation samples."""
@@ -367,3 +368,21 @@ def identify_command(
     console.print(escape(f"fit on {doc['fit_on']} data: {fits or '-'}"))
     if out is not None:
         console.print(escape(f"model: {out}"))
+        if structure in _IDENTIFY_DEFAULT_ORDERS:
+            console.print(escape(_polynomial_flow_note(estimator)))
+
+
+def _polynomial_flow_note(estimator: Any) -> str:
+    """What `design --model` and scenarios will make of a polynomial file: its two-mass fit."""
+    from .._errors import ForcekitError
+    from ..models import fit_two_mass
+    from ..models._fit_two_mass import MAX_FIT_RESIDUAL
+
+    try:
+        fit = fit_two_mass(estimator.A_, estimator.B_, estimator.Ts_)
+    except ForcekitError as exc:
+        return f"as a two-mass joint (design --model, scenarios): refused, {exc}"
+    if fit.residual <= MAX_FIT_RESIDUAL:
+        return f"as a two-mass joint (design --model, scenarios): fitted by (4.4)-(4.6), {fit.summary()}"
+    return (f"as a two-mass joint (design --model, scenarios): refused, the best fit leaves a "
+            f"{fit.summary()} (> {100 * MAX_FIT_RESIDUAL:g} %); use --structure two-mass")
