@@ -249,6 +249,7 @@ def test_max_residual_is_the_callers_choice(tmp_path):
     ({"structure": "arx", "Ts": 0.01, "A": [1.0, -0.5], "B": "x"}, "model.B"),
     ({"structure": "arx", "Ts": 0.01, "A": [1.0, -0.5], "B": [0.0, 1.0], "theta": THETA}, "model.theta"),
     ({"structure": "state-space"}, "model.structure"),
+    ({"structure": "arx", "Ts": 0.01, "A": [1.0, -0.5], "B": [0.0, 1.0], "name": 3}, "model.name"),
 ])
 def test_bad_polynomial_files_name_the_key(tmp_path, table, key):
     path = write(tmp_path / "bad.toml", {"model": table})

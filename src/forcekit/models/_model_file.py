@@ -205,6 +205,8 @@ def _polynomial(origin: str, table: Mapping[str, Any], structure: str, max_resid
         if key not in _POLYNOMIAL_KEYS:
             raise ScenarioError(f"{origin}: unknown key model.{key} = {table[key]!r}: expected one "
                                 f"of {', '.join(sorted(_POLYNOMIAL_KEYS))} (structure = {structure!r})")
+    name = _text(origin, table, "name")
+    _text(origin, table, "source")
     Ts = _number(origin, "model.Ts", table.get("Ts"))
     if not Ts > 0:
         raise _fail(origin, "model.Ts", Ts, "a sample time > 0 (s)")
@@ -225,12 +227,12 @@ def _polynomial(origin: str, table: Mapping[str, Any], structure: str, max_resid
         raise ParameterError(
             f"{origin}: the {structure} model is not a two-mass joint: the best fit of (4.4)-(4.6) "
             f"leaves a {fit.summary()}, more than {100 * max_residual:g} % allowed; {_WAY_FORWARD}")
+    _check_theta(origin, fit.model.theta)
     warnings.warn(ModelConversionWarning(
         f"{origin}: the {structure} model (Ts = {Ts:g} s) is used as a two-mass joint fitted to its "
         f"frequency response by (4.4)-(4.6): {fit.summary()}", fit), stacklevel=5)  # load_model's caller
-    _check_theta(origin, fit.model.theta)
     # the name says what the model is wherever it is reported
-    return fit.model.with_name(f"{table.get('name') or Path(origin).stem} (two-mass fit of the "
+    return fit.model.with_name(f"{name or Path(origin).stem} (two-mass fit of the "
                                f"{structure} model, residual {100 * fit.residual:.3g} %)")
 
 
