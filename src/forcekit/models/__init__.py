@@ -19,8 +19,9 @@ __all__ = [
 ]
 
 from ._model_file import load_model, save_model  # noqa: E402  (model files, TOML)
+from ._fit_two_mass import TwoMassFit, fit_two_mass  # noqa: E402  (polynomial -> two-mass)
 
-__all__ += ["save_model", "load_model"]
+__all__ += ["save_model", "load_model", "fit_two_mass", "TwoMassFit"]
 
 from ._lti_plant import PlantConversion, two_mass_from_lti  # noqa: E402  (python-control systems)
 
