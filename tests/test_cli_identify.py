@@ -338,7 +338,7 @@ def accepted_or_refused(r) -> str:
 @pytest.mark.parametrize("structure", FLOW_STRUCTURES)
 def test_identified_model_flows_into_design_and_simulate(identified, structure):
     model = identified[structure]
-    design = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+    design = CliRunner().invoke(app, ["design", "impedance", "--weight-K", "40", "--weight-D", "1", "--model",
                                       str(model), "--json"])
     verdict = accepted_or_refused(design)
     with warnings.catch_warnings(record=True) as caught:
@@ -370,11 +370,11 @@ def test_identified_model_flows_into_design_and_simulate(identified, structure):
 def test_arx_of_the_joint_is_accepted_with_its_fit(identified):
     # ARX [4 4 0 1] at the 5 ms of the data holds the three zeros of the sampled joint
     # (4.5): a two-mass joint reproduces it; [4 2 2 1] (one zero) cannot hold the antiresonance
-    r = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+    r = CliRunner().invoke(app, ["design", "impedance", "--weight-K", "40", "--weight-D", "1", "--model",
                                  str(identified["arx"])])
     assert r.exit_code == 0, r.stderr
     assert "model fit" in r.stdout and "% RMS" in r.stdout
-    r = CliRunner().invoke(app, ["design", "impedance", "--K", "40", "--D", "1", "--model",
+    r = CliRunner().invoke(app, ["design", "impedance", "--weight-K", "40", "--weight-D", "1", "--model",
                                  str(identified["armax"])])
     assert r.exit_code == 2 and "residual" in r.stderr and WAY_FORWARD in r.stderr
 
