@@ -51,7 +51,7 @@ def test_log_exports_csv_and_parquet(tmp_path):
     r = invoke("log", str(path), "--csv", str(csv), "--parquet", str(pq))
     assert r.exit_code == 0, r.stderr
     data = np.genfromtxt(csv, delimiter=",", names=True)
-    assert data.size == 201 and np.all(np.diff(data["t"]) > 0)
+    assert data.size == 201 and np.all(np.diff(data["time_s"]) > 0)
     import pyarrow.parquet as pqm
     assert pqm.read_table(pq).num_rows == 201
 

@@ -58,7 +58,7 @@ def test_every_built_in_law_runs_unchanged_in_the_loop(name):
     np.testing.assert_array_equal(rep.force, ref.force_measured)
     np.testing.assert_array_equal(rep.command[:-1], ref.u[:-1])
     np.testing.assert_array_equal(joint.states, ref.x)
-    assert math.isnan(rep.command[-1]) and rep.torque[-1] == 0.0
+    assert rep.command[-1] == 0.0 and rep.torque[-1] == 0.0      # the loop's own zero at the end
 
 
 def test_loop_matches_the_compiled_simulator_with_sensor_models():
@@ -195,10 +195,13 @@ class _Slow(_Broken):
 
 
 def test_deadline_watchdog_with_the_realtime_clock():
+    # every step overruns by three periods: each cycle skips (at least) three, never bursts
     rep = run_loop(_Slow(), _joint(_fig54()[1]), duration=2.0, clock="realtime",
-                   limits=SafetyLimits(missed_deadlines=3))
-    assert rep.fault.kind == "missed deadlines"
-    assert rep.fault.cycle <= 10 and np.all(rep.late[2:rep.fault.cycle + 1] > _Slow.Ts)
+                   limits=SafetyLimits(missed_deadlines=5))
+    assert rep.fault.kind == "missed deadlines" and rep.fault.cycle == 2
+    assert np.all(rep.missed[1:] >= 3) and rep.counts["missed"] == int(np.sum(rep.missed))
+    assert np.all(rep.late < _Slow.Ts)                 # every start on a period boundary
+    np.testing.assert_allclose(rep.t / _Slow.Ts, np.round(rep.t / _Slow.Ts), rtol=0, atol=1e-9)
 
 
 def test_realtime_run_keeps_every_cycle():
@@ -206,7 +209,8 @@ def test_realtime_run_keeps_every_cycle():
     ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6, Ts=0.001)
     rep = run_loop(ctrl, _joint(world), duration=0.3, reference=10.0, clock="realtime",
                    limits=SafetyLimits(missed_deadlines=10**6))    # timing is a benchmark's job
-    assert rep.completed and rep.cycles == 300 and rep.clock == "realtime"
+    # a busy machine may make it skip periods (never burst): cycles + missed periods = 300
+    assert rep.completed and rep.cycles + rep.timing()["missed"] == 300 and rep.clock == "realtime"
     assert np.all(rep.late >= 0) and set(rep.timing()) == {"median", "p99", "max", "missed"}
     assert rep.wall_seconds >= 0.3 * (1 - 1e-6)
 
@@ -262,7 +266,8 @@ def test_the_log_survives_a_kill_of_the_running_loop(tmp_path):
     log = read_log(path)
     assert not log.complete and log.rows >= 300
     np.testing.assert_array_equal(log.columns["cycle"], np.arange(log.rows))
-    np.testing.assert_allclose(log.columns["t"], np.arange(log.rows) * 0.001, rtol=0, atol=1e-12)
+    slots = np.arange(log.rows) + np.cumsum(log.columns["missed"])    # skipped periods
+    np.testing.assert_allclose(log.columns["t"], slots * 0.001, rtol=0, atol=1e-12)
     assert np.all(np.isfinite(log.columns["torque"])) and np.all(log.columns["fault"] == 0)
     assert [e["event"] for e in log.events] == ["start"]
 

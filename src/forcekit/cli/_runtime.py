@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import sys
@@ -30,6 +31,33 @@ def _finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+#: Default --force-limit (N): twice the largest force a thesis scenario applies (the 50 N
+#: push of Figs 6.4-6.7; the contact runs of ch. 5 and 6 stay below 12 N), so the built-in
+#: runs complete while a contact that goes wrong stops the arm.
+DEFAULT_FORCE_LIMIT = 100.0
+_OFF = ("inf", "none", "off")
+#: Exit status of `forcekit run` when the flight log could not be written (disk full, I/O error).
+EXIT_IO_FAULT = 3
+_IO_ERRNOS = (errno.ENOSPC, errno.EIO, errno.EDQUOT, errno.EROFS)
+
+
+def _limit(flag: str, text: str | None, default: float) -> float:
+    """A limit typed by the user: a number, or inf/none/off to switch it off."""
+    if text is None:
+        return default
+    if text.strip().lower() in _OFF:
+        return math.inf
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"{flag} = {text!r}: expected a number, or none to switch the "
+                             "limit off") from None
+
+
+def _warn_off(flag: str, what: str) -> None:
+    typer.echo(f"warning: {flag} is off: {what}", err=True)
+
+
 @app.command("run")
 def run_command(
     scenario: Annotated[str, typer.Argument(metavar="NAME_OR_FILE",
@@ -40,21 +68,28 @@ def run_command(
         "--clock", metavar="{realtime,simulated}",
         help="Keep the wall-clock schedule, or step as fast as possible.")] = "realtime",
     log: Annotated[Optional[Path], typer.Option("--log", help="Write a flight log (a new file).")] = None,
-    torque: Annotated[float, typer.Option("--torque-limit", help="Torque saturation (Nm).")] = math.inf,
+    torque: Annotated[Optional[str], typer.Option(
+        "--torque-limit", metavar="NM|none",
+        help="Torque saturation (Nm); default: the scenario controller's torque limit.")] = None,
     torque_rate: Annotated[float, typer.Option("--torque-rate", help="Torque slew limit (Nm/s).")] = math.inf,
-    force: Annotated[float, typer.Option("--force-limit", help="Protective stop above this force (N).")] = math.inf,
+    force: Annotated[Optional[str], typer.Option(
+        "--force-limit", metavar="N|none",
+        help=f"Protective stop above this measured force (N); default {DEFAULT_FORCE_LIMIT:g} N, "
+             "twice the thesis' largest (the 50 N push of Figs 6.4-6.7).")] = None,
     position: Annotated[Optional[str], typer.Option(
         "--position-limits", metavar="LOW:HIGH", help="Allowed motor position window (rad).")] = None,
     velocity: Annotated[float, typer.Option(
         "--velocity-limit", help="Protective stop above this motor speed (rad/s).")] = math.inf,
     stale: Annotated[int, typer.Option("--stale-cycles", help="Tolerated cycles without a measurement.")] = 3,
-    missed: Annotated[int, typer.Option("--missed-deadlines", help="Tolerated consecutive late cycles.")] = 5,
+    missed: Annotated[int, typer.Option("--missed-deadlines", help="Tolerated consecutive periods missed by overruns.")] = 5,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
 ) -> None:
     """Run a scenario's controller in the fixed-rate loop against the simulated joint.
 
     The same controller object the simulator steps, behind the safety supervisor;
-    exit status 0 when the run completes, 1 after a protective stop, 2 on bad input.
+    exit status 0 when the run completes, 1 after a protective stop, 2 on bad input,
+    3 when the flight log could not be written (disk full, I/O error: the robot is
+    stopped and the fault recorded).  A limit switched off (none) is warned about.
     """
     from ..runtime import SafetyLimits, SimulatedJoint, run_loop
     from ..simulation import load_scenario
@@ -63,9 +98,8 @@ def run_command(
     with _errors_exit_2():
         if clock not in ("realtime", "simulated"):
             raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
-        limits = SafetyLimits(torque=torque, torque_rate=torque_rate, force=force,
-                              position=_limits_range(position), velocity=velocity,
-                              stale_cycles=stale, missed_deadlines=missed)
+        force_limit = _limit("--force-limit", force, DEFAULT_FORCE_LIMIT)
+        torque_given = _limit("--torque-limit", torque, math.nan)
         sc = load_scenario(scenario)
         runs = {r.label: r for r in getattr(sc, "runs", ())}
         if not runs:
@@ -73,19 +107,37 @@ def run_command(
         if run is not None and run not in runs:
             raise ParameterError(f"--run = {run!r}: expected one of {', '.join(map(repr, runs))}")
         spec = runs[run] if run is not None else next(iter(runs.values()))
+        torque_limit = (float(getattr(spec.controller, "torque_limit", math.inf))
+                        if math.isnan(torque_given) else torque_given)
+        limits = SafetyLimits(torque=torque_limit, torque_rate=torque_rate, force=force_limit,
+                              position=_limits_range(position), velocity=velocity,
+                              stale_cycles=stale, missed_deadlines=missed)
+        if not math.isfinite(limits.torque):
+            _warn_off("--torque-limit", "the torque command is not saturated by the supervisor "
+                      "(and the stuck-encoder check, set from it, is off)")
+        if not math.isfinite(limits.force):
+            _warn_off("--force-limit", "no protective stop on the measured contact force")
         joint = SimulatedJoint(sc.model, **sc.world(spec))
         T = spec.duration if duration is None else duration
         bar, advance = _progress_bar(sample_count(T, spec.controller.Ts), sys.stderr.isatty())
-        with bar:
-            report = run_loop(spec.controller, joint, duration=T, reference=spec.reference,
-                              limits=limits, log=log, clock=clock, progress=advance,
-                              meta={"scenario": sc.name, "run": spec.label})
+        try:
+            with bar:
+                report = run_loop(spec.controller, joint, duration=T, reference=spec.reference,
+                                  limits=limits, log=log, clock=clock, progress=advance,
+                                  meta={"scenario": sc.name, "run": spec.label})
+        except OSError as exc:
+            if exc.errno not in _IO_ERRNOS:
+                raise
+            typer.echo(f"error: the flight log could not be written: {exc}", err=True)
+            raise typer.Exit(code=EXIT_IO_FAULT) from None
     doc = report.to_dict()
     doc["final"] = {"position": report.position[-1], "force": report.force[-1]}
     if as_json:
         typer.echo(json.dumps(_plain(doc), allow_nan=False))
     else:
         _print_run(doc)
+    if report.fault is not None and report.fault.kind == "log error":
+        raise typer.Exit(code=EXIT_IO_FAULT)
     raise typer.Exit(code=0 if report.completed else 1)
 
 
@@ -98,9 +150,14 @@ def _print_run(doc: dict) -> None:
     rows = [("cycles", f"{doc['cycles']} at {1 / doc['Ts']:g} Hz ({doc['clock']} clock)"),
             ("wall time", f"{_fmt(doc['wall_seconds'])} s"),
             ("late start", f"median {timing['median'] * 1e6:.3g} us, p99 {timing['p99'] * 1e6:.3g} us, "
-                           f"max {timing['max'] * 1e6:.3g} us, {timing['missed']} missed"),
+                           f"max {timing['max'] * 1e6:.3g} us; {timing['missed']} periods missed "
+                           f"(skipped, never caught up)"),
             ("final position", f"{_fmt(doc['final']['position'])} rad"),
             ("final force", f"{_fmt(doc['final']['force'])} N")]
+    counts = doc.get("counts") or {}
+    if counts:
+        rows.append(("dropouts", f"{counts.get('dropouts', 0)} ({counts.get('stale', 0)} stale, "
+                                 f"{counts.get('non_finite', 0)} non-finite readings)"))
     if doc["fault"]:
         rows.append(("fault", f"{doc['fault']['kind']} at t = {_fmt(doc['fault']['t'])} s: "
                               f"{doc['fault']['message']}"))

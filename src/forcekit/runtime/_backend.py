@@ -7,6 +7,11 @@ A backend is an object with four methods (:class:`RobotBackend`)::
     backend.write(torque)             # the command of this cycle (Nm), held until the next
     backend.stop()                    # protective stop or end: no torque, brakes if any
 
+and, optionally, ``backend.warm_up()``: called after ``start`` and before the
+loop's clock starts, to pay first-call costs (connections, compiled code, the
+contact path of a simulation) without moving the robot.  The loop writes zero
+torque itself before every ``stop()``.
+
 :class:`SimulatedJoint` is the in-process backend: the two-mass joint with
 contact and sensor models, advanced exactly over one period per ``write`` by the
 same propagation as the Python simulator (:class:`~forcekit.simulation._stepper.PlantStepper`),
@@ -22,10 +27,17 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from scipy.optimize import brentq
+
 from .._errors import DivergenceError, ParameterError
 from ..design._measurement import M_F, M_Q, M_X
+from ..simulation._expm import expm_scaled
 from ..simulation._simulator import prepare
 from ..simulation._stepper import PlantStepper
+
+#: Most cycles a SimulatedJoint prepares (it keeps its whole horizon in memory, ~100
+#: bytes a cycle): 2**23, 11.6 h at 200 Hz, 2.3 h at 1 kHz.
+MAX_SIMULATED_CYCLES = 2**23
 
 __all__ = ["RobotBackend", "SimulatedJoint"]
 
@@ -51,6 +63,9 @@ class RobotBackend(ABC):
     @abstractmethod
     def stop(self) -> None:
         """Remove the torque (and engage brakes): called once, at the end or on a fault."""
+
+    def warm_up(self) -> None:  # noqa: B027 - optional, a no-op by default
+        """Pay first-call costs before the clock starts, without moving the robot."""
 
 
 class SimulatedJoint(RobotBackend):
@@ -88,6 +103,12 @@ class SimulatedJoint(RobotBackend):
                 duration=1.0 if dt is None else dt, allow_true_state=False, **self._world)
 
     def start(self, Ts: float, n_cycles: int) -> None:
+        if n_cycles > MAX_SIMULATED_CYCLES:
+            raise ParameterError(
+                f"duration = {n_cycles * Ts:.6g} s is {n_cycles} cycles at Ts = {Ts:g} s: the simulated "
+                f"joint prepares its whole horizon in memory and holds at most {MAX_SIMULATED_CYCLES} "
+                f"cycles ({MAX_SIMULATED_CYCLES * Ts:.6g} s at this period); expected a shorter "
+                "duration (a real robot's backend has no such limit: the loop streams to its log)")
         self._run = prepare(self.model, SimpleNamespace(Ts=Ts, uses_true_state=False),
                             duration=n_cycles * Ts, allow_true_state=self.provides_true_state,
                             **self._world)
@@ -97,6 +118,7 @@ class SimulatedJoint(RobotBackend):
         self._f_sensor = self._run.force_sensor.start(Ts, n)
         self._x = self._run.x0.copy()
         self._k = 0
+        self._n_cycles = n_cycles
         self._states = np.full((n, self._x.size), np.nan)
         self._forces = np.full(n, np.nan)
         self.stopped = False
@@ -119,8 +141,18 @@ class SimulatedJoint(RobotBackend):
         self._states[k], self._forces[k] = x, force
         return True
 
+    def warm_up(self) -> None:
+        """Load the compiled exponential and the root finder of the contact path, moving nothing."""
+        run = self._started()
+        Maug = run.Maug[-1]
+        expm_scaled(Maug, 0.5 * run.grid.h)
+        brentq(lambda s: float(expm_scaled(Maug, s)[0, 0]) * 0.0 + s - 0.25, 0.0, 1.0,
+               xtol=1e-15, rtol=1e-15)
+
     def write(self, torque: float) -> None:
         run = self._started()
+        if self._k >= self._n_cycles:       # the simulated world ends with the run it was started for
+            return
         x = self._plant.advance(self._x, float(torque), self._k)
         self._k += 1
         if not np.all(np.abs(x) <= run.divergence_limit):
@@ -128,6 +160,9 @@ class SimulatedJoint(RobotBackend):
                                   f"(a state exceeded {run.divergence_limit:g})",
                                   time=self._k * run.grid.Ts)
         self._x = x
+        # recorded here too, so the state after a last (zero) write shows without a read
+        self._states[self._k] = x
+        self._forces[self._k] = self._plant.force(x, self._k)
 
     def stop(self) -> None:
         self.stopped = True

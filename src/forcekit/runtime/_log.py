@@ -150,6 +150,9 @@ class FlightRecorder:
         self._full: queue.Queue = queue.Queue()
         self._error: BaseException | None = None  # the writer's failure; after close, "closed"
         self._closed = False
+        self._events_lock = threading.Lock()  # events come from the loop and from the writer
+        # pay pyarrow's first-call costs here, not in the writer thread while a loop runs
+        self._record_batch(self._buf, 1)
         self._thread = threading.Thread(target=self._drain, name="forcekit-flight-recorder", daemon=True)
         self._thread.start()
 
@@ -196,24 +199,33 @@ class FlightRecorder:
             self._buf = self._new_buffer()  # the writer lags: grow the pool rather than stall the loop
         self._n = 0
 
+    def _record_batch(self, buf: np.ndarray, n: int):
+        arrays = [pa.array(buf[name][:n]) for name in self._dtype.names]
+        return pa.RecordBatch.from_arrays(arrays, schema=self._schema).serialize()
+
+    def _write_batch(self, buf: np.ndarray, n: int) -> None:
+        """Append the first ``n`` rows of ``buf`` to the stream and hand them to the OS."""
+        self._file.write(self._record_batch(buf, n))
+        self._file.flush()
+
     def _drain(self) -> None:
         """The writer thread: one record batch per buffer, flushed at once."""
         last_sync = time.monotonic()
         while (item := self._full.get()) is not _STOP:
             buf, n, sync = item
             try:
-                if self._error is None:  # after a failure only drain, so that flush() returns
+                if isinstance(buf, str):  # an event queued by event(..., wait=False)
+                    self._write_line(buf, sync=False)
+                elif self._error is None:  # after a failure only drain, so that flush() returns
                     if n:
-                        arrays = [pa.array(buf[name][:n]) for name in self._dtype.names]
-                        self._file.write(pa.RecordBatch.from_arrays(arrays, schema=self._schema).serialize())
-                        self._file.flush()
+                        self._write_batch(buf, n)
                     if sync or time.monotonic() - last_sync >= self._fsync_interval:
                         os.fsync(self._file.fileno())
                         last_sync = time.monotonic()
             except BaseException as exc:
                 self._error = exc
             finally:
-                if buf is not None:
+                if buf is not None and not isinstance(buf, str):
                     self._spare.put(buf)
                 self._full.task_done()
 
@@ -225,16 +237,27 @@ class FlightRecorder:
                 raise ParameterError(f"event field {key!r} = {fields[key]!r}: reserved; expected another name")
         return _dumps({"event": kind, "wall_time": time.time(), **fields}, f"event {kind!r}") + "\n"
 
-    def _write_line(self, line: str) -> None:
-        self._events.write(line)
-        self._events.flush()
-        os.fsync(self._events.fileno())
+    def _write_line(self, line: str, sync: bool = True) -> None:
+        with self._events_lock:
+            self._events.write(line)
+            self._events.flush()
+            if sync:
+                os.fsync(self._events.fileno())
 
-    def event(self, kind: str, **fields: Any) -> None:
-        """Record a rare event (start, fault, stop) in the side file, synced at once."""
+    def event(self, kind: str, *, wait: bool = True, **fields: Any) -> None:
+        """Record a rare event (start, fault, stop) in the side file.
+
+        ``wait=True`` writes and syncs it at once; ``wait=False`` (for a loop that
+        must not block on the disk) queues it to the writer thread, which writes
+        it after the rows handed over before it.
+        """
         if self._closed:
             raise ParameterError(f"flight recorder {str(self._path)!r}: closed; expected an open one")
-        self._write_line(self._line(kind, fields))
+        line = self._line(kind, fields)
+        if wait:
+            self._write_line(line)
+        else:
+            self._full.put((line, 0, False))
 
     def flush(self) -> None:
         """Hand over the batch in progress and wait until everything is on disk."""
@@ -332,11 +355,24 @@ class FlightLog:
             pq.write_table(table, tmp)
         return Path(path)
 
+    @property
+    def units(self) -> dict[str, str]:
+        """Unit of each column (``''`` for counts and codes), from the log's meta where recorded."""
+        known = self.meta.get("units") if isinstance(self.meta.get("units"), dict) else {}
+        return {name: str(known.get(name, "")) for name in self.columns}
+
+    def csv_names(self) -> list[str]:
+        """Column names with their units, as the CSV export writes them (``t`` -> ``time_s``)."""
+        units = self.units
+        return [("time" if name == "t" else name) + f"_{units[name]}" if units[name] else name
+                for name in self.columns]
+
     def to_csv(self, path: str | Path) -> Path:
-        """Write the columns to a CSV file (atomically), under a header line of names."""
+        """Write the columns to a CSV file (atomically), under a header of names with units
+        (:meth:`csv_names`: ``time_s, position_rad, force_N, torque_Nm``, ...)."""
         with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
             writer = csv.writer(f)
-            writer.writerow(self.columns)
+            writer.writerow(self.csv_names())
             # csv writes str() of a Python float: its shortest repr that reads back exactly
             writer.writerows(zip(*(col.tolist() for col in self.columns.values())))
         return Path(path)

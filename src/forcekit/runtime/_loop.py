@@ -1,34 +1,54 @@
 """The fixed-rate loop: the simulator's controller object stepped against a robot backend.
 
-Each cycle k (loop time ``t = k Ts``)::
+Each cycle, in period slot j (loop time ``t = j Ts``)::
 
-    wait for the deadline t0 + k Ts        (realtime clock: sleep, then spin)
+    wait for the deadline t0 + j Ts         (realtime clock: sleep, then spin)
     fresh = backend.read(m)                 measured position and force
     supervisor checks the measurement       limits, stale-measurement watchdog
     u = controller.step(state, m)           the very same step() the simulator calls
-    torque = supervisor.command(u)          saturation, slew-rate limit
+    torque = supervisor.command(u)          saturation, slew-rate limit, plausibility
     backend.write(torque); log the cycle
 
-A latched fault (or Ctrl-C, or an error in the backend) ends the loop with a
-protective stop: zero torque, ``backend.stop()``, the fault in the log.  With
-``clock="simulated"`` the loop does not wait (a simulated backend runs as fast
-as it can and the run is reproducible); with ``clock="realtime"`` it keeps the
-wall-clock schedule, measures how late each cycle started, and holds Python's
-cyclic garbage collector off (the loop creates no reference cycles; a
-collection pause is jitter).  The report keeps every row in memory (72 bytes
-a cycle: 260 MB an hour at 1 kHz); the log is the record of long runs.
+**Before the clock starts** every first-call cost is paid: the controller is
+stepped a few times on a throw-away state (compiled kernels loaded), the
+backend's :meth:`~forcekit.runtime.RobotBackend.warm_up` runs (the simulated
+joint exercises its contact path without moving), the flight log's writer
+thread runs and pyarrow is loaded, the I/O watchdog thread starts, and the
+cyclic garbage collector is run once and then held off (the loop creates no
+reference cycles; a collection pause is jitter).
+
+**Deadline policy** (that of ros2_control's controller manager and ROS 2
+timers): a cycle that overruns, so that the next deadline has already passed
+when it ends, is never caught up by firing the missed cycles back to back.  The
+loop skips to the next period boundary still ahead, counts the periods missed
+(the log's ``missed`` column, :meth:`LoopReport.timing`), and the controller's
+next step sees the true loop time of that boundary.  A cycle therefore always
+starts on a boundary, late only by the operating system's wake-up jitter
+(``late``).  More than ``SafetyLimits.missed_deadlines`` consecutive missed
+periods make a protective stop.  A backend call that blocks is watched by a
+thread that commands zero torque after ``SafetyLimits.io_timeout``.
+
+Any stop (a latched fault, Ctrl-C, an exception of the backend, the controller
+or the log, the end of the run) is safe: the loop itself writes zero torque
+(guarded), then calls ``backend.stop()`` once, and records the fault with its
+reason.  With ``clock="simulated"`` the loop does not wait (a simulated backend
+runs as fast as it can and the run is reproducible); with ``clock="realtime"``
+it keeps the wall-clock schedule.  The report keeps at most ``keep_rows`` rows
+in memory (the latest ones); the log is the record of long runs.
 
 References
 ----------
 Henriksson 2000, ch. 6-7 (the 200 Hz implementation the controllers come
 from); Franka Robotics, libfranka's real-time loop and its stop on
-communication errors.
+communication errors; ros2_control, ``controller_manager`` ``ros2_control_node``
+(overrun detection: skip to the next period, count the missed cycles).
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,7 +58,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import __version__
-from .._errors import ForcekitError, ParameterError
+from .._errors import ParameterError
 from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..signals import as_signal
 from ..simulation._plan import sample_count
@@ -46,14 +66,23 @@ from ._backend import RobotBackend
 from ._log import FlightRecorder
 from ._safety import Fault, SafetyLimits, Supervisor
 
-__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "Clock"]
+__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS"]
 
 Clock = Literal["realtime", "simulated"]
 #: Columns of the flight log, one row per cycle.
 LOG_COLUMNS = (("cycle", "int64"), ("t", "float64"), ("position", "float64"),
                ("force", "float64"), ("reference", "float64"), ("command", "float64"),
-               ("torque", "float64"), ("late", "float64"), ("fault", "int8"))
+               ("torque", "float64"), ("late", "float64"), ("missed", "int64"),
+               ("dropout", "int8"), ("fault", "int8"))
+#: Units of the log's columns (the reference's is the controller's ``reference_unit``).
+LOG_UNITS = {"cycle": "", "t": "s", "position": "rad", "force": "N", "reference": "rad",
+             "command": "Nm", "torque": "Nm", "late": "s", "missed": "", "dropout": "", "fault": ""}
+#: Rows a LoopReport keeps in memory by default (the latest; about 88 MB).
+KEEP_ROWS = 1_000_000
 _SPIN = 2e-4          # the last 0.2 ms before a deadline are spent spinning, not sleeping
+_WARMUP_STEPS = 3     # controller steps on a throw-away state before the clock starts
+_PHASE_KIND = {"read": "backend error", "write": "backend error", "step": "controller error",
+               "reference": "controller error", "warm-up": "controller error", "log": "log error"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,18 +97,31 @@ class LoopReport:
     Ts : float
         Period (s).
     cycles : int
-        Cycles run (commands written).
+        Cycles run (commands of the controller written).
     t, position, force, reference, command, torque, late : ndarray
-        Per logged row (cycles + 1 rows: the last is the final measurement,
-        with command nan and torque 0): loop time (s), measured position
-        (rad), measured force (N), reference, the controller's command (Nm),
-        the torque applied after the supervisor (Nm), and how late the cycle
-        started (s; 0 with the simulated clock).
+        Per logged row (the last is the final measurement, with torque 0 and
+        command 0: the zero the loop commands when it stops): loop time (s),
+        measured position (rad), measured force (N), reference, the
+        controller's command (Nm; nan where a fault kept the controller from
+        being stepped), the torque applied after the supervisor (Nm), and how
+        late the cycle started (s; 0 with the simulated clock).
+    missed : ndarray of int
+        Periods skipped just before each row after an overrun.
+    dropout : ndarray of int
+        The row's measurement: 0 fresh, 1 stale, 2 non-finite
+        (:data:`~forcekit.runtime.DROPOUT_CODES`).
     clock : {'realtime', 'simulated'}
     log : Path or None
         The flight log written, if any.
     wall_seconds : float
         Wall time of the loop.
+    counts : dict
+        What the watchdogs tolerated over the whole run: ``stale`` and
+        ``non_finite`` readings, ``missed`` periods, ``overruns``, ``dropouts``
+        (streaks of bad readings, one event each in the log).
+    first_row : int
+        The cycle number of row 0 (> 0 when the run had more than ``keep_rows``
+        rows and only the latest were kept).
     """
 
     status: str
@@ -97,24 +139,32 @@ class LoopReport:
     log: Path | None = None
     wall_seconds: float = 0.0
     meta: dict = field(default_factory=dict)
+    missed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    dropout: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+    counts: dict = field(default_factory=dict)
+    first_row: int = 0
+    max_late: float = 0.0
 
     @property
     def completed(self) -> bool:
         return self.status == "completed"
 
     def timing(self) -> dict[str, float]:
-        """Lateness of the cycles' starts: median, 99th percentile and maximum (s), misses."""
-        late = self.late[: self.cycles]
+        """Lateness of the cycles' starts (s): median and 99th percentile (over the rows
+        kept), maximum; and ``missed``, the periods skipped after overruns (whole run)."""
+        late = self.late[: max(0, self.cycles - self.first_row)]
+        missed = int(self.counts.get("missed", int(np.sum(self.missed))))
         if late.size == 0:
-            return {"median": 0.0, "p99": 0.0, "max": 0.0, "missed": 0}
+            return {"median": 0.0, "p99": 0.0, "max": 0.0, "missed": missed}
         return {"median": float(np.median(late)), "p99": float(np.percentile(late, 99)),
-                "max": float(late.max()), "missed": int(np.sum(late > self.Ts))}
+                "max": max(float(late.max()), self.max_late), "missed": missed}
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly summary (no per-cycle arrays)."""
         return {"status": self.status, "fault": None if self.fault is None else self.fault.to_dict(),
                 "Ts": self.Ts, "cycles": self.cycles, "clock": self.clock,
-                "timing": self.timing(), "wall_seconds": self.wall_seconds,
+                "timing": self.timing(), "counts": dict(self.counts),
+                "wall_seconds": self.wall_seconds,
                 "log": None if self.log is None else str(self.log), "meta": self.meta}
 
 
@@ -128,7 +178,7 @@ def _wait_until(deadline: float) -> float:
     return now
 
 
-def _check(controller, backend, duration, clock) -> tuple[float, int]:
+def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]:
     """(Ts, cycles), or a ParameterError naming the bad argument."""
     for name in ("Ts", "initial_state", "step"):
         if not hasattr(controller, name):
@@ -139,6 +189,8 @@ def _check(controller, backend, duration, clock) -> tuple[float, int]:
                              "(e.g. forcekit.runtime.SimulatedJoint)")
     if clock not in ("realtime", "simulated"):
         raise ParameterError(f"clock = {clock!r}: expected 'realtime' or 'simulated'")
+    if isinstance(keep_rows, bool) or not isinstance(keep_rows, int) or keep_rows < 2:
+        raise ParameterError(f"keep_rows = {keep_rows!r}: expected a whole number of rows >= 2")
     if getattr(controller, "uses_true_state", False) and not backend.provides_true_state:
         raise ParameterError("the controller reads the true state (velocity='true'), which this "
                              "backend does not provide: expected velocity='derivative' or an "
@@ -147,10 +199,86 @@ def _check(controller, backend, duration, clock) -> tuple[float, int]:
     return Ts, sample_count(duration, Ts)          # SamplingError for a bad duration
 
 
+class _IoWatchdog:
+    """A thread that stops the robot when a backend call blocks longer than ``timeout``.
+
+    The loop arms it (:meth:`arm`) before each ``read``/``write`` and disarms it
+    after; two attribute stores, no lock.  If a call stays armed too long the
+    thread commands zero torque, calls ``backend.stop()`` and latches the fault
+    (the loop, once the call returns, ends without stopping again).
+    """
+
+    def __init__(self, backend, supervisor, timeout: float, recorder) -> None:
+        self._backend, self._supervisor, self._recorder = backend, supervisor, recorder
+        self.timeout = timeout
+        self._poll = min(max(timeout / 4, 5e-4), 0.05)
+        self._since: float | None = None
+        self._what, self._cycle, self._t = "read", 0, 0.0
+        self.fired = False
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="forcekit-io-watchdog", daemon=True)
+        self._thread.start()
+
+    def arm(self, what: str, cycle: int, t: float) -> None:
+        self._what, self._cycle, self._t = what, cycle, t
+        self._since = time.perf_counter()
+
+    def disarm(self) -> None:
+        self._since = None
+
+    def _watch(self) -> None:
+        while not self._done.wait(self._poll):
+            since = self._since
+            if since is None or time.perf_counter() - since <= self.timeout:
+                continue
+            self.fired = True
+            what, cycle, t = self._what, self._cycle, self._t
+            self._supervisor.stop(f"{what} blocked", cycle, t,
+                                  f"backend.{what}() blocked for more than {self.timeout * 1e3:.3g} ms "
+                                  "(io_timeout): zero torque commanded and the robot stopped by the "
+                                  "watchdog while the call hung")
+            actions = {}
+            for name, call in (("zero torque", lambda: self._backend.write(0.0)),
+                               ("stop", self._backend.stop)):
+                try:
+                    call()
+                    actions[name] = "done"
+                except Exception as exc:          # noqa: BLE001 - recorded, the other still tried
+                    actions[name] = f"{type(exc).__name__}: {exc}"
+            if self._recorder is not None:
+                try:
+                    self._recorder.event("watchdog", what=f"{what} blocked", cycle=cycle, t=t,
+                                         timeout=self.timeout, actions=actions)
+                except Exception:                 # noqa: BLE001 - the loop records the fault too
+                    pass
+            return
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join()
+
+
+def _warm_up(controller, backend, ref, progress) -> None:
+    """Pay the first-call costs before the clock starts, moving nothing.
+
+    The controller is stepped on a throw-away state (its kernels load); the
+    real state is made at the first cycle from the first real measurement.
+    """
+    r0 = float(ref.value(0.0))
+    m = np.full(M_SIZE, np.nan)
+    m[M_T], m[M_Q], m[M_F], m[M_R] = 0.0, 0.0, 0.0, r0
+    scratch = np.array(controller.initial_state(0.0, r0), copy=True)
+    for _ in range(_WARMUP_STEPS):
+        controller.step(scratch, m.copy())
+    backend.warm_up()
+    if progress is not None:
+        progress(0)
+
+
 def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.0,
              limits: SafetyLimits | None = None, log: str | Path | None = None,
              clock: Clock = "realtime", meta: dict | None = None,
-             progress: Callable[[int], Any] | None = None) -> LoopReport:
+             progress: Callable[[int], Any] | None = None, keep_rows: int = KEEP_ROWS) -> LoopReport:
     """Run ``controller`` against ``backend`` at its period for ``duration`` seconds.
 
     Parameters
@@ -161,15 +289,15 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     backend : RobotBackend
         The robot, e.g. :class:`SimulatedJoint`.
     duration : float
-        Run time (s); ``ceil(duration / Ts)`` cycles.
+        Run time (s): ``ceil(duration / Ts)`` periods, then the final measurement.
     reference : float or Signal
         The controller's reference (rad or N) as a function of loop time.
     limits : SafetyLimits, optional
-        What the supervisor enforces (default: the stale-measurement and
-        deadline watchdogs only).
+        What the supervisor enforces (default: the watchdogs only).
     log : path, optional
         A new flight log (Arrow IPC stream, see :mod:`._log`): one row per
-        cycle (:data:`LOG_COLUMNS`), events in ``<log>.events.jsonl``.
+        cycle (:data:`LOG_COLUMNS`, units in its meta), events in
+        ``<log>.events.jsonl`` (start, dropouts, watchdog, fault, close).
     clock : {'realtime', 'simulated'}
         Keep the wall-clock schedule, or step as fast as possible.
     meta : dict, optional
@@ -177,19 +305,33 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     progress : callable, optional
         Called with the number of cycles done since the last call (about every
         0.1 s of loop time).
+    keep_rows : int
+        Rows the report keeps in memory (the latest); the log keeps them all.
 
     Returns
     -------
     LoopReport
+
+    Notes
+    -----
+    The deadline policy (see the module docstring): an overrun never leads to
+    a burst of catch-up cycles; the loop skips to the next period boundary and
+    counts the missed periods.  Every stop commands zero torque, then calls
+    ``backend.stop()``; exceptions of the backend, the controller and the log
+    make a protective stop with the exception in the fault's message (faults
+    "backend error", "controller error", "log error"), as does Ctrl-C.
     """
-    Ts, n = _check(controller, backend, duration, clock)
+    Ts, n = _check(controller, backend, duration, clock, keep_rows)
     limits = SafetyLimits() if limits is None else limits
     supervisor = Supervisor(limits, Ts)
     ref = as_signal("reference", reference)
     meta = dict(meta or {})
+    units = dict(LOG_UNITS, reference=str(getattr(controller, "reference_unit", "rad")))
     meta.update(forcekit=__version__, Ts=Ts, cycles=n, clock=clock, limits=limits.to_dict(),
-                controller=type(controller).__name__)
-    rows = np.full((n + 1, len(LOG_COLUMNS)), np.nan)
+                controller=type(controller).__name__, units=units,
+                deadline_policy="skip to the next period boundary; missed periods counted")
+    size = min(n + 1, keep_rows)
+    rows = np.full((size, len(LOG_COLUMNS)), np.nan)
     recorder = FlightRecorder(log, LOG_COLUMNS, meta=meta) if log is not None else None
     m = np.full(M_SIZE, np.nan)
     every = max(1, round(0.1 / Ts))
@@ -200,79 +342,197 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             recorder.event("error", error=repr(exc))
             recorder.close(status="error", cycles=0, wall_seconds=0.0)
         raise
-    k = written = reported = 0
-    state, status, error = None, "completed", None
-    if recorder is not None:
-        recorder.event("start", cycles=n, Ts=Ts, clock=clock)
-    # the loop makes no reference cycles: the cyclic collector's pauses are pure jitter
+    k = slot = written = reported = 0
+    state, status, error, phase = None, "completed", None, "warm-up"
+    dropout_from, dropout_t, dropout_kinds, dropouts = -1, 0.0, set(), 0
+    max_late, log_error, watchdog = 0.0, None, None
+    row_done = False
     gc_was_on = gc.isenabled()
-    if clock == "realtime":
-        gc.collect()
-        gc.disable()
-    t0 = time.perf_counter()
+    realtime = clock == "realtime"
+    t0 = wall0 = time.perf_counter()
     try:
+        _warm_up(controller, backend, ref, progress)
+        if realtime:
+            watchdog = _IoWatchdog(backend, supervisor, limits.io_timeout_for(Ts), recorder)
+        if recorder is not None:
+            recorder.event("start", cycles=n, Ts=Ts, clock=clock)
+        # the loop makes no reference cycles: the cyclic collector's pauses are pure jitter
+        if realtime:
+            gc.collect()
+            gc.disable()
+        # the first slot one period ahead, so that it is not already past
+        t0 = wall0 = time.perf_counter() + (Ts if realtime else 0.0)
         while True:
-            t = k * Ts
+            row_done = False
+            missed = 0
             late = 0.0
-            if clock == "realtime":
-                late = _wait_until(t0 + t) - (t0 + t)
-                supervisor.deadline(k, t, late)
+            if realtime:
+                while True:
+                    deadline = t0 + slot * Ts
+                    now = time.perf_counter()
+                    if now > deadline and slot < n:
+                        # overrun (or a wake-up a period late): skip to the next boundary ahead
+                        skip = min(math.floor((now - deadline) / Ts) + 1, n - slot)
+                        slot += skip
+                        missed += skip
+                        continue
+                    late = _wait_until(deadline) - deadline
+                    if late < Ts or slot >= n:
+                        break
+                max_late = max(max_late, late)
+                supervisor.deadline(k, slot * Ts, missed)
+            t = slot * Ts
+            phase = "read"
+            if watchdog is not None:
+                watchdog.arm("read", k, t)
             fresh = backend.read(m)
+            if watchdog is not None:
+                watchdog.disarm()
             q, f = supervisor.measurement(k, t, float(m[M_Q]), float(m[M_F]), bool(fresh))
+            code = supervisor.dropout
+            if code and dropout_from < 0:
+                dropout_from, dropout_t = k, t
+            if code:
+                dropout_kinds.add(code)
+            elif dropout_from >= 0:     # a dropout streak ended: one event for it
+                dropouts += 1
+                if recorder is not None:
+                    phase = "log"
+                    recorder.event("dropout", wait=False,
+                                   **_dropout_fields(dropout_from, dropout_t, k, dropout_kinds))
+                dropout_from, dropout_kinds = -1, set()
+            phase = "reference"
             r = float(ref.value(t))
             u = math.nan
             torque = 0.0
-            if k < n and supervisor.fault is None:
+            final = slot >= n
+            if not final and supervisor.fault is None:
                 m[M_T], m[M_Q], m[M_F], m[M_R] = t, q, f, r
                 if not backend.provides_true_state:
                     m[M_X:M_X + 4] = math.nan
+                phase = "step"
                 if state is None:
                     state = controller.initial_state(q, r)
                 u = float(controller.step(state, m))
                 torque = supervisor.command(k, t, u)
+                supervisor.plausibility(k, t, q, f, torque)
             fault = supervisor.fault
-            if k < n and fault is None:
+            if not final and fault is None:
+                phase = "write"
+                if watchdog is not None:
+                    watchdog.arm("write", k, t)
                 backend.write(torque)
+                if watchdog is not None:
+                    watchdog.disarm()
                 written += 1
-            rows[k] = (k, t, q, f, r, u, torque, late, 0 if fault is None else fault.code)
+            elif final and fault is None:
+                u = 0.0                 # the zero the loop commands on stopping
+            rows[k % size] = (k, t, q, f, r, u, torque, late, missed, code,
+                              0 if fault is None else fault.code)
+            row_done = True
             if recorder is not None:
-                recorder.append(rows[k])
+                phase = "log"
+                recorder.append(rows[k % size])
             if progress is not None and written - reported >= every:
                 progress(written - reported)
                 reported = written
-            if k == n or fault is not None:
+            if final or fault is not None:
                 break
             k += 1
+            slot += 1
     except KeyboardInterrupt:
-        supervisor.stop("interrupted", k, k * Ts, "interrupted by the user (Ctrl-C)")
-    except ForcekitError as exc:
-        supervisor.stop("backend error", k, k * Ts, f"{type(exc).__name__}: {exc}")
+        supervisor.stop("interrupted", k, slot * Ts, "interrupted by the user (Ctrl-C)")
+    except Exception as exc:
+        kind = _PHASE_KIND.get(phase, "backend error")
+        where = {"read": "backend.read()", "write": "backend.write()", "step": "controller.step()",
+                 "reference": "the reference", "warm-up": "the warm-up (before the clock)",
+                 "log": "the flight log"}.get(phase, phase)
+        supervisor.stop(kind, k, slot * Ts, f"{type(exc).__name__} in {where}: {exc}")
+        if kind == "log error":
+            log_error = exc
     except BaseException as exc:
         status, error = "error", exc
         raise
     finally:
-        backend.stop()
-        wall = time.perf_counter() - t0
+        if watchdog is not None:
+            watchdog.close()
         if gc_was_on:
             gc.enable()
+        stop_errors = _safe_stop(backend, already=watchdog is not None and watchdog.fired)
+        wall = time.perf_counter() - wall0
         fault = supervisor.fault
         if fault is not None and error is None:
             status = "protective stop"
+        pending = []
+        if dropout_from >= 0:           # a dropout still going on at the stop
+            dropouts += 1
+            pending.append(_dropout_fields(dropout_from, dropout_t, k + 1, dropout_kinds))
+        counts = dict(supervisor.counts, dropouts=dropouts)
         if recorder is not None:
-            if fault is not None:
-                recorder.event("fault", fault=fault.to_dict())
-            if error is not None:
-                recorder.event("error", error=repr(error))
-            try:
-                recorder.close(status=status, cycles=written, wall_seconds=wall)
-            except OSError:
-                if error is None:       # else keep the exception already on its way out
-                    raise
+            late_error = _close_log(recorder, fault, error, stop_errors, status, written, wall,
+                                    counts, pending, log_error)
+            if late_error is not None and fault is None:
+                # the run ended but its record did not reach the disk: an I/O fault all the same
+                supervisor.stop("log error", k, slot * Ts,
+                                f"{type(late_error).__name__} in the flight log: {late_error}")
+                fault, status = supervisor.fault, "protective stop"
     if progress is not None and written > reported:
         progress(written - reported)
-    kept = rows[: k + 1] if not math.isnan(rows[k, 0]) else rows[:k]    # an interrupted cycle
+    last = k if row_done else k - 1        # an interrupted cycle has no row
+    count = last + 1
+    first = max(0, count - size)
+    order = np.arange(first, count) % size
+    kept = rows[order]
+    meta = dict(meta, stop_errors=stop_errors) if stop_errors else meta
     return LoopReport(status=status, fault=fault, Ts=Ts, cycles=written, t=kept[:, 1].copy(),
                       position=kept[:, 2].copy(), force=kept[:, 3].copy(),
                       reference=kept[:, 4].copy(), command=kept[:, 5].copy(),
                       torque=kept[:, 6].copy(), late=kept[:, 7].copy(), clock=clock,
-                      log=None if log is None else Path(log), wall_seconds=wall, meta=meta)
+                      log=None if log is None else Path(log), wall_seconds=wall, meta=meta,
+                      missed=kept[:, 8].astype(np.int64), dropout=kept[:, 9].astype(np.int8),
+                      counts=counts, first_row=first, max_late=max_late)
+
+
+def _safe_stop(backend, already: bool) -> dict[str, str]:
+    """Zero torque, then ``stop()``, each guarded; what failed (call -> error)."""
+    if already:                      # the I/O watchdog did both while a call hung
+        return {}
+    errors = {}
+    for name, call in (("zero torque", lambda: backend.write(0.0)), ("stop", backend.stop)):
+        try:
+            call()
+        except Exception as exc:     # noqa: BLE001 - the robot must still be told to stop
+            errors[name] = f"{type(exc).__name__}: {exc}"
+    return errors
+
+
+def _dropout_fields(first: int, t: float, end: int, kinds: set) -> dict:
+    return {"cycle": first, "t": t, "cycles": end - first,
+            "kinds": sorted("stale" if c == 1 else "non-finite" for c in kinds)}
+
+
+def _close_log(recorder, fault, error, stop_errors, status, written, wall, counts, pending,
+               log_error) -> OSError | None:
+    """The closing events and the end of the stream; a failing log does not hide the run's end.
+
+    Returns the I/O error that closing the log met (None if it closed cleanly).
+    """
+    def event(kind, **fields):
+        try:
+            recorder.event(kind, **fields)
+        except Exception:            # noqa: BLE001 - e.g. the disk is full: the report says why
+            pass
+
+    for fields in pending:
+        event("dropout", **fields)
+    if fault is not None:
+        event("fault", fault=fault.to_dict())
+    if stop_errors:
+        event("stop error", errors=stop_errors)
+    if error is not None:
+        event("error", error=repr(error))
+    try:
+        recorder.close(status=status, cycles=written, wall_seconds=wall, counts=counts)
+    except OSError as exc:
+        return None if log_error is not None else exc
+    return None

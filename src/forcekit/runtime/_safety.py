@@ -10,8 +10,17 @@ sees every measurement before the controller and every command after it.
   the measured position: the robot measures no velocity) above its limit, a
   command that is not finite.
 * **Watchdogs**: too many consecutive cycles without a fresh, finite
-  measurement (libfranka stops after consecutive lost packets), or too many
-  consecutive cycles that started more than one period late.
+  measurement (libfranka stops after consecutive lost packets); too many
+  consecutive periods missed by overruns (the loop skips a missed period, it
+  never catches up: see :func:`~forcekit.runtime.run_loop`); a backend read or
+  write that blocks longer than :attr:`SafetyLimits.io_timeout` (watched by a
+  thread of the loop, which commands zero torque and stops the robot at once).
+* **Plausibility** (a stuck encoder): a large torque held for many cycles
+  while the measured position does not move and no contact force explains why.
+  Newton's law forbids it on a free joint, so the encoder (or its cable) is
+  taken as stuck.
+* **Dropouts** that the watchdogs tolerate (a stale read, a single NaN) are
+  counted and reported (:attr:`Supervisor.counts`), never silent.
 
 References
 ----------
@@ -28,7 +37,7 @@ from dataclasses import dataclass
 from .. import _validate as v
 from .._errors import ParameterError
 
-__all__ = ["SafetyLimits", "Fault", "Supervisor", "FAULT_CODES"]
+__all__ = ["SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES"]
 
 #: Fault kinds by the code stored in the log's ``fault`` column (0: none).
 FAULT_CODES = {
@@ -40,7 +49,14 @@ FAULT_CODES = {
     6: "invalid command",
     7: "interrupted",
     8: "backend error",
+    9: "controller error",
+    10: "encoder stuck",
+    11: "read blocked",
+    12: "write blocked",
+    13: "log error",
 }
+#: Codes of the log's ``dropout`` column: what was wrong with the cycle's measurement.
+DROPOUT_CODES = {0: "fresh", 1: "stale (no fresh reading)", 2: "non-finite reading"}
 _CODE = {kind: code for code, kind in FAULT_CODES.items()}
 
 
@@ -52,7 +68,8 @@ def _count(name: str, value) -> int:
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """What the supervisor enforces; every limit is off (inf) by default.
+    """What the supervisor enforces; the torque, force, position and velocity limits are
+    off (inf) by default, the watchdogs on.
 
     Parameters
     ----------
@@ -71,7 +88,26 @@ class SafetyLimits:
         Consecutive cycles without a fresh, finite measurement tolerated
         (the last good one is held meanwhile); one more is a protective stop.
     missed_deadlines : int
-        Consecutive cycles starting more than one period late tolerated.
+        Consecutive periods missed (skipped after overruns) tolerated; one more
+        is a protective stop.  An overrun of two and a half periods misses two.
+    stuck_torque : float, optional
+        Torque magnitude (Nm) above which a motionless encoder is implausible;
+        default 0.9 ``torque`` (off while ``torque`` is inf).  Set it above the
+        motor's static friction.
+    stuck_force : float
+        Measured force magnitude (N) below which the arm is taken to be free (no
+        contact holds it still).
+    stuck_cycles : int
+        Consecutive cycles of such torque, with the measured position within
+        ``encoder_resolution`` of where the streak started, tolerated; one more
+        is a protective stop ("encoder stuck").
+    encoder_resolution : float
+        Position change (rad) that counts as motion (0: any change).
+    io_timeout : float, optional
+        Longest a backend ``read`` or ``write`` may take with the realtime clock
+        (s); default ``(stale_cycles + 1) Ts``, as long as the stale watchdog
+        tolerates.  Beyond it a watchdog thread commands zero torque, stops the
+        robot and records "read blocked" (or "write blocked").
     """
 
     torque: float = math.inf
@@ -81,6 +117,11 @@ class SafetyLimits:
     velocity: float = math.inf
     stale_cycles: int = 3
     missed_deadlines: int = 5
+    stuck_torque: float | None = None
+    stuck_force: float = 1.0
+    stuck_cycles: int = 20
+    encoder_resolution: float = 0.0
+    io_timeout: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("torque", "torque_rate", "force", "velocity"):
@@ -96,6 +137,26 @@ class SafetyLimits:
         object.__setattr__(self, "position", (lo, hi))
         _count("SafetyLimits.stale_cycles", self.stale_cycles)
         _count("SafetyLimits.missed_deadlines", self.missed_deadlines)
+        _count("SafetyLimits.stuck_cycles", self.stuck_cycles)
+        for name in ("stuck_torque", "io_timeout"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, v.positive(f"SafetyLimits.{name}", getattr(self, name),
+                                                          allow_inf=True))
+        object.__setattr__(self, "stuck_force", v.positive("SafetyLimits.stuck_force",
+                                                           self.stuck_force, allow_inf=True))
+        object.__setattr__(self, "encoder_resolution", v.nonnegative(
+            "SafetyLimits.encoder_resolution", self.encoder_resolution))
+
+    @property
+    def stuck_torque_effective(self) -> float:
+        """The stuck-encoder torque threshold in force (Nm; inf: the check is off)."""
+        if self.stuck_torque is not None:
+            return self.stuck_torque
+        return 0.9 * self.torque
+
+    def io_timeout_for(self, Ts: float) -> float:
+        """The backend I/O timeout in force at period ``Ts`` (s)."""
+        return self.io_timeout if self.io_timeout is not None else (self.stale_cycles + 1) * Ts
 
     def to_dict(self) -> dict:
         """JSON-friendly mapping (inf as None)."""
@@ -103,7 +164,10 @@ class SafetyLimits:
         return {"torque": fin(self.torque), "torque_rate": fin(self.torque_rate),
                 "force": fin(self.force), "position": [fin(x) for x in self.position],
                 "velocity": fin(self.velocity), "stale_cycles": self.stale_cycles,
-                "missed_deadlines": self.missed_deadlines}
+                "missed_deadlines": self.missed_deadlines,
+                "stuck_torque": fin(self.stuck_torque_effective), "stuck_force": fin(self.stuck_force),
+                "stuck_cycles": self.stuck_cycles, "encoder_resolution": self.encoder_resolution,
+                "io_timeout": None if self.io_timeout is None else fin(self.io_timeout)}
 
 
 @dataclass(frozen=True)
@@ -157,8 +221,8 @@ class Supervisor:
         The first fault detected; latched for the rest of the run.
     """
 
-    __slots__ = ("limits", "Ts", "fault", "_last_q", "_last_f", "_last_u", "_stale", "_late",
-                 "_velocity")
+    __slots__ = ("limits", "Ts", "fault", "counts", "dropout", "_last_q", "_last_f", "_last_u",
+                 "_stale", "_late", "_velocity", "_stuck", "_stuck_q", "_stuck_torque")
 
     def __init__(self, limits: SafetyLimits, Ts: float) -> None:
         if not isinstance(limits, SafetyLimits):
@@ -166,9 +230,15 @@ class Supervisor:
         self.limits = limits
         self.Ts = v.positive("Ts", Ts)
         self.fault: Fault | None = None
+        #: what the watchdogs tolerated: stale reads, non-finite readings, missed periods, overruns
+        self.counts = {"stale": 0, "non_finite": 0, "missed": 0, "overruns": 0}
+        #: the last measurement's code (:data:`DROPOUT_CODES`)
+        self.dropout = 0
         self._last_q, self._last_f, self._last_u = math.nan, 0.0, 0.0
         self._stale = self._late = 0
         self._velocity = 0.0
+        self._stuck, self._stuck_q = 0, math.nan
+        self._stuck_torque = limits.stuck_torque_effective
 
     @property
     def velocity(self) -> float:
@@ -187,8 +257,11 @@ class Supervisor:
         (counted by the watchdog); a limit broken latches :attr:`fault`.
         """
         lim = self.limits
-        good = fresh and math.isfinite(position) and math.isfinite(force)
+        finite = math.isfinite(position) and math.isfinite(force)
+        good = fresh and finite
         if not good:
+            self.dropout = 1 if not fresh else 2
+            self.counts["stale" if not fresh else "non_finite"] += 1
             self._stale += 1
             if self._stale > lim.stale_cycles:
                 self._trip("stale measurement", cycle, t, self._stale, lim.stale_cycles,
@@ -199,6 +272,7 @@ class Supervisor:
                            "no valid measurement to start from")
             return self._last_q, self._last_f
         self._stale = 0
+        self.dropout = 0
         if not math.isnan(self._last_q):
             self._velocity = (position - self._last_q) / self.Ts
         self._last_q, self._last_f = position, force
@@ -230,14 +304,35 @@ class Supervisor:
         self._last_u = u
         return u
 
-    def deadline(self, cycle: int, t: float, late: float) -> None:
-        """Count cycles that started more than one period late."""
-        if late > self.Ts:
-            self._late += 1
+    def plausibility(self, cycle: int, t: float, position: float, force: float, torque: float) -> None:
+        """The stuck-encoder check, after the cycle's torque is known (fresh measurements only)."""
+        lim = self.limits
+        if self.dropout or self.fault is not None:
+            return                      # a held reading is frozen by construction: no evidence
+        if abs(torque) < self._stuck_torque or abs(force) > lim.stuck_force:
+            self._stuck = 0
+            return
+        if self._stuck == 0 or abs(position - self._stuck_q) > lim.encoder_resolution:
+            self._stuck, self._stuck_q = 1, position        # (re)start the streak here
+            return
+        self._stuck += 1
+        if self._stuck > lim.stuck_cycles:
+            self._trip("encoder stuck", cycle, t, position, lim.encoder_resolution,
+                       f"{self._stuck} cycles of torque >= {self._stuck_torque:g} Nm with no contact "
+                       f"force (|F| <= {lim.stuck_force:g} N) and the measured position within "
+                       f"{lim.encoder_resolution:g} rad of {self._stuck_q:.6g} rad: a free joint must "
+                       "move; the encoder is taken as stuck")
+
+    def deadline(self, cycle: int, t: float, missed: int) -> None:
+        """Count the periods missed just before this cycle (0 if it started on time)."""
+        if missed > 0:
+            self.counts["missed"] += missed
+            self.counts["overruns"] += 1
+            self._late += missed
             if self._late > self.limits.missed_deadlines:
-                self._trip("missed deadlines", cycle, t, late, self.Ts,
-                           f"{self._late} consecutive cycles started more than one period late "
-                           f"(last {late * 1e3:.3g} ms; tolerated: {self.limits.missed_deadlines})")
+                self._trip("missed deadlines", cycle, t, self._late, self.limits.missed_deadlines,
+                           f"{self._late} consecutive periods missed by overruns (last overrun "
+                           f"skipped {missed}; tolerated: {self.limits.missed_deadlines})")
         else:
             self._late = 0
 

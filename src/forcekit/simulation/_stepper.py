@@ -16,10 +16,10 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .._errors import DivergenceError
+from ._expm import expm_scaled
 
 __all__ = ["PlantStepper"]
 
@@ -142,7 +142,7 @@ class PlantStepper:
                     Phi, Gam = ((run.Phi_stick, run.Gam_stick) if stuck else (run.Phi, run.Gam))
                     xe = Phi[mode] @ x + Gam[mode] @ w
                 else:
-                    T = expm(Maug * tau_left)
+                    T = expm_scaled(Maug, tau_left)
                     xe = T[:n, :n] @ x + T[:n, n:] @ w
                 contact = c.load_gain != 0 and (1 if self.guard(xe, xc, xcd) > 0 else 0) != mode
                 motor = fr is not None and self._fric_guard(xe, u) < 0
@@ -150,8 +150,10 @@ class PlantStepper:
                     x = xe
                     break
 
+                # the compiled exponential (as the compiled engine's): SciPy's costs ~0.1 ms
+                # a call in overhead, and a located switch takes about ten
                 def along(tau, x=x, w=w, Maug=Maug):
-                    T = expm(Maug * tau)
+                    T = expm_scaled(Maug, tau)
                     return T[:n, :n] @ x + T[:n, n:] @ w
 
                 t_c = t_m = np.inf
