@@ -85,7 +85,7 @@ def test_force_limit_makes_a_protective_stop():
     k = rep.fault.cycle
     assert rep.force[k] > 5.0 and np.all(rep.force[:k] <= 5.0)
     assert rep.fault.value == rep.force[k] and rep.fault.limit == 5.0
-    assert rep.torque[k] == 0.0 and math.isnan(rep.command[k])
+    assert rep.torque[k] == 0.0 and rep.command[k] == 0.0    # the loop's zero, not asked of the law
     assert rep.cycles == k and joint.stopped and rep.t.size == k + 1
 
 

@@ -99,12 +99,13 @@ class LoopReport:
     cycles : int
         Cycles run (commands of the controller written).
     t, position, force, reference, command, torque, late : ndarray
-        Per logged row (the last is the final measurement, with torque 0 and
-        command 0: the zero the loop commands when it stops): loop time (s),
-        measured position (rad), measured force (N), reference, the
-        controller's command (Nm; nan where a fault kept the controller from
-        being stepped), the torque applied after the supervisor (Nm), and how
-        late the cycle started (s; 0 with the simulated clock).
+        Per logged row (the last is the final measurement, or the cycle of the
+        fault): loop time (s), measured position (rad), measured force (N),
+        reference, the controller's command (Nm; on the last row, where the
+        controller is not stepped, the zero the loop commands when it stops;
+        a non-finite command the controller returned is kept as it was), the
+        torque applied after the supervisor (Nm), and how late the cycle
+        started (s; 0 with the simulated clock).
     missed : ndarray of int
         Periods skipped just before each row after an overrun.
     dropout : ndarray of int
@@ -406,6 +407,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             u = math.nan
             torque = 0.0
             final = slot >= n
+            stepped = False
             if not final and supervisor.fault is None:
                 m[M_T], m[M_Q], m[M_F], m[M_R] = t, q, f, r
                 if not backend.provides_true_state:
@@ -414,6 +416,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                 if state is None:
                     state = controller.initial_state(q, r)
                 u = float(controller.step(state, m))
+                stepped = True
                 torque = supervisor.command(k, t, u)
                 supervisor.plausibility(k, t, q, f, torque)
             fault = supervisor.fault
@@ -425,8 +428,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                 if watchdog is not None:
                     watchdog.disarm()
                 written += 1
-            elif final and fault is None:
-                u = 0.0                 # the zero the loop commands on stopping
+            elif not stepped:
+                u = 0.0                 # not asked: the zero the loop commands on stopping
             rows[k % size] = (k, t, q, f, r, u, torque, late, missed, code,
                               0 if fault is None else fault.code)
             row_done = True

@@ -150,9 +150,11 @@ class PlantStepper:
                     x = xe
                     break
 
-                # the compiled exponential (as the compiled engine's): SciPy's costs ~0.1 ms
-                # a call in overhead, and a located switch takes about ten
-                def along(tau, x=x, w=w, Maug=Maug):
+                # the compiled exponential (as the compiled engine's): SciPy's goes through
+                # threaded BLAS, ~10 calls a located switch cost 6-70 ms on a loaded machine
+                def along(tau, x=x, w=w, Maug=Maug, xe=xe, end=tau_left):
+                    if tau == end:       # the end point the guards were checked at, bit for bit
+                        return xe
                     T = expm_scaled(Maug, tau)
                     return T[:n, :n] @ x + T[:n, n:] @ w
 
