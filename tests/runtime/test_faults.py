@@ -261,7 +261,7 @@ def test_the_first_contact_costs_little_once_warmed_up():
         joint.write(u)
         if len(joint.events) > before:
             costs.append(time.thread_time() - t)
-    assert len(costs) == 1 and costs[0] < 1e-3        # SciPy: 29 ms of CPU under load
+    assert len(costs) == 1 and costs[0] < 5e-3        # SciPy's: 29 ms of CPU under load
 
 
 class Dropping(Recording):

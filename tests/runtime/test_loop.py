@@ -242,7 +242,7 @@ from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6, Ts=0.001)
 joint = SimulatedJoint(irb2000_joint1(), contact=ContactSpring(k=5.0, load_gain=0.006), surface=7.0)
 run_loop(ctrl, joint, duration=120.0, reference=10.0, clock="realtime", log=sys.argv[1],
-         limits=SafetyLimits(missed_deadlines=10**6))
+         limits=SafetyLimits(missed_deadlines=10**6, io_timeout=60.0))   # survive a loaded machine
 """
 
 

@@ -58,6 +58,8 @@ FAULT_CODES = {
 #: Codes of the log's ``dropout`` column: what was wrong with the cycle's measurement.
 DROPOUT_CODES = {0: "fresh", 1: "stale (no fresh reading)", 2: "non-finite reading"}
 _CODE = {kind: code for code, kind in FAULT_CODES.items()}
+#: The shortest default io_timeout (s): a scheduler pause of a loaded machine is not a hang.
+_IO_TIMEOUT_FLOOR = 0.02
 
 
 def _count(name: str, value) -> int:
@@ -106,7 +108,7 @@ class SafetyLimits:
     io_timeout : float, optional
         Longest a backend ``read`` or ``write`` may take with the realtime clock
         (s); default ``(stale_cycles + 1) Ts``, as long as the stale watchdog
-        tolerates.  Beyond it a watchdog thread commands zero torque, stops the
+        tolerates, but at least 20 ms (a scheduler pause is not a hang).  Beyond it a watchdog thread commands zero torque, stops the
         robot and records "read blocked" (or "write blocked").
     """
 
@@ -156,7 +158,9 @@ class SafetyLimits:
 
     def io_timeout_for(self, Ts: float) -> float:
         """The backend I/O timeout in force at period ``Ts`` (s)."""
-        return self.io_timeout if self.io_timeout is not None else (self.stale_cycles + 1) * Ts
+        if self.io_timeout is not None:
+            return self.io_timeout
+        return max((self.stale_cycles + 1) * Ts, _IO_TIMEOUT_FLOOR)
 
     def to_dict(self) -> dict:
         """JSON-friendly mapping (inf as None)."""
