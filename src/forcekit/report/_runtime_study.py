@@ -111,8 +111,9 @@ class RuntimeStudy:
                      f"Real time, {self.realtime_seconds:g} s at {1 / spec.controller.Ts:g} Hz: "
                      f"cycles started {timing['median'] * 1e6:.0f} us late (median), "
                      f"{timing['p99'] * 1e6:.0f} us (99th percentile), {timing['max'] * 1e6:.0f} us "
-                     f"at worst, {timing['missed']} more than a period late, on this (shared) "
-                     f"machine; benchmarks/bench_runtime.py measures it against a naive loop.")
+                     f"at worst, {timing['missed']} periods missed (skipped after overruns, never "
+                     f"caught up), on this (shared) "
+                     f"machine; benchmarks/bench_runtime.py measures it against a sleep-to-deadline loop.")
         if progress is not None:
             progress(1)
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks),
