@@ -9,9 +9,9 @@ a flight log that survives a crash (:func:`read_log`).
 
 from ._backend import RobotBackend, SimulatedJoint
 from ._log import FlightLog, FlightRecorder, read_log
-from ._loop import LOG_COLUMNS, LoopReport, run_loop
-from ._safety import FAULT_CODES, Fault, SafetyLimits, Supervisor
+from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, run_loop
+from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 
-__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "RobotBackend", "SimulatedJoint",
-           "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "FlightRecorder", "FlightLog",
-           "read_log"]
+__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "RobotBackend", "SimulatedJoint",
+           "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
+           "FlightLog", "read_log"]

@@ -46,6 +46,7 @@ communication errors; ros2_control, ``controller_manager`` ``ros2_control_node``
 
 from __future__ import annotations
 
+import copy
 import gc
 import math
 import threading
@@ -268,7 +269,7 @@ def _warm_up(controller, backend, ref, progress) -> None:
     r0 = float(ref.value(0.0))
     m = np.full(M_SIZE, np.nan)
     m[M_T], m[M_Q], m[M_F], m[M_R] = 0.0, 0.0, 0.0, r0
-    scratch = np.array(controller.initial_state(0.0, r0), copy=True)
+    scratch = copy.deepcopy(controller.initial_state(0.0, r0))   # never the run's state
     for _ in range(_WARMUP_STEPS):
         controller.step(scratch, m.copy())
     backend.warm_up()
