@@ -316,7 +316,7 @@ def test_a_full_disk_is_a_log_fault(tmp_path, monkeypatch):
 
     def full_disk(self, buf, n):
         calls["n"] += 1
-        if calls["n"] > 2:
+        if calls["n"] > 2:                 # rows of the first batches reach the disk
             raise OSError(errno.ENOSPC, "No space left on device")
         real(self, buf, n)
 
@@ -330,3 +330,21 @@ def test_a_full_disk_is_a_log_fault(tmp_path, monkeypatch):
     log = read_log(path)
     fault = [e for e in log.events if e["event"] == "fault"]
     assert fault and fault[0]["fault"]["kind"] == "log error"
+
+
+def test_a_log_failing_only_at_the_end_is_a_fault_event_too(tmp_path, monkeypatch):
+    # the writer thread may meet the full disk after the loop's last append: the final
+    # flush, before the closing events, still turns it into a fault and its event
+    real = FlightRecorder._write_batch
+
+    def full_at_the_end(self, buf, n):
+        if buf[n - 1]["t"] >= 0.995:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, buf, n)
+
+    monkeypatch.setattr(FlightRecorder, "_write_batch", full_at_the_end)
+    path = tmp_path / "run.fklog"
+    rep = run_loop(_law(), Recording(), duration=1.0, reference=10.0, clock="simulated", log=path)
+    assert rep.fault is not None and rep.fault.kind == "log error"
+    events = read_log(path).events
+    assert any(e["event"] == "fault" and e["fault"]["kind"] == "log error" for e in events)

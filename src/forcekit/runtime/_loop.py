@@ -464,6 +464,13 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             gc.enable()
         stop_errors = _safe_stop(backend, already=watchdog is not None and watchdog.fired)
         wall = time.perf_counter() - wall0
+        if recorder is not None and log_error is None:
+            try:                        # every row on disk now, so a failure is a fault event too
+                recorder.flush()
+            except OSError as exc:
+                log_error = exc
+                supervisor.stop("log error", k, slot * Ts,
+                                f"{type(exc).__name__} in the flight log: {exc}")
         fault = supervisor.fault
         if fault is not None and error is None:
             status = "protective stop"
