@@ -16,10 +16,10 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .._errors import DivergenceError
+from ._expm import expm_scaled
 
 __all__ = ["PlantStepper"]
 
@@ -142,7 +142,7 @@ class PlantStepper:
                     Phi, Gam = ((run.Phi_stick, run.Gam_stick) if stuck else (run.Phi, run.Gam))
                     xe = Phi[mode] @ x + Gam[mode] @ w
                 else:
-                    T = expm(Maug * tau_left)
+                    T = expm_scaled(Maug, tau_left)
                     xe = T[:n, :n] @ x + T[:n, n:] @ w
                 contact = c.lever_arm != 0 and (1 if self.guard(xe, xc, xcd) > 0 else 0) != mode
                 motor = fr is not None and self._fric_guard(xe, u) < 0
@@ -150,8 +150,12 @@ class PlantStepper:
                     x = xe
                     break
 
-                def along(tau, x=x, w=w, Maug=Maug):
-                    T = expm(Maug * tau)
+                # the compiled exponential (as the compiled engine's): SciPy's goes through
+                # threaded BLAS, ~10 calls a located switch cost 6-70 ms on a loaded machine
+                def along(tau, x=x, w=w, Maug=Maug, xe=xe, end=tau_left):
+                    if tau == end:       # the end point the guards were checked at, bit for bit
+                        return xe
+                    T = expm_scaled(Maug, tau)
                     return T[:n, :n] @ x + T[:n, n:] @ w
 
                 t_c = t_m = np.inf
