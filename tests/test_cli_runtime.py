@@ -162,7 +162,7 @@ from forcekit.models import irb2000_joint1, ContactSpring
 from forcekit.design import ImpedanceController
 from forcekit.runtime import SafetyLimits, SimulatedJoint, read_log, run_loop
 joint = irb2000_joint1()
-screen = ContactSpring(k=5.0, load_gain=0.006)
+screen = ContactSpring(k=5.0, lever_arm=0.006)
 law = ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6)
 robot = SimulatedJoint(joint, contact=screen, surface=7.0)
 limits = SafetyLimits(torque=0.6, force=20.0, position=(-1.0, 12.0), velocity=30.0)

@@ -28,7 +28,7 @@ class Recording(SimulatedJoint):
     """The README's simulated joint, recording every call (name, value, wall time)."""
 
     def __init__(self, **kw):
-        super().__init__(irb2000_joint1(), contact=ContactSpring(k=5.0, load_gain=0.006),
+        super().__init__(irb2000_joint1(), contact=ContactSpring(k=5.0, lever_arm=0.006),
                          surface=7.0, **kw)
         self.calls = []
         self.cycle = 0

@@ -114,7 +114,7 @@ def plot_sensitivity(cases, required_ratio: float | None = None):
     ax = fig.subplots()
     y = np.arange(len(cases))[::-1].astype(float)
     # the forcekit observer's values above their markers, the thesis' below: equal
-    # ratios (load_gain = 0) do not print over each other
+    # ratios (lever arm 0) do not print over each other
     for attr, style, label, above in (
             ("ratio", dict(marker="o", color="black", markersize=5),
              "forcekit observer (force input)", True),

@@ -383,7 +383,7 @@ class VelocityEstimationStudy:
                     "'improved a lot', Fig 6.3 vs Fig 5.5)"),
             run="nominal", status="assumption",
             assumption=("the observer is told the contact load through the measured force "
-                        "(load_gain), which the thesis' observer lacks; the resolver ripple, "
+                        "(lever_arm), which the thesis' observer lacks; the resolver ripple, "
                         "quantisation and noise are this study's; 'improved a lot' read as a third "
                         "of the derivative's RMS error"))
         thesis_value = est.rms_thesis_observer / est.rms_derivative
