@@ -81,11 +81,12 @@ def test_one_overrun_skips_to_the_next_boundary_and_never_bursts():
     Ts = _OverrunOnce.Ts
     assert rep.completed                                  # one overrun does not stop the loop
     k = 10 - 1                                             # the cycle whose step overran
-    assert rep.missed[k + 1] >= 3 and rep.counts["missed"] >= 3 and rep.counts["overruns"] >= 1
+    # the step took three periods: the two that wholly elapsed after its own are skipped
+    assert rep.missed[k + 1] >= 2 and rep.counts["missed"] >= 2 and rep.counts["overruns"] >= 1
     assert rep.timing()["missed"] == rep.counts["missed"]
     slots = rep.t / Ts
     np.testing.assert_allclose(slots, np.round(slots), rtol=0, atol=1e-9)   # on boundaries
-    assert rep.t[k + 1] - rep.t[k] >= 4 * Ts - 1e-12
+    assert rep.t[k + 1] - rep.t[k] >= 3 * Ts - 1e-12
     assert rep.cycles + rep.counts["missed"] == 40
     # no burst: never three commands within half a period (a catch-up fires them back to
     # back; a late wake-up followed by an on-time cycle may bring two close together)
@@ -95,11 +96,31 @@ def test_one_overrun_skips_to_the_next_boundary_and_never_bursts():
     assert log_missed == rep.counts["missed"]
 
 
+class _SlowOnce(_OverrunOnce):
+    """A controller whose 10th step takes 1.5 periods: the next cycle is late, not missed."""
+
+    def step(self, state, m):
+        state[0] += 1
+        if state[0] == 10:
+            time.sleep(1.5 * self.Ts)
+        return 0.0
+
+
+def test_a_cycle_less_than_a_period_late_runs_and_is_not_a_miss():
+    rep = run_loop(_SlowOnce(), Recording(), duration=0.3, clock="realtime")
+    Ts = _SlowOnce.Ts
+    k = 10 - 1
+    assert rep.completed
+    assert rep.t[k + 1] - rep.t[k] == pytest.approx(Ts)   # the next slot runs, late
+    assert rep.late[k + 1] >= 0.4 * Ts
+    assert rep.missed[k + 1] == 0
+
+
 def test_the_policy_is_in_the_log(tmp_path):
     path = tmp_path / "run.fklog"
     run_loop(_OverrunOnce(), Recording(), duration=0.2, clock="realtime", log=path)
     log = read_log(path)
-    assert log.columns["missed"].sum() >= 3
+    assert log.columns["missed"].sum() >= 2
     assert "skip" in log.meta["deadline_policy"]
     close = [e for e in log.events if e["event"] == "close"][0]
     assert close["counts"]["missed"] == log.columns["missed"].sum()

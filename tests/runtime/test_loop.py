@@ -195,11 +195,12 @@ class _Slow(_Broken):
 
 
 def test_deadline_watchdog_with_the_realtime_clock():
-    # every step overruns by three periods: each cycle skips (at least) three, never bursts
+    # every step lasts three periods: the two that wholly elapse after each are skipped
+    # (more on a busy machine), never fired back to back; 5 tolerated -> stop at cycle 3
     rep = run_loop(_Slow(), _joint(_fig54()[1]), duration=2.0, clock="realtime",
                    limits=SafetyLimits(missed_deadlines=5))
-    assert rep.fault.kind == "missed deadlines" and rep.fault.cycle == 2
-    assert np.all(rep.missed[1:] >= 3) and rep.counts["missed"] == int(np.sum(rep.missed))
+    assert rep.fault.kind == "missed deadlines" and rep.fault.cycle in (2, 3)
+    assert np.all(rep.missed[1:] >= 2) and rep.counts["missed"] == int(np.sum(rep.missed))
     assert np.all(rep.late < _Slow.Ts)                 # every start on a period boundary
     np.testing.assert_allclose(rep.t / _Slow.Ts, np.round(rep.t / _Slow.Ts), rtol=0, atol=1e-9)
 

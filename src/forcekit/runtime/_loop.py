@@ -18,13 +18,14 @@ cyclic garbage collector is run once and then held off (the loop creates no
 reference cycles; a collection pause is jitter).
 
 **Deadline policy** (that of ros2_control's controller manager and ROS 2
-timers): a cycle that overruns, so that the next deadline has already passed
-when it ends, is never caught up by firing the missed cycles back to back.  The
-loop skips to the next period boundary still ahead, counts the periods missed
-(the log's ``missed`` column, :meth:`LoopReport.timing`), and the controller's
-next step sees the true loop time of that boundary.  A cycle therefore always
-starts on a boundary, late only by the operating system's wake-up jitter
-(``late``).  More than ``SafetyLimits.missed_deadlines`` consecutive missed
+timers): a cycle that overruns, so that whole periods have elapsed when it
+ends, is never caught up by firing the missed cycles back to back.  The loop
+skips the periods that have wholly elapsed, counts them (the log's ``missed``
+column, :meth:`LoopReport.timing`), and runs the slot whose period is under way
+at once; the controller's step sees that slot's loop time.  A cycle less than a
+period late (a slow wake-up, a short preemption) is not a miss: it runs at
+once and its lateness is logged (``late``), so every slot gets at most one
+command and commands stay on the slot grid.  More than ``SafetyLimits.missed_deadlines`` consecutive missed
 periods make a protective stop.  A backend call that blocks is watched by a
 thread that commands zero torque after ``SafetyLimits.io_timeout``.
 
@@ -372,9 +373,11 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                 while True:
                     deadline = t0 + slot * Ts
                     now = time.perf_counter()
-                    if now > deadline and slot < n:
-                        # overrun (or a wake-up a period late): skip to the next boundary ahead
-                        skip = min(math.floor((now - deadline) / Ts) + 1, n - slot)
+                    if now - deadline >= Ts and slot < n:
+                        # overrun: the periods that have wholly elapsed are skipped and
+                        # counted, never fired back to back; a cycle less than a period
+                        # late runs at once (its lateness is logged, it is not a miss)
+                        skip = min(math.floor((now - deadline) / Ts), n - slot)
                         slot += skip
                         missed += skip
                         continue
