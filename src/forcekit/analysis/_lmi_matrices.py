@@ -67,6 +67,10 @@ class LMIStructure:
         Side of each cell (0: the hyperplane cuts the cell).
     kept : ndarray of bool (p,)
         Hyperplanes used in F (those that cut no cell).
+    sliding : tuple of SlidingFacet
+        Shared facets on which Filippov sliding is possible
+        (:func:`~._sliding.sliding_facets`): the piecewise LMIs make V
+        continuously differentiable across them.
     """
 
     origin: tuple[bool, ...]
@@ -76,6 +80,7 @@ class LMIStructure:
     hyperplanes: np.ndarray
     signs: np.ndarray
     kept: np.ndarray
+    sliding: tuple = ()
 
 
 def cell_bounding(system: PiecewiseAffineSystem, i: int) -> np.ndarray:
@@ -194,5 +199,8 @@ def lmi_structure(system: PiecewiseAffineSystem) -> LMIStructure:
             Abar.append(Ab)
         E.append(cell_bounding(system, i))
         F.append(np.vstack([S[i, kept][:, None] * Hk, np.eye(n + 1)]))
+    from ._sliding import sliding_facets
+
     return LMIStructure(origin=tuple(origin), Abar=tuple(Abar), E=tuple(E), F=tuple(F),
-                        hyperplanes=H, signs=S, kept=kept)
+                        hyperplanes=H, signs=S, kept=kept,
+                        sliding=tuple(sliding_facets(system, H, S)))

@@ -8,7 +8,10 @@ symmetric T and symmetric U_i, W_i with nonnegative entries such that
     A_i^T P_i + P_i A_i + E_i^T U_i E_i <= -I      (dV/dt < 0 on the cell)
 
 and, with a decay rate alpha > 0, ``A_i^T P_i + P_i A_i + alpha P_i + ...``
-(dV/dt < -alpha V: V decays at least like exp(-alpha t)).
+(dV/dt < -alpha V: V decays at least like exp(-alpha t)).  On every facet where
+Filippov sliding is possible (:mod:`._sliding`) V is also made continuously
+differentiable, by linear equalities on T eliminated like the zero last rows,
+so that the cell conditions also cover the sliding motion.
 
 (barred, augmented matrices for cells without the origin; the origin cells'
 ``P_bar_i`` is constrained to have a zero last row and column, so V is
@@ -109,6 +112,25 @@ class LMIProblem:
     decay_rate: float = 0.0
 
 
+def _c1_rows(struct: LMIStructure, full: list, d: np.ndarray) -> list:
+    """Linear conditions on svec(T_s) making V continuously differentiable across sliding facets.
+
+    On a facet in ``hbar . x_bar = 0`` between cells i and j, grad V_i = grad V_j
+    iff ``J (P_bar_i - P_bar_j) x_bar = 0`` (J = [I_n 0]) for every x_bar in the
+    null space of hbar; in scaled coordinates ``x_bar = diag(d) z_bar``.  Then
+    dV/dt along the sliding field (a convex combination of the two cells' fields)
+    is the same combination of the cells' decrease rates (Shevitz and Paden 1994;
+    Filippov 1988).
+    """
+    n = d.size - 1
+    J = np.eye(n, n + 1)
+    rows = []
+    for f in struct.sliding:
+        B = linalg.null_space((f.hyperplane * d)[None, :])
+        rows.append(np.kron(B.T, J) @ (full[f.plus] - full[f.minus]))
+    return rows
+
+
 def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
                   decay_rate: float = 0.0) -> LMIProblem:
     """Assemble the LMIs of ``method`` ('quadratic' or 'piecewise') for the scaled system.
@@ -141,6 +163,7 @@ def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
         N1 = n + 1
         last = np.arange(N1) + n * N1                           # entries (r, n) of P_bar
         homog = [full[i][last] for i in cells if struct.origin[i]]
+        homog += _c1_rows(struct, full, d)
         Nt = linalg.null_space(np.vstack(homog)) if homog else np.eye(Dq.shape[1])
         T_map = Dq @ Nt
         ny = Nt.shape[1]

@@ -18,6 +18,14 @@ Outcomes:
   ``decay_rate=alpha`` the certificate also proves ``dV/dt <= -alpha V``, so
   ``V(x(t)) <= exp(-alpha t) V(x(0))``; :func:`~._decay_rate.max_decay_rate`
   searches for the largest alpha the LMIs certify.
+On a facet where Filippov sliding motion is possible (both fields pointing at
+the facet, or both away from it, somewhere on it: :mod:`._sliding`) the cell
+conditions alone do not cover the sliding motion when V is only continuous, so
+the piecewise method also makes V continuously differentiable across such
+facets (Filippov 1988; Shevitz and Paden 1994); a global quadratic V is C^1
+anyway.  The cells must cover R^n: a partition with a gap is refused, naming a
+point that no cell holds.
+
 * ``"not certified"``: the LMIs are infeasible for the final partition (a
   solver reported infeasibility, possibly at reduced accuracy, and no solver
   returned matrices that verify).  This is inconclusive, never a proof of
@@ -49,6 +57,7 @@ from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, lmi_structure, state_scaling
 from ._lmi_problem import build_problem, cvxpy_module, decode, solve
 from ._pwa import PiecewiseAffineSystem
+from ._sliding import uncovered_point
 from ._verify import Verification, verify
 
 __all__ = ["Certificate", "certify", "STATUSES", "METHODS"]
@@ -105,6 +114,13 @@ class Certificate:
     decay_rate : float
         The rate alpha (1/s) the LMIs were posed with: a certificate proves
         ``dV/dt <= -alpha V`` (0: plain decrease).
+    reason : str
+        Why the status is what it is, in one sentence (e.g. the LMIs were
+        infeasible after 2 refinements, with the facets where sliding is
+        possible named).
+    sliding : tuple of str
+        The facets of the final partition where sliding is possible (V is made
+        C^1 across them).
     """
 
     status: str
@@ -124,6 +140,8 @@ class Certificate:
     scaling: np.ndarray | None = None
     notes: tuple[str, ...] = ()
     decay_rate: float = 0.0
+    reason: str = ""
+    sliding: tuple[str, ...] = ()
 
     @property
     def certified(self) -> bool:
@@ -154,7 +172,8 @@ class Certificate:
                 "solver": self.solver,
                 "verification": None if self.verification is None else self.verification.to_dict(),
                 "solve_seconds": self.solve_seconds, "refinements": self.refinements,
-                "margin": self.margin, "decay_rate": self.decay_rate, "notes": list(self.notes)}
+                "margin": self.margin, "decay_rate": self.decay_rate, "reason": self.reason,
+                "sliding": list(self.sliding), "notes": list(self.notes)}
 
 
 # --- input checks ------------------------------------------------------------------
@@ -183,6 +202,14 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
         raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
                              f"{', '.join(installed)}")
     return name
+
+
+def _check_coverage(system: PiecewiseAffineSystem) -> None:
+    gap = uncovered_point(system)
+    if gap is not None:
+        x = ", ".join(f"{v:.10g}" for v in gap)
+        raise ParameterError(f"the cells do not cover the state space: no cell holds x = [{x}]: "
+                             "expected cells whose union is R^n (add the missing cell)")
 
 
 def _check_equilibrium(system: PiecewiseAffineSystem) -> None:
@@ -349,7 +376,8 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
     Raises
     ------
     ParameterError
-        Bad arguments, a solver that is not installed, or a system whose
+        Bad arguments, a solver that is not installed, cells that do not cover
+        R^n (the message names a point no cell holds), or a system whose
         equilibrium is not the origin of some cell.
 
     References
@@ -360,6 +388,7 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
     name = _check_args(system, method, solver, refine, scaling, verify_samples, seed, decay_rate)
     alpha = float(decay_rate)
     _check_equilibrium(system)
+    _check_coverage(system)
     solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
                         and FALLBACK_SOLVER in cvxpy_module().installed_solvers() else [])
     t0 = time.perf_counter()
@@ -371,7 +400,8 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
             solver={"name": name, "status": "not solved", "iterations": 0, "time": 0.0,
                     "attempts": []},
             solve_seconds=time.perf_counter() - t0, decay_rate=alpha,
-            notes=(_impossible_note(bad, alpha) + "; the LMIs were not solved",))
+            notes=(_impossible_note(bad, alpha) + "; the LMIs were not solved",),
+            reason=_impossible_note(bad, alpha))
     current, notes, rounds = system, [], 0
     all_attempts: list = []
     while True:
@@ -395,6 +425,7 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
         notes.append("the solver's matrices did not pass the verification")
     mats = parts.get("mats")
     struct = parts["struct"]
+    sliding = tuple(f.describe(current) for f in struct.sliding)
     keep = status == "certified" or mats is not None
     return Certificate(
         status=status, method=method, system=current,
@@ -405,4 +436,29 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
         U=tuple(mats["U"]) if keep and mats else (), W=tuple(mats["W"]) if keep and mats else (),
         E=tuple(struct.E), F=tuple(struct.F) if method == "piecewise" else (),
         scaling=parts["d"], notes=tuple(notes) + (ver.notes if ver is not None else ()),
-        decay_rate=alpha)
+        decay_rate=alpha, sliding=sliding,
+        reason=_reason(status, method, rounds, current, sliding, all_attempts, ver, notes))
+
+
+def _reason(status, method, rounds, system, sliding, attempts, ver, notes) -> str:
+    """One sentence saying why the search ended as it did."""
+    cells = f"{len(system.cells)} cell{'s' if len(system.cells) != 1 else ''}"
+    facets = ""
+    if sliding:
+        facets = ("; sliding is possible on " + "; ".join(sliding)
+                  + (", so V was required to be C^1 there" if method == "piecewise" else ""))
+    if status == "certified":
+        kind = "piecewise quadratic" if method == "piecewise" else "quadratic"
+        return (f"a {kind} Lyapunov function was found and verified "
+                f"({cells}, {rounds} refinement{'s' if rounds != 1 else ''}){facets}")
+    if status == "not certified":
+        stop = next((n for n in notes if n.startswith("not refined")), "")
+        return (f"the LMIs are infeasible after {rounds} refinement{'s' if rounds != 1 else ''} "
+                f"({cells}{', ' + stop if stop else ''}){facets}; inconclusive, not a proof of "
+                "instability")
+    if ver is not None and not ver.passed:
+        first = ver.notes[0] if ver.notes else "the verification failed"
+        return f"the solver's matrices did not pass the verification: {first}{facets}"
+    failed = "; ".join(f"{a.get('name')}: {a.get('status')}" for a in attempts[-2:])
+    return f"the solvers failed ({failed}){facets}"
+

@@ -11,7 +11,11 @@ NumPy only:
    ``tolerance`` times the norm of the terms that form it.
 2. **Cell boundings**: ``E_i x_bar >= 0`` on points sampled in cell i (the
    S-procedure is only valid if it holds).
-3. **Continuity**: ``V_i = V_j`` on points sampled in every shared facet.
+3. **Continuity**: ``V_i = V_j`` on points sampled in every shared facet; on
+   every facet where Filippov sliding is possible (:mod:`._sliding`) also
+   ``grad V_i = grad V_j`` (checked on the whole hyperplane from the matrices),
+   and ``dV/dt < 0`` along the sliding vector field at points sampled where
+   sliding occurs.
 4. **Sampling**: ``V > 0`` and ``dV/dt < 0`` (``dV/dt + alpha V < 0`` with a
    decay rate alpha) on points sampled in every cell
    (rejection sampling in a box scaled to the system, at radii from 1e-2 to
@@ -34,6 +38,7 @@ from scipy import linalg
 from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, shared_facets
 from ._pwa import PiecewiseAffineSystem
+from ._sliding import sliding_facets
 
 __all__ = ["Verification", "verify", "DEFAULT_TOLERANCE"]
 
@@ -43,6 +48,9 @@ __all__ = ["Verification", "verify", "DEFAULT_TOLERANCE"]
 DEFAULT_TOLERANCE = 1e-10
 #: Largest relative mismatch |V_i - V_j| / max(|V_i|, |V_j|) on shared facets.
 CONTINUITY_TOLERANCE = 1e-6
+#: Largest relative jump of grad V across a sliding facet (the LMIs make it zero by
+#: construction, so only rounding remains).
+GRADIENT_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +79,11 @@ class Verification:
         Relative LMI tolerance used.
     decay_rate : float
         The rate alpha verified: ``dV/dt <= -alpha V`` (0: plain decrease).
+    gradient_jump : float
+        Largest relative jump of grad V across the facets where sliding is
+        possible (0 if there are none).
+    sliding_facets : tuple of str
+        Those facets, described (:meth:`~._sliding.SlidingFacet.describe`).
     notes : tuple of str
         What failed or was noteworthy.
     seconds : float
@@ -87,6 +100,8 @@ class Verification:
     notes: tuple[str, ...] = ()
     seconds: float = 0.0
     decay_rate: float = 0.0
+    gradient_jump: float = 0.0
+    sliding_facets: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         """JSON-friendly mapping."""
@@ -94,6 +109,7 @@ class Verification:
                 "continuity_error": self.continuity_error, "sampled_V_min": self.sampled_V_min,
                 "sampled_dV_max": self.sampled_dV_max, "samples": self.samples,
                 "tolerance": self.tolerance, "decay_rate": self.decay_rate,
+                "gradient_jump": self.gradient_jump, "sliding_facets": list(self.sliding_facets),
                 "notes": list(self.notes), "seconds": self.seconds}
 
 
@@ -320,7 +336,67 @@ def verify(system: PiecewiseAffineSystem, P, U, W, E, d: np.ndarray, *, samples:
     if cont > CONTINUITY_TOLERANCE:
         ok = False
         notes.append(f"V is discontinuous across a shared facet (relative error {cont:.3g})")
+    # sliding facets: V must be C^1 there, and decrease along the sliding field
+    sliding = sliding_facets(system, H, S)
+    centres = {(min(i, j), max(i, j), k): (c, r) for i, j, k, c, r in facets}
+    jump = 0.0
+    for f in sliding:
+        Pp, Pm = (_barred(np.asarray(P[q], float), n) * np.outer(d, d) for q in (f.plus, f.minus))
+        B = linalg.null_space((f.hyperplane * d)[None, :])
+        den = max(np.linalg.norm(Pp, 2), np.linalg.norm(Pm, 2), np.finfo(float).tiny)
+        jump = max(jump, float(np.linalg.norm((Pp - Pm)[:n] @ B, 2) / den))
+        k = int(np.argmin(np.linalg.norm(H - f.hyperplane, axis=1)))
+        centre, radius = centres.get((min(f.plus, f.minus), max(f.plus, f.minus), k),
+                                     (f.witness, 1.0))
+        X = _facet_points(f.hyperplane, centre, radius, per_facet, rng)
+        X = np.vstack([X, f.witness[None, :]])
+        cp, cm = system.cells[f.plus], system.cells[f.minus]
+        fp, fm = X @ cp.A.T + cp.a, X @ cm.A.T + cm.a
+        php, phm = fp @ f.hyperplane[:n], fm @ f.hyperplane[:n]
+        slide = (php * phm < 0) & cp.contains(X) & cm.contains(X) & (np.linalg.norm(X, axis=1) > 0)
+        if not np.any(slide):
+            continue
+        X, fp, fm, php, phm = X[slide], fp[slide], fm[slide], php[slide], phm[slide]
+        f0 = (phm[:, None] * fp - php[:, None] * fm) / (phm - php)[:, None]
+        Pi = np.asarray(P[f.plus], float)
+        Xb = X if Pi.shape[0] == n else _augment(X)
+        f0b = f0 if Pi.shape[0] == n else np.hstack([f0, np.zeros((X.shape[0], 1))])
+        V = np.einsum("ij,jk,ik->i", Xb, Pi, Xb)
+        dV = 2.0 * np.einsum("ij,jk,ik->i", Xb, Pi, f0b)
+        Z = X / d[None, :n]
+        nz2 = np.einsum("ij,ij->i", Z, Z) + (Pi.shape[0] > n) * d[n] ** -2
+        total += X.shape[0]
+        worst = float(np.max((dV + alpha * V) / nz2))
+        dvmax = max(dvmax, worst)
+        if not worst < 0:
+            ok = False
+            notes.append(f"dV/dt >= 0 along the sliding motion on {f.describe(system)} "
+                         f"(max {worst:.3g} relative)")
+    if jump > GRADIENT_TOLERANCE:
+        ok = False
+        notes.append(f"grad V jumps across a facet where sliding is possible (relative {jump:.3g})")
     return Verification(passed=bool(ok), lmi_eigenvalues=lmis, continuity_error=cont,
                         sampled_V_min=vmin, sampled_dV_max=dvmax, samples=int(total),
                         tolerance=tolerance, notes=tuple(notes), seconds=time.perf_counter() - t0,
-                        decay_rate=alpha)
+                        decay_rate=alpha, gradient_jump=jump,
+                        sliding_facets=tuple(f.describe(system) for f in sliding))
+
+
+def _barred(P: np.ndarray, n: int) -> np.ndarray:
+    """P as the (n+1) x (n+1) matrix of V = x_bar^T P_bar x_bar."""
+    if P.shape[0] == n + 1:
+        return P
+    out = np.zeros((n + 1, n + 1))
+    out[:n, :n] = P
+    return out
+
+
+def _facet_points(hbar: np.ndarray, centre: np.ndarray, radius: float, count: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """``count`` points in the ball of ``radius`` about ``centre`` within ``hbar . x_bar = 0``."""
+    n = centre.size
+    Nb = linalg.null_space(hbar[None, :n])
+    Y = rng.standard_normal((count, Nb.shape[1]))
+    Y *= (radius * rng.random((count, 1)) ** (1.0 / max(1, Nb.shape[1]))
+          / np.maximum(np.linalg.norm(Y, axis=1, keepdims=True), 1e-300))
+    return centre[None, :] + Y @ Nb.T
