@@ -305,3 +305,101 @@ def test_pwq_solver_failure_is_numerical_trouble(monkeypatch):
     doc = json.loads(r.stdout)
     assert r.exit_code == 1 and doc["status"] == "numerical trouble"
     assert not doc.get("P")
+    assert doc["reason"].startswith("the solvers failed") and "simulated breakdown" in doc["reason"]
+
+
+# --- certify pwq: sliding, coverage, magnitudes, solver output, reasons ---------------------------
+
+SLIDING_TOML = """
+[system]
+description = "both matrices Hurwitz; on x2 = 0, x1 > 0 both fields point at the line and the sliding motion x1' = x1 diverges"
+hyperplanes = [[0.0, 1.0, 0.0]]
+
+[[system.cells]]
+signs = [1]
+A = [[1.0, 3.0], [-1.0, -2.0]]
+
+[[system.cells]]
+signs = [-1]
+A = [[1.0, -3.0], [1.0, -2.0]]
+"""
+
+SATURATION_TOML = """
+[system]
+description = "x' = A x + B sat(K x) with the cell K x <= -1 missing"
+
+[[system.cells]]
+label = "upper"
+A = [[0.0, 1.0], [-1.0, -1.0]]
+a = [0.0, 1.0]
+G = [[-0.5, -0.5]]
+g = [-1.0]
+
+[[system.cells]]
+label = "linear"
+A = [[0.0, 1.0], [-1.5, -1.5]]
+G = [[-0.5, -0.5], [0.5, 0.5]]
+g = [1.0, 1.0]
+"""
+
+
+def test_pwq_divergent_sliding_is_not_certified_and_says_why(tmp_path):
+    path = tmp_path / "sliding.toml"
+    path.write_text(SLIDING_TOML)
+    r = invoke("certify", "pwq", "--system", str(path), "--json")
+    assert r.exit_code == 1, r.stdout
+    doc = json.loads(r.stdout)
+    assert doc["status"] == "not certified"
+    assert "sliding is possible on" in doc["reason"] and "x2 = 0" in doc["reason"]
+    assert doc["sliding"] and all("x2 = 0" in f for f in doc["sliding"])
+    r = invoke("certify", "pwq", "--system", str(path))
+    assert r.exit_code == 1
+    text = " ".join(r.stdout.split())
+    assert "not certified: the LMIs are infeasible after 2 refinements" in text
+    assert "0/0 LMIs" not in text and "verification FAILED" not in text
+
+
+def test_pwq_not_certified_without_solving_prints_the_reason():
+    r = invoke("certify", "pwq", *THESIS_PI, "--decay-rate", "1.1")
+    assert r.exit_code == 1
+    text = " ".join(r.stdout.split())
+    assert "not certified: cell 1 (contact) contains the origin" in text
+    assert "0/0 LMIs" not in text
+    doc = json.loads(invoke("certify", "pwq", *THESIS_PI, "--decay-rate", "1.1", "--json").stdout)
+    assert doc["reason"].startswith("cell 1 (contact) contains the origin")
+
+
+def test_pwq_partition_with_a_gap_exits_2_naming_a_point(tmp_path):
+    path = tmp_path / "gap.toml"
+    path.write_text(SATURATION_TOML)
+    r = invoke("certify", "pwq", "--system", str(path), "--json")
+    assert r.exit_code == 2 and r.stdout == ""
+    assert "do not cover the state space" in r.stderr and "no cell holds x = [" in r.stderr
+    x = np.array([float(v) for v in r.stderr.split("no cell holds x = [")[1].split("]")[0].split(",")])
+    assert -0.5 * x.sum() < -1                      # the missing cell K x <= -1
+
+
+def test_pwq_absurd_entry_exits_2_naming_it(tmp_path):
+    path = tmp_path / "huge.toml"
+    path.write_text(SLIDING_TOML.replace("[-1.0, -2.0]", "[-1.0, -1e300]"))
+    r = invoke("certify", "pwq", "--system", str(path), "--json")
+    assert r.exit_code == 2 and r.stdout == ""
+    assert "system.cells[0].A[1][1] = -1e+300" in r.stderr
+
+
+def test_solver_chatter_never_reaches_stdout():
+    # SCS prints with printf on file descriptor 1; a verbose solve in a fresh process
+    # must leave stdout to the program (here: one line after the solve).
+    code = (
+        "from forcekit.analysis import PiecewiseAffineSystem\n"
+        "from forcekit.analysis._lmi_matrices import lmi_structure\n"
+        "from forcekit.analysis._lmi_problem import build_problem, solve\n"
+        "import numpy as np\n"
+        "s = PiecewiseAffineSystem.from_hyperplanes([[1, 0, 0]], {(1,): -np.eye(2), (-1,): -2 * np.eye(2)})\n"
+        "r = solve(build_problem(lmi_structure(s), 'piecewise', np.ones(3)), 'SCS', {'verbose': True})\n"
+        "print('outcome', r.outcome)\n")
+    p = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout == "outcome feasible\n"
+    assert "SCS" in p.stderr

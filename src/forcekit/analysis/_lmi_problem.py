@@ -37,7 +37,11 @@ Theorems 4.1 and 4.3; M. Johansson and A. Rantzer, IEEE TAC
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
+import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -47,7 +51,8 @@ from scipy import linalg
 
 from ._lmi_matrices import LMIStructure
 
-__all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module"]
+__all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module",
+           "solver_output_to_stderr"]
 
 
 @functools.cache
@@ -254,6 +259,39 @@ _SOLVER_OPTIONS = {
 _ITERATION_LIMITS = {"CLARABEL": ("max_iter", 200), "SCS": ("max_iters", 100_000)}
 
 
+_STDOUT_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def solver_output_to_stderr():
+    """Send everything written to stdout, by Python or by C code on fd 1, to stderr.
+
+    Solvers written in C (SCS, ECOS, ...) print warnings with ``printf``, which
+    bypasses ``sys.stdout``; on a command's stdout that chatter would break
+    ``--json``.  File descriptor 1 is pointed at fd 2 for the duration (one
+    solve at a time per process: the descriptor table is process-wide).
+    """
+    with _STDOUT_LOCK:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        try:
+            saved = os.dup(1)
+        except OSError:
+            saved = None                                  # no fd 1: nothing can reach it
+        try:
+            if saved is not None:
+                os.dup2(2, 1)
+            with contextlib.redirect_stdout(sys.stderr):
+                yield
+        finally:
+            if saved is not None:
+                with contextlib.suppress(Exception):
+                    sys.stderr.flush()
+                os.dup2(saved, 1)
+                os.close(saved)
+
+
 def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> SolveResult:
     """Solve with one CVXPY solver; classify the status without interpreting it further."""
     cp = cvxpy_module()
@@ -267,7 +305,7 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
     opts.update(options or {})
     report = {"name": solver, "status": None, "iterations": None, "time": None}
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), solver_output_to_stderr():
             # "Solution may be inaccurate": the status says so and the result is verified
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver, **opts)

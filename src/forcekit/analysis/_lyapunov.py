@@ -207,7 +207,7 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
 def _check_coverage(system: PiecewiseAffineSystem) -> None:
     gap = uncovered_point(system)
     if gap is not None:
-        x = ", ".join(f"{v:.10g}" for v in gap)
+        x = ", ".join(f"{v + 0.0:.10g}" for v in gap)
         raise ParameterError(f"the cells do not cover the state space: no cell holds x = [{x}]: "
                              "expected cells whose union is R^n (add the missing cell)")
 
@@ -283,9 +283,10 @@ def _refined(system: PiecewiseAffineSystem, d: np.ndarray) -> tuple[PiecewiseAff
     return None
 
 
-def _impossible_note(cell: int, alpha: float) -> str:
+def _impossible_note(system: PiecewiseAffineSystem, cell: int, alpha: float) -> str:
     what = "is not Hurwitz" if alpha == 0 else f"has an eigenvalue right of -{alpha / 2:g}"
-    return (f"cell {cell} contains the origin in its interior and its matrix {what}, so no "
+    label = system.cells[cell].label
+    return (f"cell {cell}{f' ({label})' if label else ''} contains the origin in its interior and its matrix {what}, so no "
             "such Lyapunov function exists")
 
 
@@ -400,8 +401,8 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
             solver={"name": name, "status": "not solved", "iterations": 0, "time": 0.0,
                     "attempts": []},
             solve_seconds=time.perf_counter() - t0, decay_rate=alpha,
-            notes=(_impossible_note(bad, alpha) + "; the LMIs were not solved",),
-            reason=_impossible_note(bad, alpha))
+            notes=(_impossible_note(system, bad, alpha) + "; the LMIs were not solved",),
+            reason=_impossible_note(system, bad, alpha))
     current, notes, rounds = system, [], 0
     all_attempts: list = []
     while True:

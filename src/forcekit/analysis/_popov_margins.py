@@ -31,6 +31,7 @@ from scipy import linalg
 
 from .. import _validate as v
 from .._errors import ParameterError
+from ._lmi_problem import solver_output_to_stderr
 from ._lure import INACCURATE, OPTIMAL, TROUBLE, CircleMargin, LureSystem, PopovMargin, _require_hurwitz
 
 __all__ = [
@@ -360,7 +361,7 @@ def popov_lmi(system: LureSystem, *, solver: str = "CLARABEL", normalise: bool =
     prob = cp.Problem(cp.Minimize(g), [0.5 * (M + M.T) << 0])
     info: dict[str, Any] = {"name": name}
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, solver_output_to_stderr():
             warnings.simplefilter("always")
             prob.solve(solver=name, **(solver_options or {}))
     except cp.error.SolverError as exc:

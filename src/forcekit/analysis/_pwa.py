@@ -42,6 +42,20 @@ MEMBER_RTOL = 1e-10
 #: Largest number of hyperplanes for which from_hyperplanes checks that every
 #: nonempty cell of the arrangement has dynamics (2^p small LPs).
 COVERAGE_MAX_HYPERPLANES = 8
+#: Largest |entry| of A, a, G, g and the hyperplanes.  The LMIs multiply entries
+#: (A^T P, Kronecker products, norms of squares): beyond this they leave the range
+#: where double precision and the solvers' tolerances mean anything (1e300 squared
+#: overflows).  Rescale the states or the time unit for larger values.
+MAX_MAGNITUDE = 1e15
+
+
+def check_magnitude(name: str, arr: np.ndarray) -> None:
+    """ParameterError naming the first entry of ``arr`` with ``|x| > MAX_MAGNITUDE``."""
+    big = np.argwhere(np.abs(arr) > MAX_MAGNITUDE)
+    if big.size:
+        idx = "".join(f"[{int(k)}]" for k in big[0])
+        raise ParameterError(f"{name}{idx} = {float(arr[tuple(big[0])]):.6g}: expected "
+                             f"|entry| <= {MAX_MAGNITUDE:g} (rescale the states or the time unit)")
 
 
 def _array(name: str, value: Any) -> np.ndarray:
@@ -115,6 +129,8 @@ class Cell:
                 raise ParameterError(f"Cell.G row {int(zero[0])} = 0: expected a nonzero normal")
         if not isinstance(self.label, str):
             raise ParameterError(f"Cell.label = {self.label!r}: expected a str")
+        for name, val in (("A", A), ("a", a), ("G", G), ("g", g)):
+            check_magnitude(f"Cell.{name}", val)
         for name, val in (("A", A), ("a", a), ("G", G), ("g", g)):
             val = np.array(val, dtype=float)
             val.setflags(write=False)
@@ -221,6 +237,7 @@ class PiecewiseAffineSystem:
         signs = None
         if self.hyperplanes is not None:
             H = v.matrix("hyperplanes", self.hyperplanes, (None, n + 1))
+            check_magnitude("hyperplanes", H)
             if not np.all(np.any(H[:, :n] != 0.0, axis=1)):
                 raise ParameterError("hyperplanes: a row has a zero normal h: expected h != 0")
             object.__setattr__(self, "hyperplanes", H)
@@ -284,6 +301,7 @@ class PiecewiseAffineSystem:
         Johansson 1999 (PWLTOOL: ``addhp``, ``addhcell``); Henriksson 2000, Appendix B.3.
         """
         H = v.matrix("hyperplanes", _array("hyperplanes", hyperplanes), (None, None))
+        check_magnitude("hyperplanes", H)
         n = H.shape[1] - 1
         if n < 1:
             raise ParameterError(f"hyperplanes: shape {H.shape}: expected rows [h, h0] with h "

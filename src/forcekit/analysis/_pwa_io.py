@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ParameterError
-from ._pwa import Cell, PiecewiseAffineSystem
+from ._pwa import Cell, PiecewiseAffineSystem, check_magnitude
 
 __all__ = ["load_pwa_system", "system_from_mapping"]
 
@@ -64,6 +64,7 @@ def _matrix(origin: str, key: str, value: Any, *, ncols: int | None = None) -> n
         raise _err(origin, key, f"shape {arr.shape}: expected a matrix (list of rows)")
     if not np.all(np.isfinite(arr)):
         raise _err(origin, key, "expected finite entries")
+    check_magnitude(f"{origin}.{key}", arr)
     return arr
 
 
@@ -76,6 +77,7 @@ def _vector(origin: str, key: str, value: Any, n: int) -> np.ndarray:
         raise _err(origin, key, f"shape {arr.shape}: expected {n} numbers")
     if not np.all(np.isfinite(arr)):
         raise _err(origin, key, "expected finite entries")
+    check_magnitude(f"{origin}.{key}", arr)
     return arr
 
 

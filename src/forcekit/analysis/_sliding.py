@@ -83,7 +83,7 @@ class SlidingFacet:
             c = system.cells[i].label
             return f"{i} ({c})" if c else str(i)
         names = system.state_names or tuple(f"x{k + 1}" for k in range(system.n))
-        w = ", ".join(f"{v:.4g}" for v in self.witness)
+        w = ", ".join(f"{v + 0.0:.4g}" for v in self.witness)      # + 0.0: no "-0"
         return (f"cells {lab(self.plus)} | {lab(self.minus)} on "
                 f"{hyperplane_text(self.hyperplane, names)} "
                 f"({' and '.join(self.kinds)}, e.g. at x = [{w}])")

@@ -68,7 +68,7 @@ def pwq_document(cert) -> dict[str, Any]:
         "verified": verified,
         "solve_seconds": _finite(getattr(cert, "solve_seconds", float("nan"))),
     }
-    for name in ("refinements", "margin", "decay_rate", "solver"):
+    for name in ("reason", "sliding", "refinements", "margin", "decay_rate", "solver"):
         if hasattr(cert, name):
             doc[name] = _plain(getattr(cert, name))
     if getattr(cert, "P", None) is not None:
@@ -170,24 +170,32 @@ def _print_pwq(doc: dict[str, Any]) -> None:
         table.add_row(escape(str(cell.get("label") or i + 1)), escape(A),
                       escape("[" + ", ".join(_fmt(x) for x in cell["a"]) + "]"))
     console.print(table)
+    if doc.get("reason"):
+        console.print(escape(f"{doc['status']}: {doc['reason']}"))
     ver = doc["verified"] if isinstance(doc["verified"], dict) else {}
     lmis = ver.get("lmi_eigenvalues") or {}
-    failed = [name for name, item in lmis.items() if isinstance(item, dict) and not item.get("passed")]
-    summary = [f"verification {'passed' if ver.get('passed') else 'FAILED'}",
-               f"{len(lmis) - len(failed)}/{len(lmis)} LMIs"]
-    for key, label in (("continuity_error", "continuity error"), ("sampled_V_min", "min V/|x|^2"),
-                       ("sampled_dV_max", "max dV/dt/|x|^2")):
-        if key in ver:
-            summary.append(f"{label} {_fmt(ver[key])}")
-    console.print(escape("; ".join(summary) + (f" (failed: {', '.join(failed)})" if failed else "")))
+    if lmis:
+        # only a solved problem has a verification to summarise
+        failed = [name for name, item in lmis.items()
+                  if isinstance(item, dict) and not item.get("passed")]
+        summary = [f"verification {'passed' if ver.get('passed') else 'FAILED'}",
+                   f"{len(lmis) - len(failed)}/{len(lmis)} LMIs"]
+        for key, label in (("continuity_error", "continuity error"),
+                           ("gradient_jump", "grad V jump on sliding facets"),
+                           ("sampled_V_min", "min V/|x|^2"), ("sampled_dV_max", "max dV/dt/|x|^2")):
+            if key in ver:
+                summary.append(f"{label} {_fmt(ver[key])}")
+        console.print(escape("; ".join(summary) + (f" (failed: {', '.join(failed)})" if failed else "")))
     console.print(f"margin {_fmt(doc.get('margin'))}; refinements {doc.get('refinements', 0)}; "
                   f"solve time {_fmt(doc['solve_seconds'])} s")
     search = doc.get("decay_rate_search")
     if search:
         console.print(f"largest certified decay rate {_fmt(search['alpha'])} 1/s "
                       f"(not certified at {_fmt(search['alpha_failed'])}; {search['solves']} searches)")
-    elif doc.get("decay_rate"):
+    elif doc.get("decay_rate") and doc["status"] == "certified":
         console.print(f"decay rate {_fmt(doc['decay_rate'])} 1/s: V(t) <= exp(-{_fmt(doc['decay_rate'])} t) V(0)")
+    elif doc.get("decay_rate"):
+        console.print(f"decay rate {_fmt(doc['decay_rate'])} 1/s asked for: not shown")
 
 
 @certify_app.command("popov")
