@@ -196,7 +196,7 @@ def _witness(message: str) -> np.ndarray:
 
 def test_saturation_system_is_certified_and_refused_without_a_cell():
     assert certify(_saturation()).status == "certified"
-    assert uncovered_point(_saturation()) is None
+    assert uncovered_point(_saturation()) is None and _saturation().uncovered_point() is None
     for drop in (0, 2):
         s = _saturation(drop)
         with pytest.raises(ParameterError, match="do not cover") as e:

@@ -13,8 +13,9 @@ partition is refined (cells cut by hyperplanes through the equilibrium) up to
 
 Outcomes:
 
-* ``"certified"``: the verification passed; every trajectory in the union of
-  the cells tends to the origin exponentially (Theorem A.1).  With
+* ``"certified"``: the verification passed; every trajectory (the cells cover
+  R^n; Filippov solutions sliding on facets included) tends to the origin
+  exponentially (Theorem A.1).  With
   ``decay_rate=alpha`` the certificate also proves ``dV/dt <= -alpha V``, so
   ``V(x(t)) <= exp(-alpha t) V(x(0))``; :func:`~._decay_rate.max_decay_rate`
   searches for the largest alpha the LMIs certify.

@@ -391,6 +391,14 @@ class PiecewiseAffineSystem:
             raise ParameterError(f"x = {x.tolist()!r}: lies in no cell of the partition")
         return i
 
+    def uncovered_point(self) -> np.ndarray | None:
+        """A point that no cell holds, or None if the cells cover R^n (exact, by LPs).
+
+        :func:`~._lyapunov.certify` refuses a partition with a gap, naming this point.
+        """
+        from ._sliding import uncovered_point
+        return uncovered_point(self)
+
     def flow(self, x: Any) -> np.ndarray:
         """The vector field ``x' = A_i x + a_i`` at ``x`` (first cell containing it)."""
         x = _vector("x", x, self.n)

@@ -19,6 +19,8 @@ combination of the two cells' decrease rates and sliding is covered.  Where
 ``phi_i`` and ``phi_j`` agree as functions on the facet (the normal component
 of the field is continuous, as at the thesis' contact surface), the only
 tangent velocities occur where both vanish and are covered by continuity alone.
+Motion confined to an intersection of facets (codimension 2 or more, where three
+or more cells meet) is not analysed separately.
 
 Detection is one LP per facet and kind: the largest ``s`` with
 ``phi_i(x) <= -s w_i``, ``phi_j(x) >= s w_j`` on the facet (``w`` the norm of
