@@ -198,6 +198,8 @@ def test_overlapping_explicit_cells_are_an_error():
     (dict(g=[0, 0]), "Cell.g"),
     (dict(G=[[0, 0]]), "nonzero normal"),
     (dict(label=3), "label"),
+    (dict(A=[[-1.0, 0], [0, -1e300]]), r"Cell\.A\[1\]\[1\] = -1e\+300: expected \|entry\| <= 1e\+15"),
+    (dict(g=[2e15]), r"Cell\.g\[0\]"),
 ])
 def test_cell_rejects_bad_input(kw, match):
     args = dict(A=-np.eye(2), a=[0, 0], G=[[1, 0]], g=[0.0], **{})
