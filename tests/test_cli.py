@@ -261,3 +261,15 @@ def test_reproduce_without_data_counts_skipped_checks_and_exits_3(tmp_path):
     assert {c["outcome"] for c in doc["checks"]} == {"skipped"}
     html = (tmp_path / "r" / "index.html").read_text()
     assert "were skipped" in html and "FORCEKIT_DATA" in html and "All checks pass" not in html
+
+
+def test_an_old_spelling_in_a_file_is_warned_about_on_stderr(tmp_path):
+    # Python hides DeprecationWarning outside __main__; the command line shows forcekit's own
+    path = tmp_path / "old.toml"
+    path.write_text(SHORT.replace("{thesis}", "0.1").replace("{check_id}", "x3")
+                    .replace("k = 5.0\n", "k = 5.0\nload_gain = 0.006\n", 1))
+    r = forcekit_cli("simulate", str(path), "--json")
+    assert r.returncode == 0, r.stderr
+    assert "warning: " in r.stderr and "contact.load_gain is deprecated" in r.stderr
+    assert "DeprecationWarning" not in r.stderr          # one line in the CLI's own style
+    json.loads(r.stdout)                                  # stdout stays one JSON object

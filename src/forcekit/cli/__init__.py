@@ -7,12 +7,24 @@ stderr as ``error: ...``, print nothing on stdout and leave ``--out`` untouched.
 
 from __future__ import annotations
 
+import sys
+import warnings
+
 from . import _scenarios, _design, _certify, _identify, _runtime  # noqa: F401,I001  (register the commands, in this order)
 from ._base import app
 
 __all__ = ["app", "main"]
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as the command line's other messages: ``warning: ...`` on stderr."""
+    print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main() -> None:
     """Run the command line (the ``forcekit`` entry point, ``python -m forcekit``)."""
+    # Python hides DeprecationWarning outside __main__: show forcekit's own (an old
+    # spelling in a scenario or model file) so that a user learns of them in time
+    warnings.filterwarnings("default", category=DeprecationWarning, module=r"forcekit(\.|$)")
+    warnings.showwarning = _show_warning
     app(prog_name="forcekit")
