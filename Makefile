@@ -19,10 +19,10 @@ reproduce: $(STAMP)
 	$(BIN)/forcekit reproduce --out $(OUT) --overwrite
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q -n auto
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -q
+	$(BIN)/python -m pytest -m slow -q -n auto
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulator.py
