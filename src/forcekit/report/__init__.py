@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from .._lazy import lazy_attributes
 from ..simulation import register_scenario
 
 # name -> the submodule that defines it
@@ -88,13 +89,4 @@ for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

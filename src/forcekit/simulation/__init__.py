@@ -6,9 +6,7 @@ The names below load on first use (PEP 562), so that importing the registry
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from .._lazy import lazy_attributes
 from ._registry import (list_scenarios, load_scenario, register_scenario, require_command,
                         scenario_commands, scenario_directory, validate_name)
 
@@ -46,13 +44,4 @@ __all__ += [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
