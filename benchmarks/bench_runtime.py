@@ -145,7 +145,7 @@ def schedule_table(seconds_by_rate):
     console.print(table)
     console.print("late = start of a cycle minus its slot t0 + k Ts. run_loop pays its first-call costs "
                   "before the clock, sleeps then spins the last 0.2 ms, holds the cyclic collector off, "
-                  "and after an overrun skips to the next period (missed = periods skipped). The "
+                  "and after an overrun skips the periods that wholly elapsed (missed = periods skipped). The "
                   "baseline sleeps to each deadline and runs a late cycle at once (missed = cycles "
                   "more than a period late).")
 

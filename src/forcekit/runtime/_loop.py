@@ -318,8 +318,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     Notes
     -----
     The deadline policy (see the module docstring): an overrun never leads to
-    a burst of catch-up cycles; the loop skips to the next period boundary and
-    counts the missed periods.  Every stop commands zero torque, then calls
+    a burst of catch-up cycles; the loop skips the periods that have wholly
+    elapsed and counts them (a cycle less than a period late runs at once).  Every stop commands zero torque, then calls
     ``backend.stop()``; exceptions of the backend, the controller and the log
     make a protective stop with the exception in the fault's message (faults
     "backend error", "controller error", "log error"), as does Ctrl-C.
