@@ -60,3 +60,25 @@ def test_the_listed_studies_are_the_registered_ones():
         assert (listed[name].title, listed[name].source, listed[name].kind) == (title, source, "study")
         assert load_scenario(name).name == name
     assert listed["fig5.4"].kind == "file" and listed["fig5.4"].load().name == "fig5.4"
+
+
+SIMULATE_PROBE = """
+import json, sys
+from forcekit.design import ImpedanceController
+from forcekit.models import ContactSpring, irb2000_joint1
+from forcekit.simulation import simulate
+simulate(irb2000_joint1(), ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6),
+         duration=0.1, reference=10.0, contact=ContactSpring(k=5.0), surface=7.0)
+print(json.dumps(sorted(m for m in ("control", "scipy.signal", "scipy.stats", "matplotlib", "cvxpy")
+                        if m in sys.modules)))
+"""
+
+
+def test_a_simulation_loads_neither_python_control_nor_the_plotting_libraries():
+    # python-control (with matplotlib and scipy.signal) costs ~2 s to import: a process that
+    # only simulates, such as `forcekit simulate` or `forcekit run`, must not pay for it
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (SRC, os.environ.get("PYTHONPATH")) if p))
+    done = subprocess.run([sys.executable, "-c", SIMULATE_PROBE], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []

@@ -35,9 +35,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
-from scipy import linalg, signal
+from scipy import linalg
 
 import warnings
 
@@ -109,7 +108,9 @@ def butterworth_poles(order: int, radius: float) -> np.ndarray:
     if not isinstance(order, (int, np.integer)) or order < 1:
         raise ParameterError(f"order = {order!r}: expected a whole number >= 1")
     radius = v.positive("radius", radius)
-    _, p, _ = signal.buttap(int(order))
+    from scipy.signal import buttap  # scipy.signal costs ~1 s to import: only here
+
+    _, p, _ = buttap(int(order))
     return np.sort_complex(p * radius)
 
 
@@ -136,6 +137,8 @@ def _sampled_plant(A, B, Bf, Ts):
 
 def _place(A, C, poles) -> np.ndarray:
     """Gain K with eig(A - K C) = poles, for one output (repeated poles included)."""
+    import control  # here, not at import: python-control loads matplotlib and scipy.signal
+
     try:
         return np.asarray(control.place(A.T, C.T, poles)).reshape(-1)
     except ValueError:

@@ -16,13 +16,15 @@ import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
-from typing import ClassVar, Sequence
+from typing import TYPE_CHECKING, ClassVar, Sequence
 
-import control
 import numpy as np
 
 from .._errors import ModelConsistencyWarning
 from .._validate import _fail, nonnegative, positive, real
+
+if TYPE_CHECKING:   # python-control loads matplotlib and scipy.signal: imported where used
+    import control
 
 __all__ = ["PhysicalParameters", "TransferParameters", "TwoMassJoint"]
 
@@ -201,6 +203,8 @@ class TwoMassJoint:
         to a relative tolerance of 1e-9 of the largest entry of A; else a
         ParameterError names the first (0-based) entry that breaks it.
         """
+        import control
+
         if not isinstance(sys, control.StateSpace):
             raise _fail("sys", type(sys).__name__, "a control.StateSpace")
         A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
@@ -378,6 +382,8 @@ class TwoMassJoint:
         The system keeps python-control's default name: :attr:`name` is free text
         and may hold characters ('.') that python-control rejects in names.
         """
+        import control
+
         return control.ss(self.A, self.B.reshape(4, 1), self.C.reshape(1, 4), [[self.D]],
                           inputs=["tau"], outputs=["phi1"], states=list(self.state_names))
 
@@ -393,6 +399,8 @@ class TwoMassJoint:
 
         ``th4 (s^2 + (th6 - th5) s + th7) / (s (s^3 + a3 s^2 + a2 s + a1))``.
         """
+        import control
+
         t4, t5, t6, t7 = self.theta[3:]
         return control.tf([t4, t4 * (t6 - t5), t4 * t7], [1.0, *self._cubic(), 0.0],
                           inputs="tau", outputs="phi1")
