@@ -2,7 +2,9 @@
 
 Three commands a user types first, each in a fresh interpreter (the import cost
 is the start-up cost): ``forcekit --help``, ``forcekit scenarios`` and
-``forcekit simulate bad.toml`` (a malformed scenario file, refused with exit 2).
+``forcekit simulate bad.toml`` (a malformed scenario file, refused with exit 2),
+and ``forcekit simulate bad_value.toml`` (well-formed, a negative stiffness: the
+schema refuses it, exit 2).
 Printed: the median and the range of the wall times of several fresh processes,
 beside two baselines measured the same way, minutes apart at most:
 ``python -c pass`` (the interpreter alone) and ``python -c "import numpy"``;
@@ -77,12 +79,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bad = Path(tmp) / "bad.toml"
         bad.write_text("[scenario\nname = ")
+        from forcekit.simulation import scenario_directory
+
+        bad_value = Path(tmp) / "bad_value.toml"
+        bad_value.write_text((scenario_directory() / "fig5.4.toml").read_text()
+                             .replace("\nk = 5.0", "\nk = -5.0", 1))
         cases = [("python -c pass (baseline)", "pass", None),
                  ('python -c "import numpy" (baseline)', "import numpy", None),
                  ("forcekit --help", PROBE.format(args=["--help"], heavy=HEAVY), True),
                  ("forcekit scenarios", PROBE.format(args=["scenarios"], heavy=HEAVY), True),
                  ("forcekit simulate bad.toml (exit 2)",
-                  PROBE.format(args=["simulate", str(bad)], heavy=HEAVY), True)]
+                  PROBE.format(args=["simulate", str(bad)], heavy=HEAVY), True),
+                 ("forcekit simulate bad_value.toml (exit 2)",
+                  PROBE.format(args=["simulate", str(bad_value)], heavy=HEAVY), True)]
         table = Table("command", "median s", "min s", "max s", "x python", "x numpy", "< 1 s",
                       "heavy libraries loaded", title="start-up, fresh interpreter each run")
         base: dict[str, float] = {}

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import forcekit
+import forcekit.simulation
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 HEAVY = ("scipy", "control", "numba", "cvxpy", "matplotlib", "pandas", "pyarrow", "mujoco")
@@ -35,11 +36,18 @@ def _probe(*args: str) -> dict:
 
 
 @pytest.mark.parametrize("args", [["--help"], ["scenarios"], ["scenarios", "--json"],
-                                  ["simulate", "{bad}"], ["simulate", "{missing}"]])
+                                  ["simulate", "{bad}"], ["simulate", "{missing}"],
+                                  ["simulate", "{bad_value}"]])
 def test_no_heavy_import(args, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[scenario\nname = ")
-    args = [a.format(bad=bad, missing=tmp_path / "missing.toml") for a in args]
+    # well-formed TOML with a value out of its domain: refused by the schema, before the
+    # compiled kernels, SciPy or the solvers load
+    scenario = (Path(forcekit.simulation.scenario_directory()) / "fig5.4.toml").read_text()
+    assert "\nk = 5.0" in scenario
+    bad_value = tmp_path / "bad_value.toml"
+    bad_value.write_text(scenario.replace("\nk = 5.0", "\nk = -5.0", 1))
+    args = [a.format(bad=bad, missing=tmp_path / "missing.toml", bad_value=bad_value) for a in args]
     result = _probe(*args)
     assert result["code"] in (0, 2, None)
     assert result["heavy"] == [], result

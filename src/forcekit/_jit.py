@@ -18,6 +18,7 @@ from pathlib import Path
 _ROOT = Path(__file__).resolve().parent
 KERNEL_SOURCES = (
     _ROOT / "design" / "_kernels.py",
+    _ROOT / "design" / "_layout.py",
     _ROOT / "design" / "_measurement.py",
     _ROOT / "simulation" / "_expm.py",
     _ROOT / "simulation" / "_kernel.py",

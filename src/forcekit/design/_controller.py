@@ -23,7 +23,6 @@ import numpy as np
 
 from .. import _validate as v
 from .._errors import ParameterError
-from ._kernels import controller_step
 from ._measurement import M_SIZE, Measurement
 
 __all__ = ["Controller", "ControllerSession", "VelocitySource", "check_limits"]
@@ -40,6 +39,24 @@ def check_limits(name: str, limits) -> tuple[float, float]:
     if not lo < hi:
         raise ParameterError(f"{name} = {(lo, hi)}: expected low < high")
     return lo, hi
+
+
+_COMPILED_STEP = None
+
+
+def compiled_step():
+    """The compiled ``controller_step`` kernel, imported on first use.
+
+    Building a law needs only its slot layout (:mod:`forcekit.design._layout`);
+    Numba and the compiled kernels load when a law is first stepped, so that
+    reading or refusing a scenario file stays fast.
+    """
+    global _COMPILED_STEP
+    if _COMPILED_STEP is None:
+        from ._kernels import controller_step
+
+        _COMPILED_STEP = controller_step
+    return _COMPILED_STEP
 
 
 class Controller(ABC):
@@ -108,7 +125,7 @@ class Controller(ABC):
     def step(self, state: np.ndarray, measurement: Measurement | np.ndarray) -> float:
         """One sample: update ``state`` in place and return the torque command (Nm)."""
         m = measurement.to_array() if isinstance(measurement, Measurement) else measurement
-        return controller_step(self.kind, self._packed, state, m)
+        return compiled_step()(self.kind, self._packed, state, m)
 
     def session(self, position0: float, reference0: float = 0.0) -> ControllerSession:
         """A stateful stepper for a fixed-rate loop."""
@@ -153,7 +170,7 @@ class ControllerSession:
     allocates nothing but the returned float.
     """
 
-    __slots__ = ("controller", "state", "_p", "_m", "_kind")
+    __slots__ = ("controller", "state", "_p", "_m", "_kind", "_step")
 
     def __init__(self, controller: Controller, position0: float, reference0: float = 0.0) -> None:
         self.controller = controller
@@ -161,9 +178,10 @@ class ControllerSession:
         self._p = controller.parameters()
         self._m = np.empty(M_SIZE)
         self._kind = controller.kind
+        self._step = compiled_step()
 
     def step(self, measurement: Measurement | np.ndarray) -> float:
         """Torque command (Nm) for this sample's measurement."""
         if isinstance(measurement, Measurement):
             measurement = measurement.to_array(self._m)
-        return controller_step(self._kind, self._p, self.state, measurement)
+        return self._step(self._kind, self._p, self.state, measurement)

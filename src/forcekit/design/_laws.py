@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from . import _kernels as k
+from . import _layout as k
 from ._controller import Controller, VelocitySource, check_limits
 
 __all__ = ["ImpedanceController", "ComplianceController", "DirectForceController"]

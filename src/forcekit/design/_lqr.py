@@ -16,10 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
 from .. import _validate as v
+from .._lazy import lazy_module
 from .._errors import ParameterError
+
+linalg = lazy_module("scipy.linalg")   # imported on first use: reading a scenario needs none
 
 __all__ = ["StateFeedbackDesign", "lqr_design", "check_weights"]
 

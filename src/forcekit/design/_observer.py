@@ -36,13 +36,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
 import warnings
 
 from .. import _validate as v
+from .._lazy import lazy_module
 from .._deprecation import renamed_keyword
 from .._errors import ParameterError
+
+linalg = lazy_module("scipy.linalg")   # imported on first use: reading a scenario needs none
 
 __all__ = ["ObserverDesign", "butterworth_poles", "place_observer", "butterworth_observer",
            "kalman_observer"]

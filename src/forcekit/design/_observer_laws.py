@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import _validate as v
 from .._errors import ParameterError
-from . import _kernels as k
+from . import _layout as k
 from ._controller import Controller, check_limits
 from ._lqr import StateFeedbackDesign
 from ._observer import ObserverDesign

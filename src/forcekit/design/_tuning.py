@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .. import _validate as v
 from .._errors import ParameterError
@@ -168,6 +167,8 @@ def _solve_K(model, stiffness, D, R, q3, q4) -> float:
                 f"{f(K_MAX) + stiffness:.6g}] Nm/rad of l1 + l3 for K in [{K_min:g}, {K_MAX:g}] with "
                 f"D = {D:.6g}, R = {R:g}, q3 = {q3:g}, q4 = {q4:g}")
         K_lo, K_hi = K_hi, min(10.0 * K_hi, K_MAX)
+    from scipy.optimize import brentq  # scipy.optimize costs ~0.3 s to import: only here
+
     return brentq(f, K_lo, K_hi, xtol=1e-300, rtol=1e-14, maxiter=200)
 
 
@@ -182,6 +183,8 @@ def _solve_D(model, zeta, K, R, q3, q4) -> float:
         if i > 0 and (vals[-2] - zeta) * (z - zeta) < 0:
             def g(Dx):
                 return _zeta(model, K, Dx, R, q3, q4) - zeta
+
+            from scipy.optimize import brentq
 
             D_root = brentq(g, _D_GRID[i - 1], D, xtol=1e-300, rtol=1e-14, maxiter=200)
             achieved = g(D_root) + zeta

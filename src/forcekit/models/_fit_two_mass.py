@@ -29,8 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from .._errors import ParameterError
 from ._two_mass import TransferParameters, TwoMassJoint
@@ -84,6 +82,8 @@ def _sampled_response(Ac: np.ndarray, Bc: np.ndarray, Cc: np.ndarray, Ts: float,
     n = Ac.shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n] = Ac * Ts, Bc * Ts
+    import scipy.linalg
+
     E = scipy.linalg.expm(M)            # exact ZOH: [Phi, Gamma; 0, 1] (Van Loan)
     Ad, Bd = E[:n, :n], E[:n, n]
     Z = z[:, None, None] * np.eye(n) - Ad
@@ -222,6 +222,8 @@ def fit_two_mass(A, B, Ts: float, *, name: str = "") -> TwoMassFit:
         return np.concatenate([e.real, e.imag]) * (1.0 + 10.0 * outside) + outside
 
     best = None
+    import scipy.optimize  # ~0.3 s to import: only when a polynomial model is fitted
+
     for inv_T, zz, wz, zp, wp in _starts(A, B, Ts):
         # K enters linearly: its least-squares value for the other start values
         g = response(np.array([1.0, inv_T, zz, wz, zp, wp])) * weight

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg import matrix_balance
 
 from .._errors import ParameterError
 from ._two_mass import TwoMassJoint
@@ -129,6 +128,8 @@ def _channel_tf(system, out: int, inp: int):
         A, B, C, D = (np.asarray(m, float) for m in (sub.A, sub.B, sub.C, sub.D))
         n = A.shape[0]
         if n:
+            from scipy.linalg import matrix_balance
+
             _, (scale, _) = matrix_balance(A, separate=True, permute=False)
             A, B, C = A / scale[:, None] * scale[None, :], B / scale[:, None], C * scale[None, :]
         a = np.real(np.poly(np.linalg.eigvals(A))) if n else np.ones(1)

@@ -146,7 +146,7 @@ def _padded(values: np.ndarray, n: int) -> np.ndarray:
 
 def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The observer's estimate of the motor velocity at each sample (observer-based laws)."""
-    from ..design._kernels import OB_S_XH
+    from ..design._layout import OB_S_XH
     from ..design._observer_laws import _ObserverLaw
 
     if not isinstance(getattr(run, "controller", None), _ObserverLaw):
@@ -158,7 +158,7 @@ def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
 def _inner_reference(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The position reference r the force loop gives the inner loop (direct force control)."""
     from ..design import DirectForceController, ObserverDirectForceController
-    from ..design._kernels import DF_S_QREF, OB_S_RPOS
+    from ..design._layout import DF_S_QREF, OB_S_RPOS
 
     controller = getattr(run, "controller", None)
     if isinstance(controller, ObserverDirectForceController):

@@ -272,7 +272,7 @@ def step_overshoot(run: RunSpec, result: SimulationResult, after: float | None, 
 def position_limit_headroom(run: RunSpec, result: SimulationResult, after: float | None) -> float:
     """Distance (rad) the inner-loop position reference r kept from its nearer limit;
     <= 0 iff r reached a limit (observer-based direct force control, eq. (6.10))."""
-    from ..design._kernels import OB_S_RPOS
+    from ..design._layout import OB_S_RPOS
     from ._replay import replay
 
     states, _ = replay(run.controller, result)

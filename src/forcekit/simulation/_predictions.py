@@ -23,12 +23,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._errors import ParameterError
-from ..analysis import LoopEquilibrium, observer_loop_equilibrium
 from ..design import (ObserverComplianceController, ObserverDirectForceController,
                       ObserverImpedanceController, impedance_equilibrium)
 from ..signals import Constant, Signal, Steps
 
 if TYPE_CHECKING:
+    from ..analysis import LoopEquilibrium
     from ._scenario import RunSpec
 
 __all__ = ["predicted", "equilibrium_at", "is_observer_law", "NOMINAL_DIFFERS"]
@@ -77,6 +77,10 @@ def equilibrium_at(run: RunSpec, t: float, *, external_force: float | None = Non
 
 
 def _solve(run: RunSpec, ctrl, t: float, external_force: float | None) -> LoopEquilibrium | None:
+    # forcekit.analysis (with CVXPY's and linprog's imports) loads when a prediction is
+    # made, not when a scenario file is read
+    from ..analysis import observer_loop_equilibrium
+
     reference = _at(run.reference, t)
     xc = _at(run.surface, t)
     fext = _at(run.external_force, t) if external_force is None else float(external_force)

@@ -86,7 +86,6 @@ from ._scenario_controllers import (ALL_CONTROLLER_TYPES, CONTROLLER_TYPES,  # n
 from ._scenario_fields import (SIGNAL_TYPES, _build, _fail, _integer, _is_zero,  # noqa: F401
                                _keyed, _missing, _number, _only_keys, _renamed_key, _run_signal,
                                _signal, _table, _text)
-from ._simulator import simulate
 
 __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
            "Metric", "METRICS", "load_scenario", "list_scenarios", "register_scenario",
@@ -495,6 +494,8 @@ class Scenario:
         progress : callable, optional
             Called with 1 after each finished run.
         """
+        from ._simulator import simulate   # the compiled engine loads here, not with the schema
+
         outcomes: list[RunOutcome] = []
         for spec in self.runs:
             result = simulate(
