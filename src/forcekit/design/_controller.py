@@ -125,7 +125,7 @@ class Controller(ABC):
     def step(self, state: np.ndarray, measurement: Measurement | np.ndarray) -> float:
         """One sample: update ``state`` in place and return the torque command (Nm)."""
         m = measurement.to_array() if isinstance(measurement, Measurement) else measurement
-        return compiled_step()(self.kind, self._packed, state, m)
+        return (_COMPILED_STEP or compiled_step())(self.kind, self._packed, state, m)
 
     def session(self, position0: float, reference0: float = 0.0) -> ControllerSession:
         """A stateful stepper for a fixed-rate loop."""
