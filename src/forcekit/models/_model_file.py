@@ -199,12 +199,17 @@ def _check_theta(origin: str, values: tuple[float, ...], phys: Mapping[str, floa
                              "conditioned)")
 
 
+def _known_keys(origin: str, table: Mapping[str, Any], allowed, note: str = "") -> None:
+    """ScenarioError naming the first key of ``table`` that is not ``allowed``."""
+    for key in table:
+        if key not in allowed:
+            raise ScenarioError(f"{origin}: unknown key model.{key} = {table[key]!r}: expected one "
+                                f"of {', '.join(sorted(allowed))}{note}")
+
+
 def _polynomial(origin: str, table: Mapping[str, Any], structure: str, max_residual: float) -> TwoMassJoint:
     """A polynomial model file (identify --structure arx/armax) fitted by a two-mass joint."""
-    for key in table:
-        if key not in _POLYNOMIAL_KEYS:
-            raise ScenarioError(f"{origin}: unknown key model.{key} = {table[key]!r}: expected one "
-                                f"of {', '.join(sorted(_POLYNOMIAL_KEYS))} (structure = {structure!r})")
+    _known_keys(origin, table, _POLYNOMIAL_KEYS, f" (structure = {structure!r})")
     name = _text(origin, table, "name")
     _text(origin, table, "source")
     Ts = _number(origin, "model.Ts", table.get("Ts"))
@@ -283,10 +288,7 @@ def model_from_mapping(data: Mapping[str, Any], *, origin: str = "<model>",
         raise _fail(origin, "model", table, "a table")
     if "structure" in table:
         return _structure(origin, table, max_residual)
-    for key in table:
-        if key not in _MODEL_KEYS:
-            raise ScenarioError(f"{origin}: unknown key model.{key} = {table[key]!r}: expected one of "
-                                f"{', '.join(sorted(_MODEL_KEYS))}")
+    _known_keys(origin, table, _MODEL_KEYS)
     name = _text(origin, table, "name")
     _text(origin, table, "source")
     for key in ("physical", "transfer"):
