@@ -91,6 +91,16 @@ def test_log_without_rows_reads_back(tmp_path):
     assert log.summary()["duration_s"] is None
 
 
+def test_a_new_log_does_not_inherit_stale_events(tmp_path):
+    # a log replaced with --overwrite (or deleted by hand) may leave its events file: the
+    # new log's events must be its own, not appended to the old run's
+    path = tmp_path / "run.fklog"
+    _write(path, _table(10))
+    path.unlink()
+    _write(path, _table(10))
+    assert [e["event"] for e in read_log(path).events].count("start") == 1
+
+
 def test_flush_makes_a_partial_batch_readable(tmp_path):
     path = tmp_path / "f.fklog"
     with FlightRecorder(path, COLUMNS, batch_rows=100, fsync_interval=10.0) as rec:

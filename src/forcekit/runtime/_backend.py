@@ -27,7 +27,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from scipy.optimize import brentq
 
 from .._errors import DivergenceError, ParameterError
 from ..design._measurement import M_F, M_Q, M_X
@@ -121,6 +120,7 @@ class SimulatedJoint(RobotBackend):
         self._n_cycles = n_cycles
         self._states = np.full((n, self._x.size), np.nan)
         self._forces = np.full(n, np.nan)
+        self._states[0], self._forces[0] = self._x, self._plant.force(self._x, 0)
         self.stopped = False
 
     def _started(self):
@@ -134,20 +134,16 @@ class SimulatedJoint(RobotBackend):
         if k >= self._states.shape[0]:
             raise ParameterError(f"SimulatedJoint: read beyond the {self._states.shape[0]} "
                                  "cycles it was started for")
-        force = self._plant.force(x, k)
+        force = self._forces[k]          # recorded with the state by start() or write()
         m[M_Q] = self._q_sensor.measure(float(x[0]), k)
         m[M_F] = self._f_sensor.measure(force, k)
         m[M_X:M_X + 4] = x[:4] if run.allow_true_state else math.nan
-        self._states[k], self._forces[k] = x, force
         return True
 
     def warm_up(self) -> None:
-        """Load the compiled exponential and the root finder of the contact path, moving nothing."""
+        """Load the compiled exponential of the contact path, moving nothing."""
         run = self._started()
-        Maug = run.Maug[-1]
-        expm_scaled(Maug, 0.5 * run.grid.h)
-        brentq(lambda s: float(expm_scaled(Maug, s)[0, 0]) * 0.0 + s - 0.25, 0.0, 1.0,
-               xtol=1e-15, rtol=1e-15)
+        expm_scaled(run.Maug[-1], 0.5 * run.grid.h)
 
     def write(self, torque: float) -> None:
         run = self._started()

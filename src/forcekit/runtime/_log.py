@@ -136,7 +136,8 @@ class FlightRecorder:
             self._file.flush()
             os.fsync(self._file.fileno())
             _sync_dir(path.parent)
-            self._events = open(_events_path(path), "a", encoding="utf-8")
+            # the log is new, so an events file beside it is a stale one of an earlier log
+            self._events = open(_events_path(path), "w", encoding="utf-8")
         except BaseException:
             self._file.close()
             path.unlink()

@@ -240,14 +240,8 @@ class _IoWatchdog:
                                   f"backend.{what}() blocked for more than {self.timeout * 1e3:.3g} ms "
                                   "(io_timeout): zero torque commanded and the robot stopped by the "
                                   "watchdog while the call hung")
-            actions = {}
-            for name, call in (("zero torque", lambda: self._backend.write(0.0)),
-                               ("stop", self._backend.stop)):
-                try:
-                    call()
-                    actions[name] = "done"
-                except Exception as exc:          # noqa: BLE001 - recorded, the other still tried
-                    actions[name] = f"{type(exc).__name__}: {exc}"
+            errors = _safe_stop(self._backend, already=False)
+            actions = {name: errors.get(name, "done") for name in ("zero torque", "stop")}
             if self._recorder is not None:
                 try:
                     self._recorder.event("watchdog", what=f"{what} blocked", cycle=cycle, t=t,
@@ -434,12 +428,12 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                 written += 1
             elif not stepped:
                 u = 0.0                 # not asked: the zero the loop commands on stopping
-            rows[k % size] = (k, t, q, f, r, u, torque, late, missed, code,
-                              0 if fault is None else fault.code)
+            row = rows[k % size] = (k, t, q, f, r, u, torque, late, missed, code,
+                                    0 if fault is None else fault.code)
             row_done = True
             if recorder is not None:
                 phase = "log"
-                recorder.append(rows[k % size])
+                recorder.append(row)
             if progress is not None and written - reported >= every:
                 progress(written - reported)
                 reported = written
