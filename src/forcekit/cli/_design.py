@@ -109,19 +109,6 @@ def load_design_model(path: Path | None):
     return model, fit
 
 
-def _check_model_numerics(path: Path | None, model) -> None:
-    """A model whose matrices overflow the linear algebra is bad input, not a crash."""
-    import numpy as np
-
-    with np.errstate(all="ignore"):
-        A = np.asarray(model.A, dtype=float)
-        ctrb = np.column_stack([np.linalg.matrix_power(A, i) @ model.B for i in range(4)])
-    if not np.all(np.isfinite(ctrb)):
-        where = str(path) if path is not None else "the model"
-        raise ParameterError(f"{where}: theta = {list(model.theta)}: the controllability matrix "
-                             "[B AB A^2B A^3B] overflows: expected parameters of a sane size")
-
-
 def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: float = 0.01,
                     q4: float = 0.01, observer: str = "butterworth:110", Ts: float = 0.005,
                     model_path: Path | None = None) -> dict[str, Any]:
@@ -143,8 +130,7 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
                              "(c = (l1 + l3)/K, eq. (6.8))")
     Ts = _validate.positive("--Ts", Ts)
     obs = parse_observer(observer)
-    model, fit = load_design_model(model_path)
-    _check_model_numerics(model_path, model)
+    model, fit = load_design_model(model_path)   # theta magnitudes are bounded by the loader
     try:
         feedback = design.lqr_design(model, K, D, R, q3, q4)
     except np.linalg.LinAlgError as exc:        # the solvers' own, for an extreme model

@@ -56,7 +56,7 @@ def read_csv(cls: type[IODataset], path: str | Path, *, input: str | Sequence[st
     """
     path = Path(path)
     # numbers that pyarrow parses are ASCII: only the header and the slow path decode
-    data = _read_bytes(path, "CSV", check_utf8=False)
+    data = _read_bytes(path, "CSV")
     meta, header, body = _csv_head(path, data)
     try:
         columns = _csv_columns_arrow(header, body)
@@ -293,9 +293,9 @@ def _as_names(role: str, value: Any) -> tuple[str, ...]:
     return names
 
 
-def _read_bytes(path: Path, what: str, *, check_utf8: bool = True) -> bytes:
-    """The file's bytes without a UTF-8 byte-order mark, checked to be UTF-8 text
-    (unless the caller decodes them itself: ``check_utf8=False``)."""
+def _read_bytes(path: Path, what: str) -> bytes:
+    """The file's bytes without a UTF-8 byte-order mark (refused if binary; the caller
+    decodes them, :func:`_read_text`, or hands them to a parser that does)."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -304,8 +304,6 @@ def _read_bytes(path: Path, what: str, *, check_utf8: bool = True) -> bytes:
         raise ScenarioError(f"{path}: cannot read the {what} file: {exc}") from None
     if b"\x00" in data[:4096]:
         raise ScenarioError(f"{path}: a binary file: expected a {what} file")
-    if check_utf8:
-        _decode(path, what, data)
     return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from .._errors import ParameterError
+from .._deprecation import renamed_keyword
 
 __all__ = ["ContactSpring", "IRB2000_LEVER_ARM"]
 
@@ -85,14 +85,8 @@ class ContactSpring:
 
     def __init__(self, k: float = 5.0, damping: float = 0.0, lever_arm: float = _DEFAULT,  # type: ignore[assignment]
                  *, load_gain: float | None = None) -> None:
-        if load_gain is not None:
-            if lever_arm is not _DEFAULT:
-                raise ParameterError(
-                    f"ContactSpring(lever_arm={lever_arm!r}, load_gain={load_gain!r}): expected only "
-                    "lever_arm (load_gain is its deprecated name)")
-            warnings.warn("ContactSpring(load_gain=...) is deprecated: use lever_arm (m, the same "
-                          "quantity: torque on the arm per newton)", DeprecationWarning, stacklevel=2)
-            lever_arm = load_gain
+        lever_arm = renamed_keyword("ContactSpring", "lever_arm", lever_arm, "load_gain", load_gain,
+                                    new_default=_DEFAULT)
         if lever_arm is _DEFAULT:
             lever_arm = IRB2000_LEVER_ARM
         object.__setattr__(self, "k", v.positive("ContactSpring.k", k))

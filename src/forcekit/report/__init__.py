@@ -85,7 +85,6 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
-    # a study's module registers its class again when it loads (replace=True there too)
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
 
 

@@ -55,7 +55,7 @@ from ..identification._initial import (FrequencyResponseEstimate, ResonanceEstim
                                        step_response_parameters)
 from ..models import PositionSensor, irb2000_joint1
 from ..models._two_mass import TwoMassJoint
-from ..simulation import CheckResult, ScenarioOutcome, register_scenario
+from ..simulation import CheckResult, ScenarioOutcome
 
 __all__ = ["Chapter4Study", "Chapter4Outcome", "CH4_SENSOR", "RIPPLE_SENSOR", "plot_step_response",
            "plot_prbs", "plot_bode", "plot_pole_zero", "plot_validation"]
@@ -499,6 +499,3 @@ def plot_validation(o: Chapter4Outcome):
         ax.grid(True, **_GRID)
     ax2.set_xlim(0, float(d.t[-1]))
     return fig
-
-
-register_scenario("ch4", Chapter4Study, replace=True)

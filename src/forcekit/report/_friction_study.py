@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..models import JointFriction
-from ..simulation import CheckResult, ScenarioOutcome, load_scenario, register_scenario, simulate
+from ..simulation import CheckResult, ScenarioOutcome, load_scenario, simulate
 
 __all__ = ["FrictionStudy", "FIG_7_3_FRICTION", "torque_ramp"]
 
@@ -175,6 +175,3 @@ def _plot(ramp, releases):
     for ax in (axu, axq, axw, ax_rel):
         ax.grid(True, color="0.9")
     return fig
-
-
-register_scenario(NAME, FrictionStudy, replace=True)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..identification import ARMAX, ARX, IODataset, RigidJointIDIM, load_emps
 from ..identification._idim import simulate_emps
-from ..simulation import CheckResult, ScenarioOutcome, register_scenario, within_tolerance
+from ..simulation import CheckResult, ScenarioOutcome, within_tolerance
 
 __all__ = ["MeasuredDataStudy", "data_directory"]
 
@@ -156,6 +156,3 @@ def _plot_arm(val, models):
     ax.grid(True, color="0.9")
     fig.tight_layout()
     return fig
-
-
-register_scenario(NAME, MeasuredDataStudy, replace=True)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..design import impedance_equilibrium
 from ..multibody import PlanarArm, TaskSpaceImpedance, simulate_arm
-from ..simulation import CheckResult, ScenarioOutcome, register_scenario
+from ..simulation import CheckResult, ScenarioOutcome
 
 __all__ = ["MultibodyStudy"]
 
@@ -117,6 +117,3 @@ def _plot(runs, arm):
         ax.grid(True, color="0.9")
     fig.tight_layout()
     return fig
-
-
-register_scenario(NAME, MultibodyStudy, replace=True)

@@ -33,7 +33,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from ..runtime import SafetyLimits, SimulatedJoint, read_log, run_loop
-from ..simulation import CheckResult, ScenarioOutcome, load_scenario, register_scenario, simulate
+from ..simulation import CheckResult, ScenarioOutcome, load_scenario, simulate
 
 __all__ = ["RuntimeStudy"]
 
@@ -173,6 +173,3 @@ def _plot_stop(rep):
         ax.grid(True, color="0.9")
     fig.tight_layout()
     return fig
-
-
-register_scenario(NAME, RuntimeStudy, replace=True)

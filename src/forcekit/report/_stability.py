@@ -36,7 +36,7 @@ import numpy as np
 
 from ..models import irb2000_joint1
 from ..models._two_mass import TwoMassJoint
-from ..simulation import CheckResult, ScenarioOutcome, register_scenario
+from ..simulation import CheckResult, ScenarioOutcome
 
 __all__ = ["PiecewiseQuadraticStudy", "PopovStudy", "StabilityOutcome", "THESIS_A1_BAR",
            "THESIS_A2", "plot_cells"]
@@ -390,7 +390,3 @@ class PopovStudy:
         return StabilityOutcome(name=self.name, title=self.title, source=self.source, runs=(),
                                 checks=checks, figures=((self.name, lambda: plot_popov(res)),),
                                 notes=notes, rows=rows, details=res)
-
-
-register_scenario("stability-5.4", PiecewiseQuadraticStudy, replace=True)
-register_scenario("popov-fig6.2", PopovStudy, replace=True)

@@ -98,8 +98,7 @@ from ..design import (ObserverImpedanceController, butterworth_observer, impedan
 from ..design._observer import ObserverDesign
 from ..models import ContactSpring, PositionSensor, irb2000_joint1
 from ..models._two_mass import TwoMassJoint
-from ..simulation import (CheckResult, RunOutcome, SimulationResult, register_scenario, replay,
-                          simulate)
+from ..simulation import CheckResult, RunOutcome, SimulationResult, replay, simulate
 from ._velocity_estimators import (SensitivityCase, VelocityEstimates, VelocityStudyOutcome,
                                    filtered_derivative, observer_estimates, observer_load_bias)
 from ._velocity_figures import plot_sensitivity, plot_velocity_estimates
@@ -410,6 +409,3 @@ class VelocityEstimationStudy:
                       lambda: plot_sensitivity(rows_t, self.required_ratio))),
             estimates=est, sensitivity=rows_t, transient_until=self.transient_until,
             load_bias=bias)
-
-
-register_scenario("velocity-estimation", VelocityEstimationStudy, replace=True)

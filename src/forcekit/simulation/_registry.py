@@ -158,12 +158,6 @@ def scenario_catalogue() -> tuple[CatalogueEntry, ...]:
     return tuple(entries)
 
 
-#: What each command does with a scenario (for :func:`scenario_commands`).
-COMMANDS = {
-    "simulate": "simulate its runs, print final states and checks (forcekit simulate NAME)",
-    "run": "step one of its runs in the real-time loop (forcekit run NAME)",
-    "reproduce": "evaluate it in the report (forcekit reproduce --scenario NAME)",
-}
 #: The commands that take a scenario file.
 FILE_COMMANDS = ("simulate", "run", "reproduce")
 

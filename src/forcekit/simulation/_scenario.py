@@ -80,6 +80,7 @@ from ..models._two_mass import TwoMassJoint
 from ..signals import Constant, Signal, Steps
 from ._metrics import METRICS, Metric
 from ._predictions import predicted as _predicted
+from ._registry import _REGISTERED, FILE_COMMANDS, scenario_directory, validate_name  # noqa: F401
 from ._result import SimulationResult
 from ._scenario_controllers import (ALL_CONTROLLER_TYPES, CONTROLLER_TYPES,  # noqa: F401
                                     OBSERVER_CONTROLLER_TYPES, parse_controller)
@@ -88,9 +89,7 @@ from ._scenario_fields import (SIGNAL_TYPES, _build, _fail, _integer, _is_zero, 
                                _signal, _table, _text)
 
 __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
-           "Metric", "METRICS", "load_scenario", "list_scenarios", "register_scenario",
-           "scenario_directory", "STATUSES", "scenario_commands", "require_command",
-           "within_tolerance", "validate_name"]
+           "Metric", "METRICS", "STATUSES", "within_tolerance"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
 DEFAULT_PANELS = ("position", "velocity", "force")
@@ -347,7 +346,7 @@ class Scenario:
     friction: JointFriction | None = None
 
     #: The commands that take a scenario file (see :func:`scenario_commands`).
-    commands = ("simulate", "run", "reproduce")
+    commands = FILE_COMMANDS
 
     @property
     def run_count(self) -> int:
@@ -716,9 +715,3 @@ def _status(origin: str, chk: Mapping, p: str) -> tuple[str, str, str]:
     return status, text if needs == "assumption" else "", text if needs == "reason" else ""
 
 
-
-# --- the registry (in ._registry: cheap to import) ----------------------------------
-
-from ._registry import (_REGISTERED, COMMANDS, NAME_RULE, _natural, _scenario_files,  # noqa: E402,F401
-                        list_scenarios, load_scenario, register_scenario, require_command,
-                        scenario_commands, scenario_directory, validate_name)
