@@ -37,7 +37,7 @@ from typing import Any
 from ._errors import ParameterError, ScenarioError
 
 __all__ = ["atomic_path", "atomic_write_text", "atomic_write_bytes", "read_toml", "json_safe",
-           "join_under", "output_folder", "check_output_file", "MANIFEST_NAME"]
+           "join_under", "output_folder", "check_output_file", "require_parent", "MANIFEST_NAME"]
 
 #: the record, in an ``--out`` folder, of the files forcekit wrote there
 MANIFEST_NAME = ".forcekit-outputs"
@@ -67,11 +67,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     folder = _ACTIVE.get()
     if folder is not None:
         folder.admit(path)
-    else:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise _named(exc, path.parent) from None
+    try:    # an --out folder appears with its first file, not before (errors leave no trace)
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _named(exc, path.parent) from None
     try:
         # keep the real suffix: writers such as matplotlib pick the format from it
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
@@ -135,12 +134,17 @@ def check_output_file(path: str | Path, *, option: str, overwrite: bool = False)
     path = Path(path)
     if path.is_dir():
         raise ParameterError(f"{option} {path}: is a folder; expected a file name")
-    if not path.parent.is_dir():
-        raise ParameterError(f"{option} {path}: folder {path.parent} does not exist (create it "
-                             "first: an output file's folder is not created)")
+    require_parent(path, option=option)
     if path.exists() and not overwrite:
         raise ParameterError(f"{option} {path}: exists; pass --overwrite to replace it")
     return path
+
+
+def require_parent(path: Path, *, option: str) -> None:
+    """ParameterError naming ``option`` unless the folder of the FILE ``path`` exists."""
+    if not path.parent.is_dir():
+        raise ParameterError(f"{option} {path}: folder {path.parent} does not exist (create it "
+                             "first: an output file's folder is not created)")
 
 
 class _OutFolder:
@@ -159,7 +163,7 @@ class _OutFolder:
     def _name(self, path: Path) -> str:
         return path.resolve().relative_to(self.folder.resolve()).as_posix()
 
-    def admit(self, path: Path, *, create: bool = True) -> None:
+    def admit(self, path: Path) -> None:
         if not _inside(path, self.folder):
             raise ParameterError(f"{path}: outside {self.option} {self.folder}; forcekit writes only "
                                  "inside the folder it is given")
@@ -172,11 +176,6 @@ class _OutFolder:
                 raise ParameterError(f"{self.option} {self.folder}: {name} exists and forcekit did not "
                                      f"write it (not in {MANIFEST_NAME}); it is not replaced: move it "
                                      f"away or choose another {self.option}")
-        if create:      # the folder appears with its first file, not before (errors leave no trace)
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise _named(exc, path.parent) from None
 
     def record(self, path: Path) -> None:
         self.written.add(self._name(path))
@@ -184,10 +183,9 @@ class _OutFolder:
     def save(self) -> None:
         if not self.written:
             return
-        text = json.dumps({"files": sorted(self.known | self.written)}, indent=1) + "\n"
-        tmp = self.manifest.with_name(f"{MANIFEST_NAME}.tmp-{os.getpid()}")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, self.manifest)
+        # called after the guard is released, so this write is not itself guarded
+        atomic_write_text(self.manifest, json.dumps({"files": sorted(self.known | self.written)},
+                                                    indent=1) + "\n")
 
 
 _ACTIVE: contextvars.ContextVar[_OutFolder | None] = contextvars.ContextVar("forcekit_out", default=None)
@@ -213,7 +211,7 @@ def output_folder(folder: str | Path, *, option: str = "--out", overwrite: bool 
         raise ParameterError(f"{option} {folder}: is a file; expected a folder")
     guard = _OutFolder(folder, option, overwrite)
     for name in names:
-        guard.admit(join_under(folder, name, option=option), create=False)
+        guard.admit(join_under(folder, name, option=option))
     token = _ACTIVE.set(guard)
     try:
         yield folder

@@ -112,12 +112,9 @@ OverwriteOption = Annotated[bool, typer.Option("--overwrite", is_eager=True, hel
 def output_file_option(ctx: typer.Context, param: typer.CallbackParam, value):
     """Callback of a FILE output option: its folder must exist; an existing file needs --overwrite."""
     if value is not None:
-        option = max(param.opts, key=len)
-        try:
-            check_output_file(value, option=option, overwrite=bool(ctx.params.get("overwrite")))
-        except ForcekitError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(code=2) from None
+        with _errors_exit_2():
+            check_output_file(value, option=max(param.opts, key=len),
+                              overwrite=bool(ctx.params.get("overwrite")))
     return value
 
 

@@ -391,7 +391,7 @@ def map_command(
     old_D: Annotated[Optional[str], typer.Option("--D", hidden=True)] = None,
 ) -> None:
     """Certify every point of a parameter grid and simulate it; write OUT/map.png and OUT/map.csv."""
-    from .._io import atomic_write_bytes, atomic_write_text, join_under, output_folder
+    from .._io import atomic_write_bytes, atomic_write_text, join_under, output_folder, require_parent
     from ..analysis._maps import check_store
     from ..analysis._map_values import MAP_KINDS, MapSpec, parse_axis
     from ..analysis._maps import run_map
@@ -444,9 +444,8 @@ def map_command(
         spec = MapSpec(kind, axes, fixed, model=_model(model))
         if len(axes) > 2:
             raise ParameterError(f"{len(axes)} axes ({', '.join(axes)}): the figure shows at most two")
-        if store is not None and not store.parent.is_dir():
-            raise ParameterError(f"--store {store}: folder {store.parent} does not exist (create it "
-                                 "first: an output file's folder is not created)")
+        if store is not None:
+            require_parent(store, option="--store")    # an existing store is resumed
         names = ("map.png", "map.csv", "map.json")
         with output_folder(out, overwrite=overwrite, names=names):
             store = store or join_under(out, "map.jsonl")

@@ -144,13 +144,11 @@ def _print_outcome(outcome: Any) -> None:
                       _fmt(pred.get("x_inf")), _fmt(pred.get("F_inf")))
     console.print(table)
     if outcome.checks:
-        from ..report._check_text import breakdown, tally, verdict
+        from ..report._check_text import tally
 
         console.print(_checks_table(outcome.checks, with_scenario=False))
         counts = tally(outcome.checks)
-        kind, headline = verdict(counts)
-        style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]
-        console.print(f"[{style}]{escape(headline)}[/] ({escape(breakdown(counts))})")
+        _print_verdict(console, counts)
 
 
 def _checks_table(checks, with_scenario: bool = True) -> Table:
@@ -200,7 +198,6 @@ def reproduce_command(
     """
     from .._io import output_folder
     from ..report import reproduce
-    from ..report._check_text import breakdown, verdict
 
     with _errors_exit_2(), output_folder(out, overwrite=overwrite, names=("results.json", "index.html")):
         summary = reproduce(out, scenarios=only or None,
@@ -208,10 +205,16 @@ def reproduce_command(
     console = _console()
     console.print(_checks_table(summary.checks))
     counts = summary.counts
-    kind, headline = verdict(counts)
-    style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]
-    console.print(f"[{style}]{escape(headline)}[/] ({escape(breakdown(counts))}); report: "
-                  f"{escape(str(summary.out_dir / 'index.html'))}")
+    _print_verdict(console, counts, f"; report: {summary.out_dir / 'index.html'}")
     for reason in dict.fromkeys(c.reason for c in summary.checks if c.status == "skipped"):
         console.print(f"[yellow]skipped[/]: {escape(reason)}")
     raise typer.Exit(code=summary.exit_status)
+
+
+def _print_verdict(console, counts, tail: str = "") -> None:
+    """The one-line verdict with the count of each class, coloured by the worst outcome."""
+    from ..report._check_text import breakdown, verdict
+
+    kind, headline = verdict(counts)
+    style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]
+    console.print(f"[{style}]{escape(headline)}[/] ({escape(breakdown(counts))}){escape(tail)}")

@@ -478,7 +478,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
         counts = dict(supervisor.counts, dropouts=dropouts)
         if recorder is not None:
             late_error = _close_log(recorder, fault, error, stop_errors, status, written, wall,
-                                    counts, pending, log_error)
+                                    counts, pending)
             if late_error is not None and fault is None:
                 # the run ended but its record did not reach the disk: an I/O fault all the same
                 supervisor.stop("log error", k, slot * Ts,
@@ -519,8 +519,8 @@ def _dropout_fields(first: int, t: float, end: int, kinds: set) -> dict:
             "kinds": sorted("stale" if c == 1 else "non-finite" for c in kinds)}
 
 
-def _close_log(recorder, fault, error, stop_errors, status, written, wall, counts, pending,
-               log_error) -> OSError | None:
+def _close_log(recorder, fault, error, stop_errors, status, written, wall, counts,
+               pending) -> OSError | None:
     """The closing events and the end of the stream; a failing log does not hide the run's end.
 
     Returns the I/O error that closing the log met (None if it closed cleanly).
@@ -542,5 +542,5 @@ def _close_log(recorder, fault, error, stop_errors, status, written, wall, count
     try:
         recorder.close(status=status, cycles=written, wall_seconds=wall, counts=counts)
     except OSError as exc:
-        return None if log_error is not None else exc
+        return exc
     return None
