@@ -156,10 +156,15 @@ class Table:
         return np.interp(np.asarray(t, float), self.times, self.values)
 
     def derivative(self, t: np.ndarray) -> np.ndarray:
-        slopes = np.diff(self.values) / np.diff(self.times)
-        i = np.searchsorted(np.array(self.times), np.asarray(t, float), side="right") - 1
-        inside = (i >= 0) & (i < slopes.size)
-        return np.where(inside, slopes[np.clip(i, 0, slopes.size - 1)], 0.0)
+        return _linear_slopes(np.array(self.times), np.array(self.values), t)
+
+
+def _linear_slopes(times: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The slope of the linear interpolation of (times, values) at t; 0 outside the table."""
+    slopes = np.diff(values) / np.diff(times)
+    i = np.searchsorted(times, np.asarray(t, float), side="right") - 1
+    inside = (i >= 0) & (i < slopes.size)
+    return np.where(inside, slopes[np.clip(i, 0, slopes.size - 1)], 0.0)
 
 
 def describe(value: Any) -> str:
@@ -251,10 +256,7 @@ class Interpolated:
     def derivative(self, t: np.ndarray) -> np.ndarray:
         if self.hold == "zoh" or self.times.size < 2:
             return np.zeros(np.shape(t))
-        slopes = np.diff(self.values) / np.diff(self.times)
-        i = np.searchsorted(self.times, np.asarray(t, float), side="right") - 1
-        inside = (i >= 0) & (i < slopes.size)
-        return np.where(inside, slopes[np.clip(i, 0, slopes.size - 1)], 0.0)
+        return _linear_slopes(self.times, self.values, t)
 
 
 @dataclass(frozen=True, eq=False)

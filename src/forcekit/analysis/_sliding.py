@@ -121,7 +121,7 @@ def _sliding_lp(G, g, hbar, phi_plus, phi_minus, sign: float):
     n = G.shape[1]
     Gn, gn = poly.normalise(G, g) if G.shape[0] else (G, g)
     offsets = [abs(phi_plus[1]), abs(phi_minus[1])]
-    frame = max([1.0] + [float(v) for v in np.abs(gn)] + [abs(hbar[n])])
+    frame = poly._frame(np.append(gn, hbar[n]))
     rows, rhs = [], []
     for k in range(Gn.shape[0]):
         rows.append(np.append(-Gn[k], 0.0))               # G x + g >= 0
@@ -176,7 +176,7 @@ def sliding_facets(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray) 
 def _unit_rows(G: np.ndarray, g: np.ndarray) -> np.ndarray:
     if not G.shape[0]:
         return np.zeros((0, G.shape[1] + 1))
-    return np.hstack([G, g[:, None]]) / np.linalg.norm(G, axis=1)[:, None]
+    return np.column_stack(poly.normalise(G, g))
 
 
 def _has_row(rows: np.ndarray, wanted: np.ndarray) -> bool:

@@ -195,18 +195,18 @@ def _frequencies(poles_zeros: np.ndarray) -> np.ndarray:
     return np.logspace(math.log10(lo) - 2, math.log10(hi) + 2, 400)
 
 
-def _structure_hint(system) -> str:
-    """Where a 4-state SISO realisation leaves the literal (4.5) coordinates."""
+def _exact_or_hint(system, name: str) -> tuple[TwoMassJoint | None, str]:
+    """A 4-state SISO realisation read exactly when it is in the (4.5) coordinates, else
+    (None, where it leaves them) for the error messages; (None, "") for other systems."""
     import control
 
     if not isinstance(system, control.StateSpace) or system.nstates != 4 or system.ninputs != 1 \
             or system.noutputs != 1:
-        return ""
+        return None, ""
     try:
-        TwoMassJoint._from_exact_realisation(system)
+        return TwoMassJoint._from_exact_realisation(system, name=name), ""
     except ParameterError as exc:
-        return f" (nor is it in the coordinates of (4.5): {exc})"
-    return ""
+        return None, f" (nor is it in the coordinates of (4.5): {exc})"
 
 
 def two_mass_from_lti(system, *, torque: str = "tau", load: str | None = "load",
@@ -262,10 +262,8 @@ def two_mass_from_lti(system, *, torque: str = "tau", load: str | None = "load",
         raise _fail(f"no input {torque!r}: expected the motor torque among the inputs")
     if "motor_angle" not in outs:
         raise _fail(f"no output {motor_angle!r}: expected the motor angle among the outputs")
-    hint = _structure_hint(system)
-    if hint == "" and isinstance(system, control.StateSpace) and system.nstates == 4 \
-            and system.ninputs == 1 and system.noutputs == 1:
-        joint = TwoMassJoint._from_exact_realisation(system, name=name)   # already (4.5): exact
+    joint, hint = _exact_or_hint(system, name)
+    if joint is not None:                # already in the (4.5) coordinates: read exactly
         return PlantConversion(joint, (f"{torque} -> {motor_angle}",), "the (4.5) realisation itself", 0.0)
 
     num, den = _channel_tf(system, outs["motor_angle"], ins["torque"])
