@@ -58,7 +58,6 @@ from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, lmi_structure, state_scaling
 from ._lmi_problem import build_problem, cvxpy_module, decode, solve
 from ._pwa import PiecewiseAffineSystem
-from ._sliding import uncovered_point
 from ._verify import Verification, verify
 
 __all__ = ["Certificate", "certify", "STATUSES", "METHODS"]
@@ -206,7 +205,7 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
 
 
 def _check_coverage(system: PiecewiseAffineSystem) -> None:
-    gap = uncovered_point(system)
+    gap = system.uncovered_point()
     if gap is not None:
         x = ", ".join(f"{v + 0.0:.10g}" for v in gap)
         raise ParameterError(f"the cells do not cover the state space: no cell holds x = [{x}]: "

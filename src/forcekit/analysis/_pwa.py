@@ -395,9 +395,14 @@ class PiecewiseAffineSystem:
         """A point that no cell holds, or None if the cells cover R^n (exact, by LPs).
 
         :func:`~._lyapunov.certify` refuses a partition with a gap, naming this point.
+        The answer is kept on the (immutable) system: a bisection over decay rates
+        certifies one partition many times.
         """
-        from ._sliding import uncovered_point
-        return uncovered_point(self)
+        if "_uncovered" not in self.__dict__:
+            from ._sliding import uncovered_point
+            self.__dict__["_uncovered"] = uncovered_point(self)
+        gap = self.__dict__["_uncovered"]
+        return None if gap is None else gap.copy()
 
     def flow(self, x: Any) -> np.ndarray:
         """The vector field ``x' = A_i x + a_i`` at ``x`` (first cell containing it)."""
