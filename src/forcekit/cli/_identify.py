@@ -427,20 +427,17 @@ def identify_command(
     if model_file is not None:
         console.print(escape(f"model: {model_file}"))
         if structure in _IDENTIFY_DEFAULT_ORDERS:
-            console.print(escape(_polynomial_flow_note(estimator)))
+            console.print(escape(_polynomial_flow_note(model_file)))
 
 
-def _polynomial_flow_note(estimator: Any) -> str:
-    """What `design --model` and scenarios will make of a polynomial file: its two-mass fit."""
+def _polynomial_flow_note(model_file: Path) -> str:
+    """What `design --model` and scenarios will make of the polynomial file just written:
+    the file read back by the same loader, so the note cannot disagree with them."""
     from .._errors import ForcekitError
-    from ..models import fit_two_mass
-    from ..models._fit_two_mass import MAX_FIT_RESIDUAL
+    from ._design import load_design_model
 
     try:
-        fit = fit_two_mass(estimator.A_, estimator.B_, estimator.Ts_)
+        _, fit = load_design_model(model_file)
     except ForcekitError as exc:
-        return f"as a two-mass joint (design --model, scenarios): refused, {exc}"
-    if fit.residual <= MAX_FIT_RESIDUAL:
-        return f"as a two-mass joint (design --model, scenarios): fitted by (4.4)-(4.6), {fit.summary()}"
-    return (f"as a two-mass joint (design --model, scenarios): refused, the best fit leaves a "
-            f"{fit.summary()} (> {100 * MAX_FIT_RESIDUAL:g} %); use --structure two-mass")
+        return f"as a two-mass joint (design --model, scenarios): refused: {exc}"
+    return f"as a two-mass joint (design --model, scenarios): fitted by (4.4)-(4.6), {fit.summary()}"
