@@ -40,8 +40,9 @@ from rich.console import Console
 from rich.table import Table
 
 import forcekit
-from forcekit.analysis import MapSpec, certify, impedance_popov, impedance_pwa, run_map
-from forcekit.analysis._maps import _mp_context
+from forcekit.analysis import certify, impedance_popov, impedance_pwa
+from forcekit.studies import MapSpec, run_map
+from forcekit.studies._maps import _mp_context
 from forcekit.models import irb2000_joint1
 
 MODEL = irb2000_joint1()

@@ -79,7 +79,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bad = Path(tmp) / "bad.toml"
         bad.write_text("[scenario\nname = ")
-        from forcekit.simulation import scenario_directory
+        from forcekit.studies import scenario_directory
 
         bad_value = Path(tmp) / "bad_value.toml"
         bad_value.write_text((scenario_directory() / "fig5.4.toml").read_text()

@@ -43,7 +43,7 @@ from rich.console import Console
 from rich.table import Table
 
 import forcekit
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 from forcekit.simulation import simulate
@@ -59,7 +59,7 @@ _COMMON = """
 import json, os, resource, sys, time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 Ts, seconds = {Ts!r}, {seconds!r}
@@ -80,7 +80,7 @@ done(rep.late[:rep.cycles], rep.timing()["missed"], rep.cycles)
 
 _BASELINE = _COMMON + """
 import gc
-from forcekit.design._measurement import M_Q, M_R, M_SIZE, M_T
+from forcekit.control._measurement import M_Q, M_R, M_SIZE, M_T
 n = round(seconds / Ts)
 joint.start(Ts, n)
 m = np.full(M_SIZE, np.nan)

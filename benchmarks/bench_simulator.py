@@ -35,8 +35,8 @@ from rich.console import Console
 from rich.table import Table
 from scipy.integrate import solve_ivp
 
-from forcekit.design import ImpedanceController
-from forcekit.design._measurement import M_F, M_Q, M_R, M_SIZE, M_T
+from forcekit.control import ImpedanceController
+from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_T
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.simulation import simulate, simulate_batch
 

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 
 import forcekit
 from forcekit.cli import app
-from forcekit.design import butterworth_observer, kalman_observer, lqr_design
+from forcekit.control import butterworth_observer, kalman_observer, lqr_design
 from forcekit.models import TwoMassJoint, irb2000_joint1, save_model
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])

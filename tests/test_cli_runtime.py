@@ -109,7 +109,7 @@ def test_a_limit_switched_off_is_warned_about(flag, off):
 
 
 def test_every_runnable_scenario_completes_with_the_defaults():
-    from forcekit.simulation import load_scenario
+    from forcekit.studies import load_scenario
 
     for name in ("fig5.4", "fig5.6", "fig6.3", "fig6.4", "fig6.6", "fig6.7", "fig6.9"):
         spec = load_scenario(name).runs[0]
@@ -159,7 +159,7 @@ def test_a_full_disk_exits_3_with_a_fault_event(tmp_path, monkeypatch):
 
 _README_LOOP = """
 from forcekit.models import irb2000_joint1, ContactSpring
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.runtime import SafetyLimits, SimulatedJoint, read_log, run_loop
 joint = irb2000_joint1()
 screen = ContactSpring(k=5.0, lever_arm=0.006)

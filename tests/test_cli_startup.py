@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import forcekit
-import forcekit.simulation
+import forcekit.studies
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 HEAVY = ("scipy", "control", "numba", "cvxpy", "matplotlib", "pandas", "pyarrow", "mujoco")
@@ -43,7 +43,7 @@ def test_no_heavy_import(args, tmp_path):
     bad.write_text("[scenario\nname = ")
     # well-formed TOML with a value out of its domain: refused by the schema, before the
     # compiled kernels, SciPy or the solvers load
-    scenario = (Path(forcekit.simulation.scenario_directory()) / "fig5.4.toml").read_text()
+    scenario = (Path(forcekit.studies.scenario_directory()) / "fig5.4.toml").read_text()
     assert "\nk = 5.0" in scenario
     bad_value = tmp_path / "bad_value.toml"
     bad_value.write_text(scenario.replace("\nk = 5.0", "\nk = -5.0", 1))
@@ -54,16 +54,16 @@ def test_no_heavy_import(args, tmp_path):
 
 
 def test_the_listed_studies_are_the_registered_ones():
-    """report.STUDIES (name, title, source, listed without loading) match the studies."""
+    """studies.STUDIES (name, title, source, listed without loading) match the studies."""
     import importlib
 
-    from forcekit import report
-    from forcekit.simulation import load_scenario
-    from forcekit.simulation._registry import scenario_catalogue
+    from forcekit import studies
+    from forcekit.studies import load_scenario
+    from forcekit.studies._registry import scenario_catalogue
 
     listed = {e.name: e for e in scenario_catalogue()}
-    for name, (module, factory, title, source) in report.STUDIES.items():
-        study = getattr(importlib.import_module(module, "forcekit.report"), factory)()
+    for name, (module, factory, title, source) in studies.STUDIES.items():
+        study = getattr(importlib.import_module(module, "forcekit.studies"), factory)()
         assert (study.name, study.title, study.source) == (name, title, source)
         assert (listed[name].title, listed[name].source, listed[name].kind) == (title, source, "study")
         assert load_scenario(name).name == name
@@ -72,7 +72,7 @@ def test_the_listed_studies_are_the_registered_ones():
 
 SIMULATE_PROBE = """
 import json, sys
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.simulation import simulate
 simulate(irb2000_joint1(), ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6),

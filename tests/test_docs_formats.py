@@ -18,7 +18,7 @@ from forcekit import ModelConversionWarning, ScenarioError
 from forcekit.analysis import load_pwa_system
 from forcekit.identification import IODataset, load_polynomial_model
 from forcekit.models import TwoMassJoint, irb2000_joint1, load_model
-from forcekit.simulation import load_scenario
+from forcekit.studies import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "formats.md"

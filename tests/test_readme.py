@@ -22,7 +22,7 @@ run in real time: a Python block that calls ``run_loop`` without
 ``clock="simulated"``, and ``forcekit run`` without ``--clock simulated``; a
 command that reads what such a command writes (``forcekit log run.fklog``)
 goes with it.  ``forcekit reproduce`` and ``forcekit map`` take minutes and have
-their own tests (tests/report/test_reproduce.py, tests/analysis/test_maps.py):
+their own tests (tests/report/test_reproduce.py, tests/studies/test_maps.py):
 for them, and for the slow commands in the fast test, only the command line is
 checked (the subcommand exists and takes the flags as written: the line with
 ``--help`` appended exits 0).

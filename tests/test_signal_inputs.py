@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from forcekit import ParameterError
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring
 from forcekit.signals import Function, Interpolated, Steps, Table, as_signal, describe
 from forcekit.simulation import simulate

@@ -5,7 +5,7 @@ force control, and simulate the sampled-data loop -- reproducing Henriksson,
 *Observer-based Impedance Control in Robotics*, Lund 2000.
 """
 
-from ._errors import (
+from ._core.errors import (
     DivergenceError,
     ForcekitError,
     ModelConsistencyWarning,

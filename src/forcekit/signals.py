@@ -24,8 +24,8 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from . import _validate as v
-from ._errors import ParameterError
+from ._core import validate as v
+from ._core.errors import ParameterError
 
 __all__ = ["Signal", "Constant", "Steps", "Sinusoid", "Table", "Interpolated", "Function",
            "as_signal", "describe"]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from forcekit.analysis import certify, observer_impedance_pwa
-from forcekit.design import butterworth_observer, lqr_design
+from forcekit.control import butterworth_observer, lqr_design
 
 
 @pytest.fixture(scope="module")

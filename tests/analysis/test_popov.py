@@ -22,7 +22,7 @@ from forcekit import ParameterError
 from forcekit.analysis import (LureSystem, circle_criterion, contact_lure_system, contact_slope,
                                hurwitz_limit, impedance_popov, plot_popov, popov_criterion, popov_lmi,
                                popov_sweep)
-from forcekit.design import lqr_design
+from forcekit.control import lqr_design
 
 
 @pytest.fixture(scope="module")

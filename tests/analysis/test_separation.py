@@ -13,7 +13,7 @@ from scipy.integrate import quad_vec
 
 from forcekit import ParameterError
 from forcekit.analysis import SeparationCertificate, separation_certificate
-from forcekit.design import butterworth_observer, kalman_observer, lqr_design
+from forcekit.control import butterworth_observer, kalman_observer, lqr_design
 from forcekit.models import TwoMassJoint
 
 

@@ -8,7 +8,7 @@ from scipy import signal
 
 from forcekit import ParameterError
 from forcekit.analysis import observer_loop_equilibrium
-from forcekit.design import (
+from forcekit.control import (
     ImpedanceController,
     ObserverComplianceController,
     ObserverDirectForceController,

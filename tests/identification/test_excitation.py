@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from forcekit import ParameterError, SamplingError
-from forcekit.design import ComplianceController
+from forcekit.control import ComplianceController
 from forcekit.identification import (
     Excitation,
     IODataset,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from forcekit import ParameterError
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import TwoMassJoint, two_mass_from_lti
 from forcekit.simulation import simulate
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from forcekit._errors import ModelConsistencyWarning, ParameterError
+from forcekit._core.errors import ModelConsistencyWarning, ParameterError
 from forcekit.models._presets import irb2000_joint1
 from forcekit.models._two_mass import PhysicalParameters, TransferParameters, TwoMassJoint
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from forcekit import DivergenceError, ParameterError, SamplingError
-from forcekit.design import impedance_equilibrium
+from forcekit.control import impedance_equilibrium
 from forcekit.multibody import PlanarArm, TaskSpaceImpedance, simulate_arm
 
 ARM = PlanarArm()

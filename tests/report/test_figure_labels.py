@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
 
-from forcekit.analysis import MapSpec, run_map
+from forcekit.studies import MapSpec, run_map
 from forcekit.identification import pole_zero_map
 from forcekit.identification._validation import plot_pole_zero as plot_pole_zero_maps
-from forcekit.report import _chapter4 as ch4
+from forcekit.studies import _chapter4 as ch4
 from forcekit.report._velocity_figures import plot_sensitivity
-from forcekit.report._velocity_study import VelocityEstimationStudy
-from forcekit.simulation import load_scenario
+from forcekit.studies._velocity_study import VelocityEstimationStudy
+from forcekit.studies import load_scenario
 
 #: a unit in parentheses at the end of an axis label: "(sec)", "(s)", "(1/s)", "(rad/s)"
 UNIT = re.compile(r"\([^()]*[A-Za-z][^()]*\)\s*$")
@@ -168,8 +168,8 @@ def test_stability_map_is_a_colour_map_with_colour_bars(small_map):
 # --- the runtime study's protective stop ------------------------------------------------
 
 def test_runtime_stop_figure_calls_the_simulated_sensor_simulated(preset, screen):
-    from forcekit.design import ImpedanceController
-    from forcekit.report._runtime_study import _plot_stop
+    from forcekit.control import ImpedanceController
+    from forcekit.studies._runtime_study import _plot_stop
     from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 
     law = ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6)

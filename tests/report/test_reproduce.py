@@ -9,7 +9,7 @@ import pytest
 
 from forcekit import DivergenceError, ParameterError
 from forcekit.report import PANELS, plot_runs, reproduce
-from forcekit.simulation import ScenarioOutcome, list_scenarios, load_scenario
+from forcekit.studies import ScenarioOutcome, list_scenarios, load_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -164,7 +164,7 @@ def test_outcome_without_figures_is_fine(tmp_path):
 
 
 def test_every_check_has_a_class_and_the_banner_counts_each(report):
-    from forcekit.simulation import STATUSES
+    from forcekit.studies import STATUSES
 
     doc = json.loads((report.out_dir / "results.json").read_text())
     counts = report.counts

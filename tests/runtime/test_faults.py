@@ -11,8 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from forcekit.design import ImpedanceController
-from forcekit.design._measurement import M_F, M_Q
+from forcekit.control import ImpedanceController
+from forcekit.control._measurement import M_F, M_Q
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import FlightRecorder, SafetyLimits, SimulatedJoint, read_log, run_loop
 from forcekit.runtime import _backend

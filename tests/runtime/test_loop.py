@@ -15,11 +15,12 @@ import pytest
 
 import forcekit
 from forcekit import ParameterError
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring, ForceSensor, PositionSensor, irb2000_joint1
 from forcekit.runtime import (FAULT_CODES, RobotBackend, SafetyLimits, SimulatedJoint, read_log,
                               run_loop)
-from forcekit.simulation import load_scenario, simulate
+from forcekit.simulation import simulate
+from forcekit.studies import load_scenario
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 SCENARIOS = ("fig5.4", "fig5.6", "fig6.3", "fig6.7", "fig6.9")   # every built-in law
@@ -237,7 +238,7 @@ def test_every_cycle_is_in_the_log(tmp_path):
 
 _CRASH = """
 import sys
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6, Ts=0.001)

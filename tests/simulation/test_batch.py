@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from forcekit import ParameterError
-from forcekit.design import ComplianceController, ImpedanceController
+from forcekit.control import ComplianceController, ImpedanceController
 from forcekit.simulation import STATUS_NAMES, simulate, simulate_batch
 
 PI = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6)

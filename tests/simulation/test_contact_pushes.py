@@ -22,11 +22,12 @@ import numpy as np
 import pytest
 
 from forcekit import ParameterError, ScenarioError
-from forcekit.design import ComplianceController, ImpedanceController, butterworth_observer
+from forcekit.control import ComplianceController, ImpedanceController, butterworth_observer
 from forcekit.analysis import observer_loop_equilibrium
 from forcekit.models import IRB2000_LEVER_ARM, ContactSpring, irb2000_joint1
 from forcekit.runtime import SimulatedJoint, run_loop
-from forcekit.simulation import Scenario, simulate, simulate_batch
+from forcekit.simulation import simulate, simulate_batch
+from forcekit.studies import Scenario
 
 WALL, XC, XR = 500.0, 7.0, 10.0          # N/rad, rad, rad
 KP, KD = 0.2, 0.02                       # Nm/rad, Nm s/rad: a soft servo
@@ -201,7 +202,7 @@ def test_load_gain_is_a_deprecated_alias_of_lever_arm(tmp_path, joint):
     np.testing.assert_array_equal(ob.Gf, butterworth_observer(joint, 110, lever_arm=0.006).Gf)
     with pytest.warns(DeprecationWarning):
         assert ob.load_gain == ob.lever_arm == 0.006
-    from forcekit.design import ObserverComplianceController, lqr_design
+    from forcekit.control import ObserverComplianceController, lqr_design
     law = ObserverComplianceController(lqr_design(joint, K=40, D=1, R=1000), ob)
     with pytest.warns(DeprecationWarning, match="lever_arm"):
         eq_old = observer_loop_equilibrium(joint, law, reference=0.0, load_gain=0.006, external_force=50.0)
@@ -218,7 +219,7 @@ def test_load_gain_is_a_deprecated_alias_of_lever_arm(tmp_path, joint):
 
 def test_observer_loop_equilibrium_defaults_to_the_springs_lever_arm(joint):
     # the stationary point of the loop the simulator runs with the default spring
-    from forcekit.design import ObserverComplianceController, lqr_design
+    from forcekit.control import ObserverComplianceController, lqr_design
     law = ObserverComplianceController(lqr_design(joint, K=40, D=1, R=1000), butterworth_observer(joint, 110))
     default = observer_loop_equilibrium(joint, law, reference=0.0, k=5.0, xc=-3.0)
     explicit = observer_loop_equilibrium(joint, law, reference=0.0, lever_arm=ContactSpring().lever_arm,

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from forcekit import DivergenceError, ParameterError
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.models import JointFriction, irb2000_joint1
 from forcekit.runtime import SimulatedJoint, run_loop
 from forcekit.simulation import simulate
@@ -194,7 +194,7 @@ torque_limit = 0.6
 
 def test_scenario_files_take_a_friction_table(tmp_path):
     from forcekit import ScenarioError
-    from forcekit.simulation import load_scenario
+    from forcekit.studies import load_scenario
 
     path = tmp_path / "stuck.toml"
     path.write_text(_SCENARIO)
@@ -215,7 +215,7 @@ def test_scenario_files_take_a_friction_table(tmp_path):
 
 @pytest.mark.parametrize("name", ["fig5.4", "fig6.4", "fig6.7", "fig6.9"])
 def test_compiled_engine_agrees_with_the_python_one_under_friction(name):
-    from forcekit.simulation import load_scenario
+    from forcekit.studies import load_scenario
 
     sc = load_scenario(name)
     spec = sc.runs[0]

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from forcekit.design import ImpedanceController
+from forcekit.control import ImpedanceController
 from forcekit.simulation import simulate, simulate_batch
 
 pd = pytest.importorskip("pandas")

@@ -12,8 +12,9 @@ import pytest
 
 import forcekit
 from forcekit import ParameterError
-from forcekit.design import ImpedanceController
-from forcekit.simulation import _budget, simulate
+from forcekit.control import ImpedanceController
+from forcekit._core import budget as _budget
+from forcekit.simulation import simulate
 
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 

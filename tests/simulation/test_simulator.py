@@ -15,8 +15,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from forcekit import DivergenceError, ParameterError, SamplingError
-from forcekit.design import DirectForceController, ImpedanceController
-from forcekit.design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from forcekit.control import DirectForceController, ImpedanceController
+from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from forcekit.models import ContactSpring, ForceSensor, PositionSensor
 from forcekit.signals import Sinusoid
 from forcekit.simulation import simulate
@@ -267,7 +267,7 @@ def test_custom_sensor_plugs_into_python_engine(preset, screen):
 def test_external_push_deflects_by_servo_and_joint_compliance(preset):
     # PD position control, a constant push F through the lever g, no surface:
     # at rest u = g F, so x1 = xr - g F / Kp and the joint spring adds g F / k_joint
-    from forcekit.design import ComplianceController
+    from forcekit.control import ComplianceController
 
     g, F, Kp = 0.014, 50.0, 0.2
     ctrl = ComplianceController(K=Kp, D=0.02)

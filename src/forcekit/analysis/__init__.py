@@ -25,11 +25,7 @@ from ._lure import (  # noqa: E402
 )
 from ._popov_margins import circle_criterion, popov_lmi, popov_sweep  # noqa: E402
 from ._popov import ContactPopov, PopovAnalysis, impedance_popov, plot_popov, popov_criterion  # noqa: E402
-from ._map_values import MapSpec, StabilityMap, plot_map  # noqa: E402
-from ._map_points import evaluate_point  # noqa: E402
-from ._maps import run_map  # noqa: E402
 
 __all__ += ["LureSystem", "PopovMargin", "CircleMargin", "PopovAnalysis", "ContactPopov",
             "popov_sweep", "popov_lmi", "popov_criterion", "circle_criterion", "hurwitz_limit",
-            "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov",
-            "MapSpec", "StabilityMap", "run_map", "evaluate_point", "plot_map"]
+            "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov"]

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._lyapunov import Certificate, certify
 from ._pwa import PiecewiseAffineSystem
 

@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 from ._pwa import ORIGIN_RTOL, PiecewiseAffineSystem
 
 __all__ = ["impedance_pwa", "contact_equilibrium"]

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 
 __all__ = [
     "LureSystem",
@@ -302,7 +302,7 @@ def contact_lure_system(model, feedback) -> LureSystem:
     ----------
     model : TwoMassJoint
     feedback : StateFeedbackDesign
-        L (from :func:`forcekit.design.lqr_design` for ``model``).
+        L (from :func:`forcekit.control.lqr_design` for ``model``).
 
     References
     ----------

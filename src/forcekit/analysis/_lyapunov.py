@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, lmi_structure, state_scaling
 from ._lmi_problem import build_problem, cvxpy_module, decode, solve

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _validate as v
-from .._deprecation import renamed_keyword
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.deprecation import renamed_keyword
+from .._core.errors import ParameterError
 from ._pwa import PiecewiseAffineSystem
 
 __all__ = ["observer_impedance_pwa"]

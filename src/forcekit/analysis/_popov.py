@@ -75,8 +75,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 from ._lure import (
     INACCURATE,
     OPTIMAL,
@@ -298,7 +298,7 @@ def impedance_popov(model, K: float, D: float, R: float = 1000.0, q3: float = 0.
     ----------
     Henriksson 2000, sec. 6.3 and Fig 6.2.
     """
-    from ..design import lqr_design
+    from ..control import lqr_design
 
     fb = feedback if feedback is not None else lqr_design(model, K, D, R, q3, q4)
     c = float(fb.c) if force_scaling is None else v.nonnegative("force_scaling", force_scaling)

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 from ._lmi_problem import solver_output_to_stderr
 from ._lure import INACCURATE, OPTIMAL, TROUBLE, CircleMargin, LureSystem, PopovMargin, _require_hurwitz
 

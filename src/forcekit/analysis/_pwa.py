@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 from . import _polyhedra as poly
 
 __all__ = ["Cell", "PiecewiseAffineSystem"]

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._pwa import Cell, PiecewiseAffineSystem, check_magnitude
 
 __all__ = ["load_pwa_system", "system_from_mapping"]

@@ -26,12 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import frozen
+from .._core.validate import frozen
 from scipy import linalg
 
-from .._errors import ParameterError
-from ..design._lqr import StateFeedbackDesign
-from ..design._observer import ObserverDesign
+from .._core.errors import ParameterError
+from ..control._lqr import StateFeedbackDesign
+from ..control._observer import ObserverDesign
 
 __all__ = ["SeparationCertificate", "separation_certificate"]
 
@@ -173,7 +173,7 @@ def separation_certificate(model, feedback: StateFeedbackDesign, observer: Obser
     model : TwoMassJoint
         The plant (``A``, ``B``, ``C``); single input, single output.
     feedback : StateFeedbackDesign
-        L, Pc, Qc and R, from :func:`forcekit.design.lqr_design` for this model.
+        L, Pc, Qc and R, from :func:`forcekit.control.lqr_design` for this model.
     observer : ObserverDesign
         The observer gain Ko.
     rtol : float

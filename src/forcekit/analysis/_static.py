@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _validate as v
-from .._deprecation import renamed_keyword
-from .._errors import ParameterError
-from ..design._observer_laws import (
+from .._core import validate as v
+from .._core.deprecation import renamed_keyword
+from .._core.errors import ParameterError
+from ..control._observer_laws import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,

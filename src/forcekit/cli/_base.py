@@ -13,8 +13,8 @@ from rich.console import Console
 from typer.core import TyperCommand
 
 from .. import __version__
-from .._errors import ForcekitError
-from .._io import check_output_file, json_safe
+from .._core.errors import ForcekitError
+from .._core.io import check_output_file, json_safe
 
 
 app = typer.Typer(
@@ -101,7 +101,7 @@ def flags_named(fields: dict[str, str]) -> Iterator[None]:
         raise type(exc)(f"{fields[match.group(1)]} = {text[match.end():]}") from None
 
 
-# --- output options: one rule for every path a command writes (see forcekit._io) -------------
+# --- output options: one rule for every path a command writes (see forcekit._core.io) -------------
 
 _OVERWRITE_HELP = ("Replace output files that already exist (in an --out folder only the ones "
                    "forcekit wrote there); without it an existing output is refused.")

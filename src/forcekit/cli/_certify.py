@@ -11,7 +11,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 
 from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, app, flags_named,
                     output_file_option, renamed_flags)
@@ -87,7 +87,7 @@ def pwq_document(cert) -> dict[str, Any]:
 
 
 def _pwq_certified(cert) -> bool:
-    from ..analysis._map_points import _is_certified
+    from ..studies._map_points import _is_certified
 
     return bool(_is_certified(cert))
 
@@ -260,7 +260,7 @@ def certify_popov_command(
         result = impedance_popov(_model(model), K, D, R, q3, q4, k=k, solver=solver)
         doc = result.to_dict()
         if plot is not None:
-            from .._io import atomic_write_bytes
+            from .._core.io import atomic_write_bytes
             from ..report import figure_png
 
             atomic_write_bytes(plot, figure_png(plot_popov(result)))
@@ -294,7 +294,8 @@ def certify_separation_command(
     """The separation certificate of observer-based LQR feedback, (6.4)-(6.7), Appendix B.4."""
     import numpy as np
 
-    from .. import _validate, design
+    from .._core import validate as _validate
+    from .. import control as design
     from ..analysis import separation_certificate
 
     with _errors_exit_2(), flags_named(_WEIGHT_FLAGS):
@@ -391,10 +392,10 @@ def map_command(
     old_D: Annotated[Optional[str], typer.Option("--D", hidden=True)] = None,
 ) -> None:
     """Certify every point of a parameter grid and simulate it; write OUT/map.png and OUT/map.csv."""
-    from .._io import atomic_write_bytes, atomic_write_text, join_under, output_folder, require_parent
-    from ..analysis._maps import check_store
-    from ..analysis._map_values import MAP_KINDS, MapSpec, parse_axis
-    from ..analysis._maps import run_map
+    from .._core.io import atomic_write_bytes, atomic_write_text, join_under, output_folder, require_parent
+    from ..studies._maps import check_store
+    from ..studies._map_values import MAP_KINDS, MapSpec, parse_axis
+    from ..studies._maps import run_map
     from ..analysis._popov_margins import check_solver
 
     with _errors_exit_2(), flags_named({v: k for k, v in _MAP_FLAGS.get(kind, {}).items()}):

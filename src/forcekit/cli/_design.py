@@ -11,7 +11,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 
 from ._base import _console, _errors_exit_2, _fmt, app, flags_named, renamed_flags
 
@@ -25,7 +25,7 @@ design_app = typer.Typer(
 )
 app.add_typer(design_app, name="design")
 
-# law -> (controller class in forcekit.design, the law's equation)
+# law -> (controller class in forcekit.control, the law's equation)
 _LAWS: dict[str, tuple[str, str]] = {
     "impedance": ("ObserverImpedanceController", "u = -L (xhat - x_ref) - c F, eq. (6.8)"),
     "compliance": ("ObserverComplianceController", "u = -L (xhat - x_ref), eq. (6.9)"),
@@ -92,7 +92,7 @@ def load_design_model(path: Path | None):
     polynomial (ARX/ARMAX) model fitted by a two-mass joint (else None); default (4.7)."""
     import warnings
 
-    from .._errors import ModelConversionWarning
+    from .._core.errors import ModelConversionWarning
     from ..models import irb2000_joint1, load_model
 
     if path is None:
@@ -121,7 +121,8 @@ def design_document(law: str, *, K: float, D: float, R: float = 1000.0, q3: floa
     """
     import numpy as np
 
-    from .. import _validate, design
+    from .._core import validate as _validate
+    from .. import control as design
 
     if law not in _LAWS:
         raise ParameterError(f"law = {law!r}: expected one of {', '.join(_LAWS)}")

@@ -12,7 +12,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 
 from ._base import OverwriteOption, _console, _errors_exit_2, _fmt, app
 
@@ -100,7 +100,7 @@ def load_identification_data(path: Path, *, input: str | None = None, output: st
                              input_scale: str | None = None, Ts: float | None = None,
                              time: str | None = None):
     """An IODataset from a .mat, .csv, .parquet or whitespace text file (by suffix)."""
-    from .._errors import ScenarioError
+    from .._core.errors import ScenarioError
     from ..identification import IODataset
 
     path = Path(path)
@@ -236,7 +236,7 @@ def identify_document(path: Path, structure: str, *, orders: str | None = None,
     """
     import numpy as np
 
-    from .. import _validate
+    from .._core import validate as _validate
 
     if structure not in _IDENTIFY_STRUCTURES:
         raise ParameterError(f"--structure = {structure!r}: expected one of "
@@ -316,7 +316,7 @@ def _write_identified_model(out: Path, structure: str, estimator: Any, source: s
     (``value``, ``std``) per parameter."""
     import tomli_w
 
-    from .._io import atomic_write_text
+    from .._core.io import atomic_write_text
     from ..identification import save_polynomial_model
     from ..models import TwoMassJoint, save_model
 
@@ -382,7 +382,7 @@ def identify_command(
     one-step prediction and simulation fits (%) on the validation samples."""
     import numpy as np
 
-    from .._io import check_output_file, join_under, output_folder
+    from .._core.io import check_output_file, join_under, output_folder
 
     model_file = folder = None
     with _errors_exit_2():
@@ -433,7 +433,7 @@ def identify_command(
 def _polynomial_flow_note(model_file: Path) -> str:
     """What `design --model` and scenarios will make of the polynomial file just written:
     the file read back by the same loader, so the note cannot disagree with them."""
-    from .._errors import ForcekitError
+    from .._core.errors import ForcekitError
     from ._design import load_design_model
 
     try:

@@ -13,7 +13,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, _progress_bar, app,
                     flags_named, output_file_option)
 
@@ -119,7 +119,7 @@ def run_command(
     stopped and the fault recorded).  A limit switched off (none) is warned about.
     """
     from ..runtime import SafetyLimits, SimulatedJoint, run_loop
-    from ..simulation import list_scenarios, load_scenario, require_command
+    from ..studies import load_scenario, require_command
     from ..simulation._plan import sample_count
 
     with _errors_exit_2(), flags_named(_RUN_FLAGS):
@@ -127,8 +127,6 @@ def run_command(
             raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
         force_limit = _limit("--force-limit", force, DEFAULT_FORCE_LIMIT)
         torque_given = _limit("--torque-limit", torque, math.nan)
-        if scenario not in list_scenarios() and not scenario.endswith(".toml"):
-            from .. import report  # noqa: F401  (registers the studies, so a refusal can name its command)
         sc = load_scenario(scenario)
         require_command(sc, "run", scenario)  # a Python-defined study: name the command that serves it
         runs = {r.label: r for r in getattr(sc, "runs", ())}

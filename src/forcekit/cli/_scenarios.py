@@ -26,8 +26,7 @@ def scenarios_command(
     (identification, certificates, measured data, ...) are evaluated by
     ``forcekit reproduce --scenario NAME``.
     """
-    from .. import report  # noqa: F401  (registers the Python-defined scenarios, by name only)
-    from ..simulation._registry import scenario_catalogue
+    from ..studies._registry import scenario_catalogue
 
     with _errors_exit_2():
         found = scenario_catalogue()   # names, titles, sources: no scenario is built (fast start)
@@ -60,8 +59,7 @@ def simulate_command(
     Exit status 0 when no check fails, 1 when one does, 2 on bad input (also for
     a Python-defined study, which ``forcekit reproduce --scenario NAME`` serves).
     """
-    from .. import report  # noqa: F401  (registers the Python-defined scenarios, by name only)
-    from ..simulation import load_scenario, require_command
+    from ..studies import load_scenario, require_command
 
     with _errors_exit_2():
         sc = load_scenario(scenario)      # a bad file is refused before the heavy imports
@@ -92,8 +90,8 @@ def _with_duration(sc: Any, duration: float) -> Any:
     """``sc`` with every run lasting ``duration`` seconds, and without its checks."""
     import dataclasses
 
-    from .. import _validate
-    from ..simulation import Scenario
+    from .._core import validate as _validate
+    from ..studies import Scenario
 
     duration = _validate.positive("--duration", duration)
     if not isinstance(sc, Scenario):
@@ -113,7 +111,7 @@ def _write_outputs(out: Path, outcome: Any, text: str, figure_png, *, overwrite:
     Every name is joined under ``out`` (a name that leaves it is refused) and
     checked before the first write; existing files need ``overwrite``.
     """
-    from .._io import atomic_write_bytes, atomic_write_text, join_under, output_folder
+    from .._core.io import atomic_write_bytes, atomic_write_text, join_under, output_folder
 
     pngs = [(f"{stem}.png", figure_png(draw())) for stem, draw in outcome.figures]
     stems: list[str] = []
@@ -196,7 +194,7 @@ def reproduce_command(
     fails but some were skipped (their data are missing: set FORCEKIT_DATA), 2 on
     bad input.
     """
-    from .._io import output_folder
+    from .._core.io import output_folder
     from ..report import reproduce
 
     with _errors_exit_2(), output_folder(out, overwrite=overwrite, names=("results.json", "index.html")):

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._arx import (PolynomialModel, _lags, _order, _regressors, _siso, check_samples,
                    least_squares_arx)
 

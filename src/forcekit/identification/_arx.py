@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from .._errors import NotFittedError, ParameterError
+from .._core.errors import NotFittedError, ParameterError
 
 __all__ = ["ARX", "NotFittedError", "load_polynomial_model", "polynomial_model_to_mapping",
            "polynomial_model_from_mapping", "save_polynomial_model"]
@@ -442,7 +442,7 @@ def save_polynomial_model(model: PolynomialModel, path, *, source: str | None = 
     """
     import tomli_w
 
-    from .._io import atomic_write_text
+    from .._core.io import atomic_write_text
 
     return atomic_write_text(path, tomli_w.dumps(polynomial_model_to_mapping(model, source=source)))
 
@@ -452,7 +452,7 @@ def polynomial_model_from_mapping(table: dict[str, Any], *, where: str = "model"
 
     The covariance is unknown after a round trip: ``covariance_`` and ``std_`` are NaN.
     """
-    from .._errors import ScenarioError
+    from .._core.errors import ScenarioError
 
     def bad(key: str, value: Any, expected: str) -> ScenarioError:
         return ScenarioError(f"{where}.{key} = {value!r}: expected {expected}")
@@ -508,6 +508,6 @@ def polynomial_model_from_mapping(table: dict[str, Any], *, where: str = "model"
 
 def load_polynomial_model(path) -> PolynomialModel:
     """Read a file written by :func:`save_polynomial_model` into a fitted estimator."""
-    from .._io import read_toml
+    from .._core.io import read_toml
 
     return polynomial_model_from_mapping(read_toml(path, "model"), where=f"{path}: model")

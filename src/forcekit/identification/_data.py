@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .._errors import ParameterError, SamplingError
+from .._core.errors import ParameterError, SamplingError
 from . import _data_files, _data_prep
 from ._data_prep import NanPolicy
 

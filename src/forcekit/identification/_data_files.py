@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._errors import ParameterError, ScenarioError
-from .._io import atomic_path
+from .._core.errors import ParameterError, ScenarioError
+from .._core.io import atomic_path
 
 if TYPE_CHECKING:
     from ._data import IODataset

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from .._errors import ParameterError, SamplingError
+from .._core.errors import ParameterError, SamplingError
 
 if TYPE_CHECKING:
     from ._data import IODataset

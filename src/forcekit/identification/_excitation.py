@@ -39,8 +39,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError, SamplingError
+from .._core import validate as v
+from .._core.errors import ParameterError, SamplingError
 from ..signals import Table
 from ._data import IODataset
 

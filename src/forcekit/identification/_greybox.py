@@ -48,12 +48,12 @@ from typing import Any
 import numpy as np
 from scipy import linalg, optimize, signal
 
-from .._errors import ParameterError
-from .._validate import _fail, frozen
+from .._core.errors import ParameterError
+from .._core.validate import _fail, frozen
 from ..models._two_mass import PhysicalParameters, TransferParameters, TwoMassJoint
 from ._arx import NotFittedError, fit_percent_value
 from ._identifiability import PHYSICAL_NAMES, THETA_NAMES
-from ..simulation._expm import expm_scaled
+from .._core.expm import expm_scaled
 
 __all__ = ["TwoMassPEM", "sample_two_mass", "simulate_two_mass"]
 
@@ -85,7 +85,7 @@ def sample_two_mass(theta, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     ``expm([[A, B], [0, 0]] Ts) = [[Phi, Gam], [0, 1]]``.
 
     The exponential is forcekit's compiled scaling-and-squaring routine
-    (:func:`forcekit.simulation._expm.expm_scaled`, plain loops): called some
+    (:func:`forcekit._core.expm.expm_scaled`, plain loops): called some
     hundred times per fit on a 5 x 5 matrix, it stays a few microseconds where
     a BLAS-based exponential can stall on thread hand-offs.
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import _fail, frozen
+from .._core.validate import _fail, frozen
 
 __all__ = ["IdentifiabilityResult", "structural_identifiability", "transfer_coefficients",
            "theta_parameterisation", "physical_parameterisation", "two_mass_identifiability",

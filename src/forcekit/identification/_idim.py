@@ -54,8 +54,8 @@ from typing import Any
 import numpy as np
 from scipy import io, signal
 
-from .._errors import ParameterError
-from .._validate import _fail, frozen, nonnegative, positive, real
+from .._core.errors import ParameterError
+from .._core.validate import _fail, frozen, nonnegative, positive, real
 from ._arx import NotFittedError, fit_percent_value
 
 __all__ = ["RigidJointModel", "RigidJointIDIM", "EMPSRecord", "load_emps", "simulate_emps",

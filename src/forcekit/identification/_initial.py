@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from .._errors import ParameterError
-from .._validate import _fail, frozen, positive
+from .._core.errors import ParameterError
+from .._core.validate import _fail, frozen, positive
 from ..models._two_mass import TransferParameters, TwoMassJoint
 from ._arx import _siso
 

@@ -24,8 +24,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy import signal, stats
 
-from .._errors import ParameterError
-from .._validate import frozen
+from .._core.errors import ParameterError
+from .._core.validate import frozen
 from ._arx import PolynomialModel, _siso, fit_percent_value
 
 __all__ = [

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _validate as v
-from .._deprecation import renamed_keyword
+from .._core import validate as v
+from .._core.deprecation import renamed_keyword
 
 __all__ = ["ContactSpring", "IRB2000_LEVER_ARM"]
 

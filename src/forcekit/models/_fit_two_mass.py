@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._two_mass import TransferParameters, TwoMassJoint
 
 __all__ = ["TwoMassFit", "fit_two_mass", "MAX_FIT_RESIDUAL"]

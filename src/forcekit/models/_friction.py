@@ -29,8 +29,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 
 __all__ = ["JointFriction"]
 

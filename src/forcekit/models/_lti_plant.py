@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._core.errors import ParameterError
 from ._two_mass import TwoMassJoint
 
 __all__ = ["PlantConversion", "two_mass_from_lti", "is_lti", "as_plant"]

@@ -67,8 +67,8 @@ from typing import Any
 
 import tomli_w
 
-from .._errors import ModelConsistencyWarning, ModelConversionWarning, ParameterError, ScenarioError
-from .._io import atomic_write_text, read_toml
+from .._core.errors import ModelConsistencyWarning, ModelConversionWarning, ParameterError, ScenarioError
+from .._core.io import atomic_write_text, read_toml
 from ._fit_two_mass import MAX_FIT_RESIDUAL, fit_two_mass
 from ._presets import irb2000_joint1
 from ._two_mass import TwoMassJoint

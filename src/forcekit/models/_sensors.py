@@ -18,8 +18,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 
 __all__ = ["PositionSensor", "ForceSensor", "SensorModel", "SensorStepper"]
 

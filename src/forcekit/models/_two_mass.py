@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, ClassVar, Sequence
 
 import numpy as np
 
-from .._errors import ModelConsistencyWarning
-from .._validate import _fail, nonnegative, positive, real
+from .._core.errors import ModelConsistencyWarning
+from .._core.validate import _fail, nonnegative, positive, real
 
 if TYPE_CHECKING:   # python-control loads matplotlib and scipy.signal: imported where used
     import control

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 from ._arm import PlanarArm, mujoco_module
 
 __all__ = ["TaskSpaceImpedance"]

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import DivergenceError, ParameterError
-from .._tables import to_pandas, write_csv, write_parquet
-from ..simulation._budget import check_run_size
+from .._core import validate as v
+from .._core.errors import DivergenceError, ParameterError
+from .._core.tables import to_pandas, write_csv, write_parquet
+from .._core.budget import check_run_size
 from ..simulation._plan import sample_count, substeps
 from ._arm import PlanarArm, mujoco_module
 from ._control import TaskSpaceImpedance

@@ -1,18 +1,12 @@
 """Figures in the thesis' style and the reproduction report (PNG, JSON, HTML).
 
-The names below load on first use (PEP 562).  The Python-defined studies are
-registered by name, title and source only; a study's module (and what it
-imports: the solvers, python-control, the compiled kernels) loads when the
-study is loaded, so ``forcekit scenarios`` lists them in well under a second.
+The names below load on first use (PEP 562).  The report draws and writes what
+the studies (:mod:`forcekit.studies`) compute.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
-from .._lazy import lazy_attributes
-from ..simulation import register_scenario
+from .._core.lazy import lazy_attributes
 
 # name -> the submodule that defines it
 _LAZY = {
@@ -34,58 +28,6 @@ __all__ = [
     "run_record",
     "jsonable",
 ]
-
-
-class _Study:
-    """Registers a study by name, title and source; builds it from its module when loaded."""
-
-    def __init__(self, module: str, factory: str, title: str, source: str) -> None:
-        self.module, self.factory, self.title, self.source = module, factory, title, source
-
-    def __call__(self) -> Any:
-        return getattr(importlib.import_module(self.module, __name__), self.factory)()
-
-    def __repr__(self) -> str:
-        return f"<study {self.module[1:]}.{self.factory}>"
-
-
-#: name -> (module, factory, title, source); tests/report check them against the studies
-STUDIES: dict[str, tuple[str, str, str, str]] = {
-    "velocity-estimation": (
-        "._velocity_study", "VelocityEstimationStudy",
-        "Velocity estimates: observers vs differentiated, low-pass filtered position",
-        "Henriksson 2000, sec. 6.3 (Fig 6.3 vs Fig 5.5); resolver ripple eqs. (7.1)-(7.2), sec. 7.1"),
-    "ch4": (
-        "._chapter4", "Chapter4Study",
-        "Identification of joint one: step, PRBS, ARMAX and grey-box fit (chapter 4)",
-        "Henriksson 2000, sec. 4.2-4.5, eqs. (4.4)-(4.7), Figs 4.2-4.7, Appendix B"),
-    "stability-5.4": (
-        "._stability", "PiecewiseQuadraticStudy",
-        "Piecewise-quadratic Lyapunov certificate of PI impedance control (5.9)",
-        "Henriksson 2000, sec. 5.4 (eq. (5.9), worked example), Appendix A, B.3"),
-    "popov-fig6.2": (
-        "._stability", "PopovStudy",
-        "Popov criterion for the contact loop of observer-based impedance control (6.8)",
-        "Henriksson 2000, sec. 6.3, Figs 6.1-6.2"),
-    "measured-data": (
-        "._measured_data", "MeasuredDataStudy",
-        "Measured data: EMPS drive (IDIM-LS) and DaISy flexible robot arm (ARX/ARMAX)",
-        "Janot et al. 2019 (EMPS); DaISy 96-009; issue: identification on real data"),
-    "runtime-loop": (
-        "._runtime_study", "RuntimeStudy",
-        "Runtime: the thesis' controllers in the fixed-rate loop, supervised and logged",
-        "Henriksson 2000, ch. 5-7 (controllers); forcekit.runtime"),
-    "multibody-2d": (
-        "._multibody_study", "MultibodyStudy",
-        "Two dimensions on MuJoCo: task-space impedance control against the screen",
-        "Henriksson 2000, ch. 8 (future work: more dimensions); forcekit.multibody"),
-    "friction-7.2": (
-        "._friction_study", "FrictionStudy",
-        "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
-        "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
-}
-for _name, (_module, _factory, _title, _source) in STUDIES.items():
-    register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ParameterError
-from .._io import atomic_write_bytes
+from .._core.errors import ParameterError
+from .._core.io import atomic_write_bytes
 
 __all__ = ["PANELS", "plot_runs", "figure_png", "save_figure"]
 
@@ -146,8 +146,8 @@ def _padded(values: np.ndarray, n: int) -> np.ndarray:
 
 def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The observer's estimate of the motor velocity at each sample (observer-based laws)."""
-    from ..design._layout import OB_S_XH
-    from ..design._observer_laws import _ObserverLaw
+    from ..control._layout import OB_S_XH
+    from ..control._observer_laws import _ObserverLaw
 
     if not isinstance(getattr(run, "controller", None), _ObserverLaw):
         return None
@@ -157,8 +157,8 @@ def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
 
 def _inner_reference(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The position reference r the force loop gives the inner loop (direct force control)."""
-    from ..design import DirectForceController, ObserverDirectForceController
-    from ..design._layout import DF_S_QREF, OB_S_RPOS
+    from ..control import DirectForceController, ObserverDirectForceController
+    from ..control._layout import DF_S_QREF, OB_S_RPOS
 
     controller = getattr(run, "controller", None)
     if isinstance(controller, ObserverDirectForceController):

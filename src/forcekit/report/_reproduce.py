@@ -24,9 +24,9 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import __version__
-from .._errors import ScenarioError
-from .._io import atomic_write_bytes, atomic_write_text
-from ..simulation import CheckResult, ScenarioOutcome, list_scenarios, load_scenario, validate_name
+from .._core.errors import ScenarioError
+from .._core.io import atomic_write_bytes, atomic_write_text
+from ..studies import CheckResult, ScenarioOutcome, list_scenarios, load_scenario, validate_name
 from ._check_text import comparison, exit_status, natural_form, tally
 from ._figures import figure_png
 from ._html import render_index

@@ -19,7 +19,7 @@ import textwrap
 import numpy as np
 
 from ..simulation import SimulationResult
-from ._velocity_estimators import VelocityEstimates
+from ..studies._velocity_estimators import VelocityEstimates
 
 __all__ = ["plot_velocity_estimates", "plot_sensitivity"]
 

@@ -1,6 +1,6 @@
 """The real-time runtime: a fixed-rate loop, a safety supervisor, robot backends, flight logs.
 
-The controller objects of :mod:`forcekit.design` run here unchanged: the loop
+The controller objects of :mod:`forcekit.control` run here unchanged: the loop
 calls the same ``step()`` the simulator calls, against a :class:`RobotBackend`
 (the in-process :class:`SimulatedJoint`, or your robot's driver), behind a
 :class:`Supervisor` enforcing :class:`SafetyLimits`, and writes every cycle to

@@ -28,9 +28,9 @@ from types import SimpleNamespace
 import numpy as np
 
 
-from .._errors import DivergenceError, ParameterError
-from ..design._measurement import M_F, M_Q, M_X
-from ..simulation._expm import expm_scaled
+from .._core.errors import DivergenceError, ParameterError
+from ..control._measurement import M_F, M_Q, M_X
+from .._core.expm import expm_scaled
 from ..simulation._simulator import prepare
 from ..simulation._stepper import PlantStepper
 

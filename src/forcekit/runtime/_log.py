@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from .._errors import ParameterError
-from .._io import atomic_path, json_safe
-from .._validate import nonnegative
+from .._core.errors import ParameterError
+from .._core.io import atomic_path, json_safe
+from .._core.validate import nonnegative
 
 __all__ = ["FlightRecorder", "FlightLog", "read_log", "LOG_SUFFIX"]
 

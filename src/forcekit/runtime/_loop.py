@@ -60,8 +60,8 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import __version__
-from .._errors import ParameterError
-from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from .._core.errors import ParameterError
+from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..signals import as_signal
 from ..simulation._plan import sample_count
 from ._backend import RobotBackend
@@ -186,7 +186,7 @@ def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]
     for name in ("Ts", "initial_state", "step"):
         if not hasattr(controller, name):
             raise ParameterError(f"controller = {controller!r}: expected a controller with Ts, "
-                                 "initial_state and step (e.g. forcekit.design.ImpedanceController)")
+                                 "initial_state and step (e.g. forcekit.control.ImpedanceController)")
     if not isinstance(backend, RobotBackend):
         raise ParameterError(f"backend = {backend!r}: expected a RobotBackend "
                              "(e.g. forcekit.runtime.SimulatedJoint)")

@@ -34,8 +34,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .. import _validate as v
-from .._errors import ParameterError
+from .._core import validate as v
+from .._core.errors import ParameterError
 
 __all__ = ["SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES"]
 

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ParameterError
-from .._tables import to_pandas, write_csv, write_parquet
-from ..design._controller import Controller
+from .._core.errors import ParameterError
+from .._core.tables import to_pandas, write_csv, write_parquet
+from ..control._controller import Controller
 from ..models._contact import ContactSpring
 from ..models._lti_plant import as_plant
 from . import _kernel

@@ -22,9 +22,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..design._kernels import controller_step
-from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
-from ._expm import expm_scaled
+from ..control._kernels import controller_step
+from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from .._core.expm import expm_scaled
 
 OK, DIVERGED, CHATTER = 0, 1, 2
 _MAX_SWITCHES_PER_STEP = 8

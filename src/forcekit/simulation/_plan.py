@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .._errors import SamplingError
+from .._core.errors import SamplingError
 
 __all__ = ["mode_matrices", "friction_modes", "discretise", "substeps", "sample_count"]
 

@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from .._errors import ParameterError
-from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from .._core.errors import ParameterError
+from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ._result import SimulationResult
 
 __all__ = ["replay"]

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from .._tables import to_pandas, write_csv, write_parquet
-from .._validate import frozen
+from .._core.tables import to_pandas, write_csv, write_parquet
+from .._core.validate import frozen
 
 __all__ = ["SimulationResult"]
 

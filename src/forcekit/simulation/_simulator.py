@@ -21,17 +21,17 @@ from typing import Any, Literal, Union
 
 import numpy as np
 
-from .. import _validate as v
-from .._errors import DivergenceError, ParameterError
-from ..design._controller import Controller
-from ..design._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from .._core import validate as v
+from .._core.errors import DivergenceError, ParameterError
+from ..control._controller import Controller
+from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
 from ..models._lti_plant import PlantConversion, as_plant
 from ..models._sensors import ForceSensor, PositionSensor, SensorModel
 from ..signals import Signal, as_signal, describe
 from . import _kernel
-from ._budget import check_run_size
+from .._core.budget import check_run_size
 from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
 from ._stepper import PlantStepper

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from .._errors import DivergenceError
-from ._expm import expm_scaled
+from .._core.errors import DivergenceError
+from .._core.expm import expm_scaled
 
 __all__ = ["PlantStepper"]
 

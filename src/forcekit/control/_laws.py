@@ -1,0 +1,247 @@
+"""The force-control laws of chapters 2 and 5 as discrete controllers.
+
+References
+----------
+Henriksson 2000, ch. 2 (compliance, impedance, direct force control, Fig 2.1),
+eqs. (5.2)-(5.4) (impedance output and its P / PI regulation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._core import validate as v
+from . import _layout as k
+from ._controller import Controller, VelocitySource, check_limits
+
+__all__ = ["ImpedanceController", "ComplianceController", "DirectForceController"]
+
+_INF = math.inf
+
+
+@dataclass(frozen=True)
+class ImpedanceController(Controller):
+    """Impedance control: P (5.3) or PI (5.4) regulation of the impedance output (5.2).
+
+    ``yi = K (xr - x1) + D d(xr - x1)/dt - F`` and ``u = Kc (yi + (1/Ti) int yi)``,
+    saturated at ``torque_limit`` with back-calculation anti-windup.
+
+    Parameters
+    ----------
+    K : float
+        Desired stiffness (N/rad); sets the stationary force, eqs. (5.5)-(5.6).
+    D : float
+        Desired damping (N s/rad); damps the transient.
+    Kc : float
+        Regulator gain (Nm/N).
+    Ti : float
+        Integral time (s); ``inf`` gives P control (5.3).
+    Ts : float
+        Sample period (s).
+    torque_limit : float
+        Saturation of the torque command (Nm).
+    tracking_time : float, optional
+        Anti-windup tracking time Tt (s); defaults to Ti.
+    velocity : {'derivative', 'true'}
+        'derivative': filtered derivative s/(Tf s + 1) of the position error, as
+        the thesis' chapter 5; 'true': the plant's true velocity, as the analysis
+        model (5.8)-(5.9).
+    derivative_time_constant : float
+        Tf of the derivative filter (s); the thesis used 0.01.
+    prefilter_time_constant : float
+        Time constant of a first-order reference prefilter (s); 0 for none.
+
+    References
+    ----------
+    Henriksson 2000, eqs. (5.2)-(5.4); Appendix C, Fig C.1.
+    """
+
+    K: float
+    D: float
+    Kc: float = 0.02
+    Ti: float = _INF
+    Ts: float = 0.005
+    torque_limit: float = _INF
+    tracking_time: float | None = None
+    velocity: VelocitySource = "derivative"
+    derivative_time_constant: float = 0.01
+    prefilter_time_constant: float = 0.0
+
+    kind = 0
+    state_size = k.IMP_NS
+    _state_names = ("integral", "derivative_filter", "previous_error", "reference_filtered")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K", v.nonnegative("ImpedanceController.K", self.K))
+        object.__setattr__(self, "D", v.nonnegative("ImpedanceController.D", self.D))
+        object.__setattr__(self, "Kc", v.positive("ImpedanceController.Kc", self.Kc))
+        object.__setattr__(self, "Ti", v.positive("ImpedanceController.Ti", self.Ti, allow_inf=True))
+        if self.tracking_time is not None:
+            object.__setattr__(self, "tracking_time",
+                               v.positive("ImpedanceController.tracking_time", self.tracking_time))
+        self._check_common()
+
+    @property
+    def is_pi(self) -> bool:
+        return math.isfinite(self.Ti)
+
+    def parameters(self) -> np.ndarray:
+        p = np.zeros(k.IMP_NP)
+        tt = self.tracking_time if self.tracking_time is not None else self.Ti
+        p[k.IMP_KC] = self.Kc
+        p[k.IMP_INV_TI] = 1.0 / self.Ti if self.is_pi else 0.0
+        # P control has no integrator to wind up, so no back-calculation
+        p[k.IMP_AW] = self.Ts / tt if self.is_pi else 0.0
+        p[k.IMP_K], p[k.IMP_D], p[k.IMP_UMAX], p[k.IMP_TS] = self.K, self.D, self.torque_limit, self.Ts
+        (p[k.IMP_VEL_TRUE], p[k.IMP_AD], p[k.IMP_INV_TF],
+         p[k.IMP_AP], p[k.IMP_INV_TP], p[k.IMP_HAS_PF]) = self._filter_terms()
+        p[k.IMP_BD] = self._derivative_ramp_term()
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        s = np.zeros(k.IMP_NS)
+        rf0 = position0 if self.prefilter_time_constant > 0 else reference0
+        s[k.IMP_S_RF] = rf0
+        s[k.IMP_S_XF] = s[k.IMP_S_EP] = rf0 - position0  # no derivative kick at start
+        return s
+
+
+@dataclass(frozen=True)
+class ComplianceController(Controller):
+    """Compliance (stiffness) control: low-gain PD position control, no force feedback.
+
+    ``u = K (xr - x1) - D w1``, with w1 the filtered derivative of the measured
+    position (or the true velocity); the contact force acts as a load disturbance.
+
+    Parameters
+    ----------
+    K : float
+        Position gain (Nm/rad): the servo stiffness.
+    D : float
+        Velocity gain (Nm s/rad).
+    Ts, torque_limit, velocity, derivative_time_constant, prefilter_time_constant
+        As for :class:`ImpedanceController`.
+
+    References
+    ----------
+    Henriksson 2000, sec. 2.1.
+    """
+
+    K: float
+    D: float
+    Ts: float = 0.005
+    torque_limit: float = _INF
+    velocity: VelocitySource = "derivative"
+    derivative_time_constant: float = 0.01
+    prefilter_time_constant: float = 0.0
+
+    kind = 1
+    state_size = k.PD_NS
+    _state_names = ("derivative_filter", "previous_position", "reference_filtered")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K", v.nonnegative("ComplianceController.K", self.K))
+        object.__setattr__(self, "D", v.nonnegative("ComplianceController.D", self.D))
+        self._check_common()
+
+    def parameters(self) -> np.ndarray:
+        p = np.zeros(k.PD_NP)
+        p[k.PD_KP], p[k.PD_KD], p[k.PD_UMAX] = self.K, self.D, self.torque_limit
+        vt, ad, itf, ap, _, haspf = self._filter_terms()
+        p[k.PD_VEL_TRUE], p[k.PD_AD], p[k.PD_INV_TF], p[k.PD_AP], p[k.PD_HAS_PF] = vt, ad, itf, ap, haspf
+        p[k.PD_BD] = self._derivative_ramp_term()
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        s = np.zeros(k.PD_NS)
+        s[k.PD_S_XF] = s[k.PD_S_EP] = position0  # filter at rest: no derivative kick
+        s[k.PD_S_RF] = position0 if self.prefilter_time_constant > 0 else reference0
+        return s
+
+
+@dataclass(frozen=True)
+class DirectForceController(Controller):
+    """Direct force control: outer PI force loop around an inner PD position loop.
+
+    ``q_ref = q0 + Kf (e + (1/Tif) int e)`` with ``e = F_ref - F``, limited to
+    ``position_limits`` with back-calculation; ``u = Kp (q_ref - q) - Kd w``,
+    saturated, the outer integrator frozen while the torque saturates in the
+    direction it would push.  The reference is the force (N).
+
+    Parameters
+    ----------
+    force_gain : float
+        Kf (rad/N).
+    force_integral_time : float
+        Tif (s).
+    position_gain : float
+        Kp of the inner loop (Nm/rad).
+    velocity_gain : float
+        Kd of the inner loop (Nm s/rad).
+    position_limits : (float, float)
+        Range of the position reference (rad) relative to nothing: absolute.
+    tracking_time : float, optional
+        Anti-windup tracking time of the outer loop (s); defaults to Tif.
+    Ts, torque_limit, velocity, derivative_time_constant, prefilter_time_constant
+        As for :class:`ImpedanceController`; the prefilter acts on the force reference.
+
+    References
+    ----------
+    Henriksson 2000, sec. 2.3 and Fig 2.1; Appendix C, Fig C.2.
+    """
+
+    force_gain: float
+    force_integral_time: float
+    position_gain: float
+    velocity_gain: float
+    Ts: float = 0.005
+    torque_limit: float = _INF
+    position_limits: tuple[float, float] = (-_INF, _INF)
+    tracking_time: float | None = None
+    velocity: VelocitySource = "derivative"
+    derivative_time_constant: float = 0.01
+    prefilter_time_constant: float = 0.0
+
+    kind = 2
+    state_size = k.DF_NS
+    reference_unit = "N"
+    _state_names = ("force_integral", "derivative_filter", "previous_position",
+                    "reference_filtered", "position_offset", "position_reference")
+
+    def __post_init__(self) -> None:
+        n = "DirectForceController"
+        object.__setattr__(self, "force_gain", v.positive(f"{n}.force_gain", self.force_gain))
+        object.__setattr__(self, "force_integral_time",
+                           v.positive(f"{n}.force_integral_time", self.force_integral_time, allow_inf=True))
+        object.__setattr__(self, "position_gain", v.positive(f"{n}.position_gain", self.position_gain))
+        object.__setattr__(self, "velocity_gain", v.nonnegative(f"{n}.velocity_gain", self.velocity_gain))
+        object.__setattr__(self, "position_limits", check_limits(f"{n}.position_limits", self.position_limits))
+        if self.tracking_time is not None:
+            object.__setattr__(self, "tracking_time", v.positive(f"{n}.tracking_time", self.tracking_time))
+        self._check_common()
+
+    def parameters(self) -> np.ndarray:
+        p = np.zeros(k.DF_NP)
+        tif = self.force_integral_time
+        tt = self.tracking_time if self.tracking_time is not None else tif
+        p[k.DF_KF] = self.force_gain
+        p[k.DF_INV_TI] = 0.0 if math.isinf(tif) else 1.0 / tif
+        p[k.DF_AW] = 0.0 if math.isinf(tt) else self.Ts / tt
+        p[k.DF_QMIN], p[k.DF_QMAX] = self.position_limits
+        p[k.DF_KP], p[k.DF_KD], p[k.DF_UMAX], p[k.DF_TS] = (
+            self.position_gain, self.velocity_gain, self.torque_limit, self.Ts)
+        vt, ad, itf, ap, _, haspf = self._filter_terms()
+        p[k.DF_VEL_TRUE], p[k.DF_AD], p[k.DF_INV_TF], p[k.DF_AP], p[k.DF_HAS_PF] = vt, ad, itf, ap, haspf
+        p[k.DF_BD] = self._derivative_ramp_term()
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        s = np.zeros(k.DF_NS)
+        s[k.DF_S_XF] = s[k.DF_S_EP] = position0
+        s[k.DF_S_RF] = 0.0 if self.prefilter_time_constant > 0 else reference0
+        s[k.DF_S_Q0] = position0
+        s[k.DF_S_QREF] = position0
+        return s

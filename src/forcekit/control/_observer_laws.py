@@ -1,0 +1,237 @@
+"""Observer-based force control, chapter 6: the laws as discrete controllers.
+
+All three share one compiled kernel: an exact discrete observer (6.3) feeding
+an LQR state feedback (6.1)-(6.2),
+
+* impedance control (6.8):   u = -L (xhat - x_ref) - c F,
+* compliance control (6.9):  u = -L (xhat - x_ref),
+* direct force control (6.10): u = -L xhat + lr r, with r from an outer PI force
+  loop with anti-windup (Fig C.4),
+
+with ``x_ref = [xr, 0, xr, 0]``.  The impedance law can start as compliance
+control and switch the force term on at ``switch_time`` (the manual switch of
+Figs C.3/C.7); the switch is bumpless: the jump c F is taken up by an offset
+that decays with ``bumpless_time_constant``.
+
+References
+----------
+Henriksson 2000, eqs. (6.3), (6.8)-(6.10); Appendix C, Figs C.3, C.4, C.7, C.8.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._core import validate as v
+from .._core.errors import ParameterError
+from . import _layout as k
+from ._controller import Controller, check_limits
+from ._lqr import StateFeedbackDesign
+from ._observer import ObserverDesign
+
+__all__ = ["ObserverImpedanceController", "ObserverComplianceController",
+           "ObserverDirectForceController"]
+
+_INF = math.inf
+
+
+class _ObserverLaw(Controller):
+    kind = 3
+    state_size = k.OB_NS
+    # the linear part: observer started, the impedance force term switched on
+    _logic_states = {k.OB_S_STARTED: 1.0, k.OB_S_ON: 1.0}
+    _state_names = ("phi1_hat", "w1_hat", "phi2_hat", "w2_hat", "force_integral",
+                    "bumpless_offset", "position_offset", "position_reference", "switched_on",
+                    "previous_torque", "previous_force", "started")
+
+    def linear_state(self, state: np.ndarray) -> np.ndarray:
+        """As :meth:`Controller.linear_state`; before the first step (no prediction
+        yet) the estimate is taken back one period, so that the exported system's
+        prediction lands on it."""
+        state = np.array(state, dtype=float)
+        if state[k.OB_S_STARTED] == 0.0:
+            xh = state[k.OB_S_XH:k.OB_S_XH + 4]
+            rhs = (xh - self.observer.Gu * state[k.OB_S_UP] - self.observer.Gf * state[k.OB_S_FP])
+            state[k.OB_S_XH:k.OB_S_XH + 4] = np.linalg.solve(self.observer.Phi, rhs)
+        return super().linear_state(state)
+
+    def _check_designs(self) -> None:
+        name = type(self).__name__
+        if not isinstance(self.feedback, StateFeedbackDesign):
+            raise ParameterError(f"{name}.feedback = {self.feedback!r}: expected a StateFeedbackDesign")
+        if not isinstance(self.observer, ObserverDesign):
+            raise ParameterError(f"{name}.observer = {self.observer!r}: expected an ObserverDesign")
+        if self.feedback.L.shape != self.observer.Ko.shape:
+            raise ParameterError(f"{name}: feedback and observer are for models of different order")
+        object.__setattr__(self, "torque_limit",
+                           v.positive(f"{name}.torque_limit", self.torque_limit, allow_inf=True))
+
+    @property
+    def Ts(self) -> float:
+        """Sample period (s): the observer's."""
+        return self.observer.Ts
+
+    def _base(self, law: float) -> np.ndarray:
+        p = np.zeros(k.OB_NP)
+        p[k.OB_LAW], p[k.OB_UMAX], p[k.OB_TS] = law, self.torque_limit, self.Ts
+        p[k.OB_TSW], p[k.OB_ABUMP] = -_INF, 0.0
+        p[k.OB_RMIN], p[k.OB_RMAX] = -_INF, _INF
+        p[k.OB_L:k.OB_L + 4] = self.feedback.L
+        p[k.OB_PHI:k.OB_PHI + 16] = self.observer.Phi.reshape(-1)
+        p[k.OB_GU:k.OB_GU + 4] = self.observer.Gu
+        p[k.OB_GF:k.OB_GF + 4] = self.observer.Gf
+        p[k.OB_KC:k.OB_KC + 4] = self.observer.Kc
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        """Observer at rest on the first measured position (the robot starts at rest)."""
+        s = np.zeros(k.OB_NS)
+        s[k.OB_S_XH + 0] = s[k.OB_S_XH + 2] = position0
+        s[k.OB_S_R0] = s[k.OB_S_RPOS] = position0
+        return s
+
+    @staticmethod
+    def estimate(state: np.ndarray) -> np.ndarray:
+        """The observer's state estimate [phi1, w1, phi2, w2] held in a controller state."""
+        return state[k.OB_S_XH:k.OB_S_XH + 4]
+
+
+@dataclass(frozen=True)
+class ObserverImpedanceController(_ObserverLaw):
+    """Observer-based impedance control, eq. (6.8): u = -L (xhat - x_ref) - c F.
+
+    Parameters
+    ----------
+    feedback : StateFeedbackDesign
+        L, and the default force scaling c = (l1 + l3)/K.
+    observer : ObserverDesign
+        The observer and the sample period.
+    force_scaling : float, optional
+        c (Nm/N); default ``feedback.c`` so K keeps the meaning of (5.6).
+    torque_limit : float
+        Saturation (Nm).
+    switch_time : float
+        Before this time (s) the law is compliance control (6.9); from it on the
+        force term is on. Default -inf: impedance control throughout.
+    bumpless_time_constant : float
+        Decay (s) of the offset that makes the switch bumpless.
+    """
+
+    feedback: StateFeedbackDesign
+    observer: ObserverDesign
+    force_scaling: float | None = None
+    torque_limit: float = _INF
+    switch_time: float = -_INF
+    bumpless_time_constant: float = 0.5
+
+    def __post_init__(self) -> None:
+        self._check_designs()
+        n = type(self).__name__
+        if self.force_scaling is not None:
+            object.__setattr__(self, "force_scaling", v.nonnegative(f"{n}.force_scaling", self.force_scaling))
+        elif not math.isfinite(self.feedback.c):
+            raise ParameterError(f"{n}: feedback.c is undefined (K = 0): expected force_scaling")
+        object.__setattr__(self, "switch_time", v.real(f"{n}.switch_time", self.switch_time, allow_inf=True))
+        object.__setattr__(self, "bumpless_time_constant",
+                           v.positive(f"{n}.bumpless_time_constant", self.bumpless_time_constant))
+
+    @property
+    def c(self) -> float:
+        return self.feedback.c if self.force_scaling is None else self.force_scaling
+
+    def parameters(self) -> np.ndarray:
+        p = self._base(k.OB_LAW_IMPEDANCE)
+        p[k.OB_C] = self.c
+        p[k.OB_TSW] = self.switch_time
+        p[k.OB_ABUMP] = math.exp(-self.Ts / self.bumpless_time_constant)
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        s = super().initial_state(position0, reference0)
+        s[k.OB_S_ON] = 1.0 if math.isinf(self.switch_time) and self.switch_time < 0 else 0.0
+        return s
+
+
+@dataclass(frozen=True)
+class ObserverComplianceController(_ObserverLaw):
+    """Observer-based compliance control, eq. (6.9): u = -L (xhat - x_ref)."""
+
+    feedback: StateFeedbackDesign
+    observer: ObserverDesign
+    torque_limit: float = _INF
+
+    def __post_init__(self) -> None:
+        self._check_designs()
+
+    def parameters(self) -> np.ndarray:
+        return self._base(k.OB_LAW_COMPLIANCE)
+
+
+@dataclass(frozen=True)
+class ObserverDirectForceController(_ObserverLaw):
+    """Observer-based direct force control, eq. (6.10) and Fig C.4.
+
+    Inner loop ``u = -L xhat + lr r``; outer PI
+    ``r = r0 + Kf (e + (1/Tif) int e)``, ``e = F_ref - F``, limited to
+    ``position_limits`` with back-calculation, its integrator frozen while the
+    torque saturates. The reference is the force (N).
+
+    Parameters
+    ----------
+    feedback, observer
+        As for :class:`ObserverImpedanceController`.
+    force_gain : float
+        Kf (rad/N).
+    force_integral_time : float
+        Tif (s).
+    reference_gain : float, optional
+        lr; default ``feedback.lr`` (unit stationary gain).
+    position_limits : (float, float)
+        Range of r (rad).
+    tracking_time : float, optional
+        Anti-windup tracking time (s); default Tif.
+    torque_limit : float
+        Saturation (Nm).
+    """
+
+    feedback: StateFeedbackDesign
+    observer: ObserverDesign
+    force_gain: float = 0.1
+    force_integral_time: float = 0.5
+    reference_gain: float | None = None
+    position_limits: tuple[float, float] = (-_INF, _INF)
+    tracking_time: float | None = None
+    torque_limit: float = _INF
+
+    reference_unit = "N"
+
+    def __post_init__(self) -> None:
+        self._check_designs()
+        n = type(self).__name__
+        object.__setattr__(self, "force_gain", v.positive(f"{n}.force_gain", self.force_gain))
+        object.__setattr__(self, "force_integral_time",
+                           v.positive(f"{n}.force_integral_time", self.force_integral_time, allow_inf=True))
+        if self.reference_gain is not None:
+            object.__setattr__(self, "reference_gain", v.real(f"{n}.reference_gain", self.reference_gain))
+        object.__setattr__(self, "position_limits", check_limits(f"{n}.position_limits", self.position_limits))
+        if self.tracking_time is not None:
+            object.__setattr__(self, "tracking_time", v.positive(f"{n}.tracking_time", self.tracking_time))
+
+    @property
+    def reference_gain_value(self) -> float:
+        """lr in use: ``reference_gain`` or the design's unit-gain value."""
+        return self.feedback.lr if self.reference_gain is None else self.reference_gain
+
+    def parameters(self) -> np.ndarray:
+        p = self._base(k.OB_LAW_FORCE)
+        tif = self.force_integral_time
+        tt = self.tracking_time if self.tracking_time is not None else tif
+        p[k.OB_LR] = self.reference_gain_value
+        p[k.OB_KF] = self.force_gain
+        p[k.OB_INV_TI] = 0.0 if math.isinf(tif) else 1.0 / tif
+        p[k.OB_AW] = 0.0 if math.isinf(tt) else self.Ts / tt
+        p[k.OB_RMIN], p[k.OB_RMAX] = self.position_limits
+        return p

@@ -1,0 +1,94 @@
+"""The case studies: scenario schema and registry, metrics, predictions, maps, thesis studies.
+
+A scenario is a TOML file (``scenarios/``) or a Python-defined study; both are
+listed by :func:`list_scenarios` and built by :func:`load_scenario`.  The
+Python-defined studies are registered here, explicitly, by name, title and
+source only: a study's module (and what it imports: the solvers,
+python-control, the compiled kernels) loads when the study is loaded, so
+listing them stays well under a second.  The names below load on first use
+(PEP 562).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from .._core.lazy import lazy_attributes
+from ._registry import (list_scenarios, load_scenario, register_scenario, require_command,
+                        scenario_catalogue, scenario_commands, scenario_directory, validate_name)
+
+# name -> the submodule that defines it
+_LAZY = {
+    "METRICS": "._scenario", "CheckResult": "._scenario", "CheckSpec": "._scenario",
+    "Metric": "._scenario", "RunOutcome": "._scenario", "RunSpec": "._scenario",
+    "Scenario": "._scenario", "ScenarioOutcome": "._scenario",
+    "STATUSES": "._scenario", "within_tolerance": "._scenario",
+    "MapSpec": "._map_values", "StabilityMap": "._map_values", "plot_map": "._map_values",
+    "evaluate_point": "._map_points", "run_map": "._maps",
+}
+
+__all__ = [
+    "Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", "CheckResult",
+    "Metric", "METRICS", "STATUSES", "within_tolerance",
+    "load_scenario", "list_scenarios", "register_scenario", "scenario_catalogue",
+    "scenario_directory", "scenario_commands", "require_command", "validate_name",
+    "MapSpec", "StabilityMap", "plot_map", "evaluate_point", "run_map",
+    "STUDIES",
+]
+
+
+class _Study:
+    """Registers a study by name, title and source; builds it from its module when loaded."""
+
+    def __init__(self, module: str, factory: str, title: str, source: str) -> None:
+        self.module, self.factory, self.title, self.source = module, factory, title, source
+
+    def __call__(self) -> Any:
+        return getattr(importlib.import_module(self.module, __name__), self.factory)()
+
+    def __repr__(self) -> str:
+        return f"<study {self.module[1:]}.{self.factory}>"
+
+
+#: name -> (module, factory, title, source); tests/test_cli_startup.py checks them against the studies
+STUDIES: dict[str, tuple[str, str, str, str]] = {
+    "velocity-estimation": (
+        "._velocity_study", "VelocityEstimationStudy",
+        "Velocity estimates: observers vs differentiated, low-pass filtered position",
+        "Henriksson 2000, sec. 6.3 (Fig 6.3 vs Fig 5.5); resolver ripple eqs. (7.1)-(7.2), sec. 7.1"),
+    "ch4": (
+        "._chapter4", "Chapter4Study",
+        "Identification of joint one: step, PRBS, ARMAX and grey-box fit (chapter 4)",
+        "Henriksson 2000, sec. 4.2-4.5, eqs. (4.4)-(4.7), Figs 4.2-4.7, Appendix B"),
+    "stability-5.4": (
+        "._stability", "PiecewiseQuadraticStudy",
+        "Piecewise-quadratic Lyapunov certificate of PI impedance control (5.9)",
+        "Henriksson 2000, sec. 5.4 (eq. (5.9), worked example), Appendix A, B.3"),
+    "popov-fig6.2": (
+        "._stability", "PopovStudy",
+        "Popov criterion for the contact loop of observer-based impedance control (6.8)",
+        "Henriksson 2000, sec. 6.3, Figs 6.1-6.2"),
+    "measured-data": (
+        "._measured_data", "MeasuredDataStudy",
+        "Measured data: EMPS drive (IDIM-LS) and DaISy flexible robot arm (ARX/ARMAX)",
+        "Janot et al. 2019 (EMPS); DaISy 96-009; issue: identification on real data"),
+    "runtime-loop": (
+        "._runtime_study", "RuntimeStudy",
+        "Runtime: the thesis' controllers in the fixed-rate loop, supervised and logged",
+        "Henriksson 2000, ch. 5-7 (controllers); forcekit.runtime"),
+    "multibody-2d": (
+        "._multibody_study", "MultibodyStudy",
+        "Two dimensions on MuJoCo: task-space impedance control against the screen",
+        "Henriksson 2000, ch. 8 (future work: more dimensions); forcekit.multibody"),
+    "friction-7.2": (
+        "._friction_study", "FrictionStudy",
+        "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
+        "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
+}
+for _name, (_module, _factory, _title, _source) in STUDIES.items():
+    register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
+
+
+
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

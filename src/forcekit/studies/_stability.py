@@ -1,0 +1,392 @@
+"""The thesis' stability results as report scenarios: sec. 5.4 and Fig 6.2.
+
+``stability-5.4``
+    The worked example of sec. 5.4: PI impedance control (5.4) with Kc = 0.02,
+    Ti = 2, K = 5, D = 1 against the screen k = 5 N/rad (xc = 7, xr = 10) as the
+    piecewise affine system (5.9).  Checks: every entry of the printed
+    augmented matrix [A1 a1; 0 0] (6 x 6) and of A2 (5 x 5) reproduced (the
+    thesis prints integers and 7.5, so the tolerance is rounding, 1e-9), and a
+    piecewise-quadratic Lyapunov certificate found and verified (PWLTOOL's
+    ``pqstab`` found one; its P1, P2 are one feasible point, not unique, so they
+    are not compared).  A table of the cells is in the figure and in
+    :meth:`StabilityOutcome.table`.
+
+``popov-fig6.2``
+    Observer-based impedance control (6.8) for K = 40, D = 1, R = 1000 and the
+    contact nonlinearity of slope c k (k = 5 N/rad).  Checks: c = 0.005 (thesis,
+    rtol 1 %); the margin, written as the bound (c k)/kmax <= 0.1 (the thesis:
+    kmax "far above" c k, "a large stability margin"); and the two computations
+    of kmax (refined frequency sweep, KYP/LMI) within 1 % of each other.  The
+    figure is the Popov plot in the style of Fig 6.2.
+
+References
+----------
+Henriksson 2000, sec. 5.4 (eq. (5.9) and the worked example), Appendix A and B.3
+(PWLTOOL), sec. 6.3 and Figs 6.1-6.2; Johansson 1999, Thm 4.1.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..models import irb2000_joint1
+from ..models._two_mass import TwoMassJoint
+from ..studies import CheckResult, ScenarioOutcome
+
+__all__ = ["PiecewiseQuadraticStudy", "PopovStudy", "StabilityOutcome", "THESIS_A1_BAR",
+           "THESIS_A2", "plot_cells"]
+
+#: The augmented no-contact matrix [A1 a1; 0 0] printed in sec. 5.4 (Kc = 0.02, Ti = 2, K = 5,
+#: D = 1, k = 5, xc = 7, xr = 10).
+THESIS_A1_BAR = np.array([
+    [0, 1, 0, 0, 0, 0],
+    [-11546, -22, 11476, 2, 7, 105],
+    [0, 0, 0, 1, 0, 0],
+    [8445, 2, -8445, -9, 0, 0],
+    [-5, -1, 0, 0, 0, 7.5],
+    [0, 0, 0, 0, 0, 0],
+], dtype=float)
+#: The contact matrix A2 printed in sec. 5.4 (a2 = 0: the origin is in the contact cell).
+THESIS_A2 = np.array([
+    [0, 1, 0, 0, 0],
+    [-11546, -22, 11406, 2, 7],
+    [0, 0, 0, 1, 0],
+    [8445, 2, -8445, -9, 0],
+    [-5, -1, -5, 0, 0],
+], dtype=float)
+_ENTRY_ATOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class StabilityOutcome(ScenarioOutcome):
+    """A stability scenario's outcome: checks, figure, notes and a table.
+
+    ``rows`` are the table's rows (plain values); ``details`` the computed objects
+    (the certificate or the Popov analysis).
+    """
+
+    notes: str = ""
+    rows: tuple[dict[str, Any], ...] = ()
+    details: Any = None
+
+    def table(self) -> list[dict[str, Any]]:
+        return [dict(r) for r in self.rows]
+
+
+def _entry_checks(name: str, scenario: str, computed: np.ndarray, printed: np.ndarray,
+                  source: str) -> list[CheckResult]:
+    checks = []
+    for (i, j), thesis in np.ndenumerate(printed):
+        value = float(computed[i, j]) if computed.shape == printed.shape else math.nan
+        checks.append(CheckResult(
+            id=f"{name}[{i + 1},{j + 1}]", scenario=scenario, quantity=f"entry ({i + 1},{j + 1}) of {name}",
+            value=value, thesis=float(thesis), tolerance={"atol": _ENTRY_ATOL},
+            passed=bool(math.isfinite(value) and abs(value - thesis) <= _ENTRY_ATOL), source=source))
+    return checks
+
+
+def _cell_matrices(system) -> tuple[Any, Any]:
+    """(no-contact cell, contact cell) of the impedance PWA system: the contact cell holds the origin."""
+    cells = list(system.cells)
+    with_origin = [c for c in cells if c.contains_origin]
+    contact = with_origin[0] if with_origin else cells[-1]
+    free = [c for c in cells if c is not contact][0]
+    return free, contact
+
+
+@dataclass(frozen=True)
+class PiecewiseQuadraticStudy:
+    """The worked example of sec. 5.4 (registered as ``stability-5.4``).
+
+    Parameters
+    ----------
+    Kc, Ti, K, D : float
+        PI impedance control (5.4); the example: 0.02, 2, 5, 1.
+    k, xc, xr : float
+        Screen stiffness (N/rad), surface and reference (rad): 5, 7, 10.
+    method : {'piecewise', 'quadratic'}
+        The certificate sought (the thesis: piecewise quadratic, ``pqstab``).
+    solver : str
+        CVXPY solver of the LMIs.
+    model : TwoMassJoint
+        Eq. (4.7).
+    """
+
+    Kc: float = 0.02
+    Ti: float = 2.0
+    K: float = 5.0
+    D: float = 1.0
+    k: float = 5.0
+    xc: float = 7.0
+    xr: float = 10.0
+    method: str = "piecewise"
+    solver: str = "CLARABEL"
+    model: TwoMassJoint = field(default_factory=irb2000_joint1)
+    name: str = "stability-5.4"
+    title: str = "Piecewise-quadratic Lyapunov certificate of PI impedance control (5.9)"
+    source: str = "Henriksson 2000, sec. 5.4 (eq. (5.9), worked example), Appendix A, B.3"
+    run_count: int = 1
+
+    def system(self):
+        from ..analysis import impedance_pwa
+
+        return impedance_pwa(self.model, controller="pi", Kc=self.Kc, K=self.K, D=self.D, k=self.k,
+                             xc=self.xc, xr=self.xr, Ti=self.Ti)
+
+    def trajectory(self, system, cert, duration: float = 20.0) -> dict[str, np.ndarray]:
+        """The flow of (5.9) from rest at x = 0 (x~ = -x_inf), and V along it."""
+        from scipy.integrate import solve_ivp
+
+        from ..analysis import contact_equilibrium
+
+        x_inf = contact_equilibrium(self.K, self.k, self.xc, self.xr)
+        x0 = np.zeros(system.n)
+        x0[0] = x0[2] = -x_inf
+        t = np.linspace(0.0, duration, 2001)
+        sol = solve_ivp(lambda _, x: system.flow(x), (0.0, duration), x0, method="LSODA", t_eval=t,
+                        rtol=1e-8, atol=1e-10, max_step=0.01)
+        return {"t": sol.t, "x3": sol.y[2] + x_inf, "V": np.asarray(cert.value(sol.y.T)),
+                "xc": self.xc, "x_inf": x_inf}
+
+    def run(self, progress: Callable[[int], Any] | None = None) -> StabilityOutcome:
+        from ..analysis import certify
+        from ._map_points import _is_certified
+
+        system = self.system()
+        free, contact = _cell_matrices(system)
+        A1, a1 = np.asarray(free.A, float), np.asarray(free.a, float)
+        n = A1.shape[0]
+        A1_bar = np.zeros((n + 1, n + 1))
+        A1_bar[:n, :n], A1_bar[:n, n] = A1, a1
+        src = "Henriksson 2000, sec. 5.4, the printed matrices of the worked example"
+        checks = _entry_checks("A1bar", self.name, A1_bar, THESIS_A1_BAR, src)
+        checks += _entry_checks("A2", self.name, np.asarray(contact.A, float), THESIS_A2, src)
+        checks.append(CheckResult(
+            id="a2 = 0", scenario=self.name, quantity="max |a2| (the origin is in the contact cell)",
+            value=float(np.abs(np.asarray(contact.a, float)).max()), thesis=0.0,
+            tolerance={"atol": _ENTRY_ATOL},
+            passed=bool(np.abs(np.asarray(contact.a, float)).max() <= _ENTRY_ATOL), source=src))
+        cert = certify(system, method=self.method, solver=self.solver)
+        ok = _is_certified(cert)
+        checks.append(CheckResult(
+            id=f"{self.method}-quadratic certificate found and verified", scenario=self.name,
+            quantity=f"certificate status {cert.status!r}, verification passed (1 = yes)",
+            value=1.0 if ok else 0.0, thesis=1.0, tolerance={"atol": 0.0}, passed=bool(ok),
+            source="Henriksson 2000, sec. 5.4: PWLTOOL's pqstab finds a piecewise quadratic "
+                   "Lyapunov function (Johansson 1999, Thm 4.1)"))
+        rows = tuple(_cell_row(c) for c in system.cells)
+        traj = self.trajectory(system, cert) if ok else None
+        if traj is not None:
+            rise = float(np.max(np.diff(traj["V"]) / traj["V"][:-1]))
+            checks.append(CheckResult(
+                id="V decreases along the trajectory from rest", scenario=self.name,
+                quantity="largest relative increase of V between output samples of the PWA flow",
+                value=rise, thesis=None, tolerance={"bound": 1e-6}, passed=bool(rise <= 1e-6),
+                source="Theorem A.1 (a second check of the certificate: the flow of (5.9) from rest "
+                       "at x = 0, integrated by LSODA, as Fig 5.4's start)", unit="fraction",
+                status="consistency", reason="the certificate checked against the integrated flow"))
+        rate = self._decay_rate_checks(system, contact, checks) if ok else None
+        if progress is not None:
+            progress(1)
+        notes = (f"Cells of (5.9): {len(rows)}; certificate {cert.status} by the {cert.method} method "
+                 f"in {getattr(cert, 'solve_seconds', float('nan')):.3g} s"
+                 + (f", {cert.refinements} refinement(s)" if getattr(cert, "refinements", None) else "")
+                 + ". The thesis' P1, P2 are one feasible point of the LMIs and are not compared."
+                 + (f" Largest certified decay rate: dV/dt <= -{rate:.4g} V (V halves every "
+                    f"{np.log(2) / rate:.3g} s); the thesis gives no rate." if rate else ""))
+        return StabilityOutcome(
+            name=self.name, title=self.title, source=self.source, runs=(), checks=tuple(checks),
+            figures=((self.name, lambda: plot_cells(
+                rows, traj, title=f"Cells of (5.9): Kc = {self.Kc:g}, Ti = {self.Ti:g}, K = {self.K:g}, "
+                                  f"D = {self.D:g}, k = {self.k:g}; certificate: {cert.status}",
+                names=system.state_names)),),
+            notes=notes, rows=rows, details=cert)
+
+
+    def _decay_rate_checks(self, system, contact, checks: list) -> float | None:
+        """The largest certified decay rate against the contact cell's bound, and along the flow."""
+        from ..analysis import max_decay_rate
+
+        bound = -2.0 * float(np.linalg.eigvals(np.asarray(contact.A, float)).real.max())
+        search = max_decay_rate(system, self.method, solver=self.solver)
+        if not search.certified:
+            return None
+        ratio = search.alpha / bound
+        checks.append(CheckResult(
+            id="certified decay rate near its bound", scenario=self.name,
+            quantity="largest certified alpha (dV/dt <= -alpha V) over -2 max Re eig(A2)",
+            value=float(ratio), thesis=None, tolerance={"min": 0.97, "max": 1.0},
+            passed=bool(0.97 <= ratio <= 1.0),
+            source="The contact cell holds the equilibrium in its interior, so no V can decay "
+                   "faster than its slowest mode allows; bisection on the LMIs' decay rate "
+                   "(Boyd et al. 1994, sec. 5.1.1)", status="consistency",
+            reason="the thesis gives no decay rate: the LMIs' rate against the contact cell's bound"))
+        traj = self.trajectory(system, search.certificate)
+        V, t = traj["V"], traj["t"]
+        excess = float(np.max(np.log(V / V[0]) + search.alpha * t))
+        checks.append(CheckResult(
+            id="V(t) <= exp(-alpha t) V(0) along the trajectory from rest", scenario=self.name,
+            quantity="largest log(V(t) / V(0)) + alpha t on the PWA flow",
+            value=excess, thesis=None, tolerance={"bound": 1e-6}, passed=bool(excess <= 1e-6),
+            source="The decay-rate certificate checked on the flow of (5.9), integrated by LSODA",
+            status="consistency", reason="the decay-rate certificate against the integrated flow"))
+        return float(search.alpha)
+
+
+def _cell_row(cell) -> dict[str, Any]:
+    G, g = np.atleast_2d(np.asarray(cell.G, float)), np.asarray(cell.g, float).ravel()
+    return {"label": str(getattr(cell, "label", "")), "A": np.asarray(cell.A, float).tolist(),
+            "a": np.asarray(cell.a, float).tolist(), "G": G.tolist(), "g": g.tolist()}
+
+
+def _region_text(G, g, names=()) -> str:
+    parts = []
+    for row, gi in zip(G, g):
+        terms = []
+        for j, c in enumerate(row):
+            if c == 0:
+                continue
+            name = names[j] if j < len(names) else f"x{j + 1}"
+            name = f"({name})" if any(op in name for op in "+-") else name
+            mag = "" if abs(c) == 1 else f"{abs(c):g} "
+            terms.append(f"{'-' if c < 0 else '+'} {mag}{name}")
+        text = " ".join(terms).lstrip("+ ")
+        if text.startswith("- "):
+            text = "-" + text[2:]
+        parts.append(f"{text} + {gi:g} >= 0" if gi >= 0 else f"{text} - {-gi:g} >= 0")
+    return "; ".join(parts) or "everywhere"
+
+
+def plot_cells(rows, trajectory: dict | None = None, *, title: str = "Cells of the piecewise affine system",
+               names=()):
+    """The cells as a table (region, A_i, a_i) and, when given, the flow from rest and V along it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = list(rows)
+    blocks = []
+    for i, r in enumerate(rows):
+        A = np.asarray(r["A"])
+        a = np.asarray(r["a"])
+        width = max(len(f"{x:g}") for x in np.concatenate([A.ravel(), a])) + 1
+        lines = [f"cell {i + 1}, {r['label']}:", f"  {_region_text(np.asarray(r['G']), np.asarray(r['g']), names)}"]
+        for row, ai in zip(A, a):
+            lines.append("  [" + " ".join(f"{x:>{width}g}" for x in row) + " ]  [" + f"{ai:>{width}g}" + " ]")
+        blocks.append("\n".join(lines))
+    text = "\n\n".join(blocks) + "\n\ndx/dt = A_i x + a_i in cell i"
+    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    if trajectory is None:
+        ax_text = fig.subplots()
+    else:
+        grid = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
+        ax_text = fig.add_subplot(grid[:, 0])
+        ax_x = fig.add_subplot(grid[0, 1])
+        ax_v = fig.add_subplot(grid[1, 1], sharex=ax_x)
+        t = trajectory["t"]
+        ax_x.plot(t, trajectory["x3"], color="black", linewidth=1.0, label="arm position")
+        ax_x.axhline(trajectory["xc"], color="0.5", linewidth=0.8, linestyle="--", label="surface xc")
+        ax_x.axhline(trajectory["x_inf"], color="0.5", linewidth=0.8, linestyle=":", label="x_inf")
+        ax_x.set_ylabel("Position (rad)")
+        ax_x.legend(fontsize="small", frameon=False, loc="lower right")
+        ax_v.semilogy(t, trajectory["V"], color="black", linewidth=1.0)
+        ax_v.set_ylabel("V(x(t))")
+        ax_v.set_xlabel("time (sec)")
+        ax_x.set_title("the flow of (5.9) from rest at 0, and V along it", fontsize="medium")
+        for ax in (ax_x, ax_v):
+            ax.grid(True, color="0.88", linewidth=0.5)
+    ax_text.axis("off")
+    ax_text.text(0.0, 1.0, text, family="monospace", fontsize=8.5, va="top", ha="left",
+                 transform=ax_text.transAxes)
+    fig.suptitle(title, fontsize="medium")
+    return fig
+
+
+@dataclass(frozen=True)
+class PopovStudy:
+    """The Popov analysis of Fig 6.2 (registered as ``popov-fig6.2``).
+
+    Parameters
+    ----------
+    K, D, R, q3, q4 : float
+        LQR weights (6.1)-(6.2); Fig 6.2: K = 40, D = 1, R = 1000.
+    k : float
+        Screen stiffness (N/rad), 5.
+    thesis_c : float
+        The thesis' c (sec. 6.3: 0.005).
+    margin_bound : float
+        The bound on (c k)/kmax; 0.1 means kmax at least ten times c k.
+    agreement : float
+        Largest relative difference between the sweep and the LMI.
+    solver : str
+    model : TwoMassJoint
+    """
+
+    K: float = 40.0
+    D: float = 1.0
+    R: float = 1000.0
+    q3: float = 0.01
+    q4: float = 0.01
+    k: float = 5.0
+    thesis_c: float = 0.005
+    margin_bound: float = 0.1
+    agreement: float = 0.01
+    solver: str = "CLARABEL"
+    model: TwoMassJoint = field(default_factory=irb2000_joint1)
+    name: str = "popov-fig6.2"
+    title: str = "Popov criterion for the contact loop of observer-based impedance control (6.8)"
+    source: str = "Henriksson 2000, sec. 6.3, Figs 6.1-6.2"
+    run_count: int = 1
+
+    def run(self, progress: Callable[[int], Any] | None = None) -> StabilityOutcome:
+        from ..analysis import impedance_popov, plot_popov
+
+        res = impedance_popov(self.model, self.K, self.D, self.R, self.q3, self.q4, k=self.k,
+                              solver=self.solver)
+        a = res.analysis
+        ratio = res.slope / res.kmax if res.kmax > 0 else math.inf
+        checks = (
+            CheckResult(id="c = (l1 + l3)/K", scenario=self.name, quantity="force scaling c (Nm/N)",
+                        value=res.c, thesis=self.thesis_c, tolerance={"rtol": 0.01},
+                        passed=abs(res.c - self.thesis_c) <= 0.01 * self.thesis_c,
+                        source="Henriksson 2000, sec. 6.3: 'In this case we get c = 0.005'",
+                        unit="Nm/N"),
+            CheckResult(id=f"(c k)/kmax <= {self.margin_bound:g}", scenario=self.name,
+                        quantity=f"contact slope c k = {res.slope:.4g} over kmax = {res.kmax:.4g}",
+                        value=ratio, thesis=None, tolerance={"bound": self.margin_bound},
+                        passed=bool(math.isfinite(ratio) and ratio <= self.margin_bound),
+                        source="Henriksson 2000, sec. 6.3 and Fig 6.2: kmax far above c k, 'a large "
+                               "stability margin' (bound of this reproduction)",
+                        status="assumption",
+                        assumption="'far above' read as kmax at least ten times c k; the thesis "
+                                   "prints the plot, not the number"),
+            CheckResult(id="kmax: sweep vs LMI", scenario=self.name,
+                        quantity="|kmax_sweep - kmax_lmi| / kmax_sweep",
+                        value=a.relative_difference, thesis=None, tolerance={"bound": self.agreement},
+                        passed=bool(a.status != "numerical trouble"
+                                    and a.relative_difference <= self.agreement),
+                        source="two computations of the Popov limit (refined frequency sweep; KYP/LMI "
+                               "with CVXPY and Clarabel)", unit="fraction", status="consistency",
+                        reason="two computations of the same limit agree; not a thesis number"),
+        )
+        if progress is not None:
+            progress(1)
+        rows = ({"quantity": "c (Nm/N)", "value": res.c}, {"quantity": "c k", "value": res.slope},
+                {"quantity": "kmax (sweep)", "value": a.sweep.kmax},
+                {"quantity": "kmax (LMI)", "value": a.lmi.kmax if a.lmi else None},
+                {"quantity": "multiplier q (s)", "value": a.multiplier},
+                {"quantity": "circle criterion kmax", "value": a.circle.kmax},
+                {"quantity": "linear-gain (Hurwitz) limit", "value": a.hurwitz})
+        notes = (f"kmax = {res.kmax:.4g} with Popov multiplier q = {res.multiplier:.4g} s (the Popov "
+                 f"line touches the curve at {', '.join(f'{w:.4g}' for w in a.sweep.critical_frequencies)} "
+                 f"rad/s); c k = {res.slope:.4g}, so kmax/(c k) = {res.margin:.3g}. Circle criterion: "
+                 f"{a.circle.kmax:.4g}; linear gains stay stable up to {a.hurwitz:.4g}. Sweep and LMI "
+                 f"differ by {a.relative_difference:.2g} (relative).")
+        return StabilityOutcome(name=self.name, title=self.title, source=self.source, runs=(),
+                                checks=checks, figures=((self.name, lambda: plot_popov(res)),),
+                                notes=notes, rows=rows, details=res)
