@@ -20,6 +20,7 @@ KERNEL_SOURCES = (
     _ROOT / "control" / "_kernels.py",
     _ROOT / "control" / "_layout.py",
     _ROOT / "control" / "_measurement.py",
+    _ROOT / "control" / "_signals.py",
     _ROOT / "_core" / "expm.py",
     _ROOT / "simulation" / "_kernel.py",
 )

@@ -5,6 +5,7 @@ from ._laws import ComplianceController, DirectForceController, ImpedanceControl
 from ._equilibrium import impedance_equilibrium
 from ._lqr import StateFeedbackDesign, lqr_design
 from ._measurement import Measurement
+from ._signals import STATE_NAMES, SignalLayout, put_joint, put_time, put_true_state, put_wrench
 from ._observer import (
     ObserverDesign,
     butterworth_observer,
@@ -22,6 +23,12 @@ __all__ = [
     "Controller",
     "ControllerSession",
     "Measurement",
+    "SignalLayout",
+    "STATE_NAMES",
+    "put_time",
+    "put_joint",
+    "put_true_state",
+    "put_wrench",
     "ImpedanceController",
     "ComplianceController",
     "DirectForceController",

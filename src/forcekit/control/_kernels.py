@@ -28,6 +28,13 @@ from numba import njit
 from .._core import jit  # noqa: F401  (drops stale compiled kernels before compiling)
 from ._layout import *  # noqa: F403  (the slot numbers; numba reads them as constants)
 from ._measurement import M_F, M_Q, M_R, M_T, M_X
+from . import _signals
+
+# --- the measurement builder, compiled from the one source (_signals) ---------
+put_time = njit(cache=True, nogil=True, inline="always")(_signals.put_time)
+put_joint = njit(cache=True, nogil=True, inline="always")(_signals.put_joint)
+put_true_state = njit(cache=True, nogil=True, inline="always")(_signals.put_true_state)
+put_wrench = njit(cache=True, nogil=True, inline="always")(_signals.put_wrench)
 
 # --- impedance control, eqs. (5.2)-(5.4) -------------------------------------
 
