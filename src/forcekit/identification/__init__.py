@@ -1,5 +1,14 @@
 """System identification: data sets, excitation signals, black-box and grey-box models.
 
+Every estimator (:class:`ARX`, :class:`ARMAX`, :class:`TwoMassPEM`,
+:class:`RigidJointIDIM`) is an :class:`Estimator`, scikit-learn's estimator
+contract: the constructor stores the settings under their own names
+(``get_params``/``set_params``; :func:`sklearn.base.clone` works on them),
+``fit(data)`` returns the estimator with the learned attributes ending in
+``_``, a fitted-only method called before the fit raises
+:class:`NotFittedError`, and ``score(data)`` is the estimator's fit measure
+on a data set (larger is better; see each class).
+
 References
 ----------
 D. Henriksson, *Observer-based Impedance Control in Robotics*, MSc thesis,
@@ -44,6 +53,7 @@ from ._arx import (  # noqa: E402
     load_polynomial_model,
     save_polynomial_model,
 )
+from ._base import Estimator  # noqa: E402
 from ._validation import (  # noqa: E402
     Coherence,
     Comparison,
@@ -65,7 +75,7 @@ from ._validation import (  # noqa: E402
 )
 
 __all__ += [
-    "ARX", "ARMAX", "NotFittedError", "save_polynomial_model", "load_polynomial_model",
+    "Estimator", "ARX", "ARMAX", "NotFittedError", "save_polynomial_model", "load_polynomial_model",
     "residual_analysis", "ResidualAnalysis", "coherence", "Coherence", "spectral_estimate",
     "model_frequency_response", "FrequencyResponse", "pole_zero_map", "PoleZeroMap",
     "compare", "Comparison", "fit_percent",

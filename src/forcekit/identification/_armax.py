@@ -159,7 +159,7 @@ class ARMAX(PolynomialModel):
         self.max_iter = _order("ARMAX", "max_iter", max_iter, 0)
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (0 < tol < 1):
             raise ParameterError(f"ARMAX.tol = {tol!r}: expected a number in (0, 1)")
-        self.tol = float(tol)
+        self.tol = tol
 
     # -- the criterion
     def _errors(self, theta: np.ndarray, y0: np.ndarray, Phi: np.ndarray) -> np.ndarray:
@@ -228,6 +228,7 @@ class ARMAX(PolynomialModel):
         """
         u, y, Ts = _siso(data, "ARMAX.fit")
         na, nb, nc, nk = self.orders
+        tol = float(self.tol)
         t0, d = self._t0, na + nb + nc
         check_samples("ARMAX.fit", len(y), t0, d, [na, nb, nc, nk])
         Phi = _regressors(y, u, na, nb, nk, t0)
@@ -247,7 +248,7 @@ class ARMAX(PolynomialModel):
             gw = W.T @ g
             # V - V after a full Gauss-Newton step: g^T (J^T J)^-1 g
             predicted = float(np.sum(gw[keep] ** 2 / w[keep]))
-            if V <= floor or predicted <= self.tol * V:
+            if V <= floor or predicted <= tol * V:
                 converged = True
                 break
             accepted = projected = False
@@ -268,9 +269,9 @@ class ARMAX(PolynomialModel):
             if not accepted:
                 # no descent left: an unconstrained minimum to rounding, or a minimum
                 # with C held at the stability boundary
-                converged = projected or predicted <= 1e3 * self.tol * V
+                converged = projected or predicted <= 1e3 * tol * V
                 break
-            stalled = stalled + 1 if (V - V_new) <= self.tol * V else 0
+            stalled = stalled + 1 if (V - V_new) <= tol * V else 0
             theta, e, V = cand, e_new, V_new
             n_iter += 1
             mu = mu / 10.0 if mu > 1e-12 * float(w[-1]) else 0.0

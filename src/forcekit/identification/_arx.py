@@ -29,12 +29,13 @@ for ARX), sec. 9.3 (parameter covariance lambda (Phi^T Phi)^-1).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy import signal
 
 from .._core.errors import NotFittedError, ParameterError
+from ._base import Estimator
 
 __all__ = ["ARX", "NotFittedError", "load_polynomial_model", "polynomial_model_to_mapping",
            "polynomial_model_from_mapping", "save_polynomial_model"]
@@ -46,9 +47,10 @@ MAX_CONDITION = 1e10
 # --- helpers -------------------------------------------------------------------
 
 def _order(owner: str, name: str, value: Any, minimum: int) -> int:
+    """``value`` itself (stored as given, see :class:`Estimator`) if an integer >= minimum."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ParameterError(f"{owner}.{name} = {value!r}: expected an integer >= {minimum}")
-    return int(value)
+    return value
 
 
 def _siso(data: Any, owner: str) -> tuple[np.ndarray, np.ndarray, float]:
@@ -100,21 +102,33 @@ def fit_percent_value(y: np.ndarray, yhat: np.ndarray) -> float:
 
 # --- what ARX and ARMAX share --------------------------------------------------
 
-class PolynomialModel:
+class PolynomialModel(Estimator):
     """Base of :class:`ARX` and :class:`~forcekit.identification.ARMAX`: prediction,
-    simulation, fit, transfer functions of a fitted ``A y = B u(t-nk) + C e`` model."""
+    simulation, fit, transfer functions of a fitted ``A y = B u(t-nk) + C e`` model.
+
+    An :class:`~forcekit.identification.Estimator`: :meth:`score` is the
+    one-step prediction fit (%) of :meth:`fit_percent`.
+    """
 
     structure = "polynomial"
+    _fitted_attribute = "params_"
+    #: ``structure`` -> class, filled as ARX and ARMAX are defined; the model files
+    #: read it (so this module needs no import of ``_armax``, which imports it).
+    _by_structure: ClassVar[dict[str, type[PolynomialModel]]] = {}
     na: int
     nb: int
     nc: int
     nk: int
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        PolynomialModel._by_structure[cls.structure] = cls
+
     # -- orders and parameters
     @property
     def orders(self) -> tuple[int, int, int, int]:
-        """``(na, nb, nc, nk)`` in MATLAB's convention."""
-        return (self.na, self.nb, self.nc, self.nk)
+        """``(na, nb, nc, nk)`` in MATLAB's convention (Python ints)."""
+        return (int(self.na), int(self.nb), int(self.nc), int(self.nk))
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -126,11 +140,6 @@ class PolynomialModel:
     @property
     def _t0(self) -> int:
         return max(self.na, self.nk + self.nb - 1)
-
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "params_"):
-            raise NotFittedError(f"this {type(self).__name__} is not fitted yet: call "
-                                 ".fit(data) before using the model")
 
     def _set_params(self, theta: np.ndarray, covariance: np.ndarray, noise_variance: float,
                     Ts: float) -> None:
@@ -250,6 +259,15 @@ class PolynomialModel:
         raise ParameterError(f"{type(self).__name__}.fit_percent: kind = {kind!r}: expected "
                              "'prediction' or 'simulation'")
 
+    def score(self, data: Any) -> float:
+        """One-step prediction fit (%) on ``data``: ``fit_percent(data, "prediction")``.
+
+        ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` over the samples ``t >= t0``
+        with ``yhat(t | t-1)`` the predictor the fit minimised (MATLAB
+        ``compare(data, model, 1)``); 100 is a perfect prediction.
+        """
+        return self.fit_percent(data, "prediction")
+
     # -- transfer functions
     def to_transfer_function(self, *, noise: bool = False):
         """The input-output model B/A (or the noise model C/A) as a discrete
@@ -283,11 +301,6 @@ class PolynomialModel:
         self._check_fitted()
         b = np.trim_zeros(self.B_[self.nk:], "f")
         return np.roots(b) if len(b) > 1 else np.empty(0, complex)
-
-    def __repr__(self) -> str:
-        na, nb, nc, nk = self.orders
-        inner = f"na={na}, nb={nb}, " + (f"nc={nc}, " if self.structure == "armax" else "") + f"nk={nk}"
-        return f"{type(self).__name__}({inner})"
 
 
 class ARX(PolynomialModel):
@@ -478,9 +491,7 @@ def polynomial_model_from_mapping(table: dict[str, Any], *, where: str = "model"
         if structure == "arx":
             model: PolynomialModel = ARX(na, nb, nk)
         else:
-            from ._armax import ARMAX
-
-            model = ARMAX(na, nb, nc, nk)
+            model = PolynomialModel._by_structure["armax"](na, nb, nc, nk)
     except ParameterError as exc:
         raise ScenarioError(f"{where}.orders: {exc}") from None
     if structure == "arx" and nc != 0:

@@ -49,11 +49,12 @@ import numpy as np
 from scipy import linalg, optimize, signal
 
 from .._core.errors import ParameterError
-from .._core.validate import _fail, frozen
-from ..models._two_mass import PhysicalParameters, TransferParameters, TwoMassJoint
-from ._arx import NotFittedError, fit_percent_value
-from ._identifiability import PHYSICAL_NAMES, THETA_NAMES
 from .._core.expm import expm_scaled
+from .._core.validate import _fail, frozen
+from ..models import PhysicalParameters, TransferParameters, TwoMassJoint
+from ._arx import fit_percent_value
+from ._base import Estimator
+from ._identifiability import PHYSICAL_NAMES, THETA_NAMES
 
 __all__ = ["TwoMassPEM", "sample_two_mass", "simulate_two_mass"]
 
@@ -182,8 +183,11 @@ def _consistent(model: TwoMassJoint) -> TwoMassJoint:
     return TwoMassJoint.from_transfer_parameters(model.transfer_parameters(), name=model.name)
 
 
-class TwoMassPEM:
+class TwoMassPEM(Estimator):
     """Grey-box prediction-error estimator of the two-mass joint, continuous time.
+
+    An :class:`~forcekit.identification.Estimator`; :meth:`score` is the
+    simulation fit (%) of :meth:`fit_percent`.
 
     Parameters
     ----------
@@ -297,14 +301,15 @@ class TwoMassPEM:
             raise _fail("TwoMassPEM.max_nfev", max_nfev, "an integer >= 1")
         if not (isinstance(tol, (int, float)) and 0 < tol < 1):
             raise _fail("TwoMassPEM.tol", tol, "a number in (0, 1)")
+        # stored as given (Estimator); a mapping is read, never changed
         self.parameterisation = parameterisation
         self.method = method
         self.estimate_x0 = estimate_x0
-        self.bounds = None if bounds is None else dict(bounds)
+        self.bounds = bounds if bounds is None or isinstance(bounds, Mapping) else dict(bounds)
         self.initial = initial
         self.noise_ratio = noise_ratio
         self.max_nfev = max_nfev
-        self.tol = float(tol)
+        self.tol = tol
         self._names()                      # validates the bound names early
         if self.bounds is not None:
             self._check_bounds()
@@ -504,9 +509,10 @@ class TwoMassPEM:
                                                            max(float(np.std(y)), 1.0)))
         lo, hi = self._z_bounds(p0)
         z0 = np.clip(self._to_z(p0), lo, hi)
+        tol = float(self.tol)
         res = optimize.least_squares(
             self._residuals_z, z0, jac=self._jacobian_z, bounds=(lo, hi), args=(u, y, Ts),
-            method="trf", x_scale=1.0, ftol=self.tol, xtol=self.tol, gtol=self.tol,
+            method="trf", x_scale=1.0, ftol=tol, xtol=tol, gtol=tol,
             max_nfev=self.max_nfev)
         z = res.x
         p = self._from_z(z)
@@ -583,10 +589,7 @@ class TwoMassPEM:
         return out
 
     # --- using the fitted model ------------------------------------------------------------
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "model_"):
-            raise NotFittedError("this TwoMassPEM is not fitted yet: call .fit(data) before "
-                                 "using the model")
+    _fitted_attribute = "model_"
 
     @property
     def relative_std_(self) -> dict[str, float]:
@@ -652,6 +655,16 @@ class TwoMassPEM:
         if kind == "prediction":
             return fit_percent_value(y, self.predict(data))
         raise _fail("kind", kind, "'simulation' or 'prediction'")
+
+    def score(self, data: Any) -> float:
+        """Simulation fit (%) on ``data``: ``fit_percent(data)``.
+
+        ``100 (1 - ||y - y_s|| / ||y - mean(y)||)`` with ``y_s`` the simulated
+        motor angle from the initial state that fits ``data.y`` best (MATLAB
+        ``compare``'s default, the measure of thesis sec. 4.4); 100 is a
+        perfect simulation.
+        """
+        return self.fit_percent(data)
 
     def report(self) -> str:
         """The estimates with standard deviations (plain text)."""

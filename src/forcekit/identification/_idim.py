@@ -56,7 +56,8 @@ from scipy import io, signal
 
 from .._core.errors import ParameterError
 from .._core.validate import _fail, frozen, nonnegative, positive, real
-from ._arx import NotFittedError, fit_percent_value
+from ._arx import fit_percent_value
+from ._base import Estimator
 
 __all__ = ["RigidJointModel", "RigidJointIDIM", "EMPSRecord", "load_emps", "simulate_emps",
            "ClosedLoopSimulation", "simulate_rigid_closed_loop", "BANDWIDTH_MULTIPLE",
@@ -130,8 +131,11 @@ def _as_force_position(data: Any, owner: str) -> tuple[np.ndarray, np.ndarray, f
     return u, y, Ts
 
 
-class RigidJointIDIM:
+class RigidJointIDIM(Estimator):
     """IDIM-LS estimator of :class:`RigidJointModel` from force and position.
+
+    An :class:`~forcekit.identification.Estimator`; :meth:`score` is the
+    fit (%) of the model's force to the filtered, decimated force of a data set.
 
     Parameters
     ----------
@@ -187,10 +191,11 @@ class RigidJointIDIM:
     def __init__(self, cutoff_hz: float | None = None, decimate: int | None = None,
                  asymmetric: bool = False, *, bandwidth_hz: float | None = None,
                  order: int = 4) -> None:
+        # validated, then stored as given (Estimator)
         if cutoff_hz is not None:
-            cutoff_hz = positive("RigidJointIDIM.cutoff_hz", cutoff_hz)
+            positive("RigidJointIDIM.cutoff_hz", cutoff_hz)
         if bandwidth_hz is not None:
-            bandwidth_hz = positive("RigidJointIDIM.bandwidth_hz", bandwidth_hz)
+            positive("RigidJointIDIM.bandwidth_hz", bandwidth_hz)
         if decimate is not None and (isinstance(decimate, bool) or not isinstance(decimate, int)
                                      or decimate < 1):
             raise _fail("RigidJointIDIM.decimate", decimate, "an integer >= 1 or None")
@@ -211,9 +216,9 @@ class RigidJointIDIM:
     def _settings(self, Ts: float) -> tuple[float, int]:
         fs = 1.0 / Ts
         if self.cutoff_hz is not None:
-            fc = self.cutoff_hz
+            fc = float(self.cutoff_hz)
         else:
-            bw = self.bandwidth_hz if self.bandwidth_hz is not None \
+            bw = float(self.bandwidth_hz) if self.bandwidth_hz is not None \
                 else fs / _DEFAULT_SAMPLES_PER_BANDWIDTH
             fc = BANDWIDTH_MULTIPLE * bw
         if fc >= 0.5 * fs:
@@ -309,15 +314,29 @@ class RigidJointIDIM:
             self.model_ = _model(p["M"], p["Fv"], p["Fc"], p["Fc"], p["offset"])
         return self
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "model_"):
-            raise NotFittedError("this RigidJointIDIM is not fitted yet: call .fit(data) before "
-                                 "using the model")
+    _fitted_attribute = "model_"
 
     def force_fit_percent(self) -> float:
         """Fit (%) of the model's force to the filtered, decimated force of the fit."""
         self._check_fitted()
         return fit_percent_value(self.force_, self.W_ @ np.array(list(self.params_.values())))
+
+    def score(self, data: Any) -> float:
+        """Force fit (%) on ``data``: the model's force ``W theta`` against the force.
+
+        ``100 (1 - ||f - W theta|| / ||f - mean(f)||)`` with ``W`` and ``f`` the
+        observation matrix and force of ``data`` (:meth:`observation`: filtered,
+        differentiated, decimated with this estimator's settings), the equation
+        error IDIM-LS minimises; on the data of the fit it equals
+        :meth:`force_fit_percent`.  100 is a perfect reconstruction.
+
+        References
+        ----------
+        Gautier 1997 (parallel filtering and decimation of W and the force).
+        """
+        self._check_fitted()
+        W, force, _ = self.observation(data)
+        return fit_percent_value(force, W @ np.array([self.params_[n] for n in self.param_names_]))
 
     def report(self) -> str:
         """Estimates with standard deviations and relative errors (plain text)."""

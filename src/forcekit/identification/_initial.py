@@ -38,7 +38,7 @@ from scipy import signal
 
 from .._core.errors import ParameterError
 from .._core.validate import _fail, frozen, positive
-from ..models._two_mass import TransferParameters, TwoMassJoint
+from ..models import TransferParameters, TwoMassJoint
 from ._arx import _siso
 
 __all__ = ["StepResponseEstimate", "FrequencyResponseEstimate", "ResonanceEstimate",
