@@ -11,8 +11,10 @@ says how well the fitted model explains a data set, larger is better (each
 estimator documents its measure).
 
 scikit-learn is not needed: the contract is duck-typed (``get_params``,
-``set_params``, ``__sklearn_is_fitted__``), so scikit-learn's ``clone`` and
-``check_is_fitted`` work on these estimators where it is installed.
+``set_params``, and ``__sklearn_is_fitted__`` for the fitted check), so
+:func:`sklearn.base.clone` works on these estimators where scikit-learn is
+installed.  (They carry no scikit-learn tags, which its validation helpers
+of version 1.6 on also ask for.)
 
 References
 ----------
