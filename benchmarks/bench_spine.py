@@ -141,7 +141,7 @@ def _first_that_runs(candidates):
         try:
             call()
             return call, name
-        except TypeError as exc:   # a spelling this tree does not have
+        except (TypeError, ValueError, AttributeError) as exc:   # a spelling this tree does not have
             errors.append(f"{name}: {exc}")
     raise RuntimeError("no spelling of the call ran: " + "; ".join(errors))
 
