@@ -14,7 +14,7 @@ torque itself before every ``stop()``.
 
 :class:`SimulatedJoint` is the in-process backend: the two-mass joint with
 contact and sensor models, advanced exactly over one period per ``write`` by the
-same propagation as the Python simulator (:class:`~forcekit.simulation._stepper.PlantStepper`),
+same propagation as the Python simulator (:class:`~forcekit.simulation.PlantStepper`),
 so a loop over it reproduces :func:`~forcekit.simulation.simulate`.  A
 networked robot implements the same four methods.
 """
@@ -23,16 +23,19 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from types import SimpleNamespace
 
 import numpy as np
 
 
 from .._core.errors import DivergenceError, ParameterError
-from ..control._measurement import M_F, M_Q, M_X
+from ..control import SignalLayout
 from .._core.expm import expm_scaled
-from ..simulation._simulator import prepare
-from ..simulation._stepper import PlantStepper
+from ..simulation import PlantStepper, as_world, prepare
+
+_ONE_JOINT = SignalLayout()
+M_Q, M_F, M_X = _ONE_JOINT.position.start, _ONE_JOINT.force.start, _ONE_JOINT.true_state.start
+
+_NOT_GIVEN = object()   # a World keyword the caller did not pass (the older form passes some)
 
 #: Most cycles a SimulatedJoint prepares (it keeps its whole horizon in memory, ~100
 #: bytes a cycle): 2**23, 11.6 h at 200 Hz, 2.3 h at 1 kHz.
@@ -70,36 +73,44 @@ class RobotBackend(ABC):
 class SimulatedJoint(RobotBackend):
     """The joint of :func:`~forcekit.simulation.simulate` as a robot backend.
 
-    Parameters are those of :func:`~forcekit.simulation.simulate` that describe
-    the robot and its world (not the controller): ``model``, ``contact``,
-    ``surface``, ``x0``, ``position_sensor``, ``force_sensor``,
-    ``external_force``, ``dt``, ``divergence_limit`` and ``friction``.  ``allow_true_state``
-    lets ``read`` fill the true state (for laws with ``velocity='true'``; a
-    real robot cannot).
+    ``SimulatedJoint(world)`` runs a :class:`~forcekit.simulation.World` (the
+    plant, contact, surface, friction, sensors, external force, physics step
+    and initial state); the older form ``SimulatedJoint(model, contact=...,
+    surface=..., ...)`` builds the World from the plant and those keywords,
+    as :func:`~forcekit.simulation.simulate` does.  ``divergence_limit`` is as
+    for ``simulate``; ``allow_true_state`` lets ``read`` fill the true state
+    (for laws with ``velocity='true'``; a real robot cannot).
 
     Attributes
     ----------
+    world : World
+        What the simulated robot meets.
     states : ndarray (cycles + 1, 4)
         True plant states at every cycle read so far (after :meth:`start`).
     events : list of (float, float)
         Located contact switches (time s, new mode).
     """
 
-    def __init__(self, model, *, contact=None, surface=math.inf, x0=None, position_sensor=None,
-                 force_sensor=None, external_force=0.0, dt=None, divergence_limit=1e6,
-                 friction=None, allow_true_state: bool = False) -> None:
+    def __init__(self, world, *, contact=_NOT_GIVEN, surface=_NOT_GIVEN, x0=_NOT_GIVEN,
+                 position_sensor=_NOT_GIVEN, force_sensor=_NOT_GIVEN, external_force=_NOT_GIVEN,
+                 dt=_NOT_GIVEN, divergence_limit=1e6, friction=_NOT_GIVEN,
+                 allow_true_state: bool = False) -> None:
         if not isinstance(allow_true_state, bool):
             raise ParameterError(f"allow_true_state = {allow_true_state!r}: expected True or False")
-        self._world = dict(contact=contact, surface=surface, x0=x0, position_sensor=position_sensor,
-                           force_sensor=force_sensor, external_force=external_force, dt=dt,
-                           divergence_limit=divergence_limit, friction=friction)
-        self.model = model
+        given = {name: value for name, value in dict(
+            contact=contact, surface=surface, x0=x0, position_sensor=position_sensor,
+            force_sensor=force_sensor, external_force=external_force, dt=dt,
+            friction=friction).items() if value is not _NOT_GIVEN}
+        self.world = world = as_world(world, given, where="SimulatedJoint")
+        self.model = world.plant
+        self.divergence_limit = divergence_limit
         self.provides_true_state = allow_true_state
         self._run = None
         self.stopped = False
         # validate now, with a nominal period, so a bad world fails before any loop starts
-        prepare(model, SimpleNamespace(Ts=1.0 if dt is None else dt, uses_true_state=False),
-                duration=1.0 if dt is None else dt, allow_true_state=False, **self._world)
+        nominal = 1.0 if world.dt is None else world.dt
+        prepare(world, nominal, duration=nominal, divergence_limit=divergence_limit,
+                allow_true_state=False)
 
     def start(self, Ts: float, n_cycles: int) -> None:
         if n_cycles > MAX_SIMULATED_CYCLES:
@@ -108,9 +119,9 @@ class SimulatedJoint(RobotBackend):
                 f"joint prepares its whole horizon in memory and holds at most {MAX_SIMULATED_CYCLES} "
                 f"cycles ({MAX_SIMULATED_CYCLES * Ts:.6g} s at this period); expected a shorter "
                 "duration (a real robot's backend has no such limit: the loop streams to its log)")
-        self._run = prepare(self.model, SimpleNamespace(Ts=Ts, uses_true_state=False),
-                            duration=n_cycles * Ts, allow_true_state=self.provides_true_state,
-                            **self._world)
+        self._run = prepare(self.world, Ts, duration=n_cycles * Ts,
+                            divergence_limit=self.divergence_limit,
+                            allow_true_state=self.provides_true_state)
         self._plant = PlantStepper(self._run)
         n = self._run.grid.n_samples + 1
         self._q_sensor = self._run.position_sensor.start(Ts, n)

@@ -63,7 +63,7 @@ from .. import __version__
 from .._core.errors import ParameterError
 from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..signals import as_signal
-from ..simulation._plan import sample_count
+from ..simulation import sample_count
 from ._backend import RobotBackend
 from ._log import FlightRecorder
 from ._safety import Fault, SafetyLimits, Supervisor

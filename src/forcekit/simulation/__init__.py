@@ -1,5 +1,10 @@
 """Sampled-data hybrid simulation of force-controlled joints.
 
+A :class:`World` (the plant, contact, surface, friction, sensors, external
+force, physics step and initial state) and a controller make a run:
+:func:`simulate`, :func:`simulate_batch`, or the runtime's simulated joint, which
+steps the same :func:`prepare`-d run with :class:`PlantStepper`.
+
 The names below load on first use (PEP 562), so that importing the package
 does not compile the kernels.  Scenarios and studies are in :mod:`forcekit.studies`.
 """
@@ -14,9 +19,13 @@ _LAZY = {
     "replay": "._replay",
     "SimulationResult": "._result",
     "simulate": "._simulator",
+    "World": "._world", "as_world": "._world",
+    "prepare": "._simulator", "PlantStepper": "._stepper",
+    "sample_count": "._plan", "substeps": "._plan",
 }
 
-__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
+__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES",
+           "World", "as_world", "prepare", "PlantStepper", "sample_count", "substeps"]
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

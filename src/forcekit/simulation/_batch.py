@@ -20,17 +20,19 @@ import numpy as np
 
 from .._core.errors import ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
-from ..control._controller import Controller
-from ..models._contact import ContactSpring
-from ..models._lti_plant import as_plant
+from ..control import Controller
+from ..models import ContactSpring
+from ..signals import Constant
 from . import _kernel
 from ._plan import augmented, discretise, friction_modes, mode_matrices
-from ._simulator import prepare
+from ._simulator import _NOT_GIVEN, prepare, world_of
+from ._world import World, ideal_sensor
 
 __all__ = ["simulate_batch", "BatchResult", "STATUS_NAMES"]
 
 STATUS_NAMES = {_kernel.OK: "ok", _kernel.DIVERGED: "diverged", _kernel.CHATTER: "chattering"}
 _CONTACT_FIELDS = ("k", "damping", "lever_arm")
+_ROWS = "<rows>"       # a column that only gives N, when a sequence of equal values does
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,41 +127,59 @@ def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int)
     return cp, row
 
 
-def simulate_batch(model, controller: Controller, *, params: dict[str, Any], duration: float,
-                   reference: float = 0.0, contact: ContactSpring | None = None,
-                   surface: float = math.inf, x0=None, dt: float | None = None,
+def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, duration: float,
+                   reference: float = 0.0, contact: ContactSpring | None = _NOT_GIVEN,
+                   surface: float = _NOT_GIVEN, x0=_NOT_GIVEN, dt: float | None = _NOT_GIVEN,
                    torque_limit: float = math.inf, divergence_limit: float = 1e6,
                    allow_true_state: bool | None = None, record: bool = False,
-                   friction=None) -> BatchResult:
+                   friction=_NOT_GIVEN) -> BatchResult:
     """Simulate one closed loop for many parameter sets (rows), in parallel.
 
     Parameters
     ----------
-    model, controller, duration, reference, contact, surface, x0, dt, torque_limit,
-    divergence_limit, allow_true_state
-        As for :func:`~forcekit.simulation.simulate`; the base configuration.
-        Sensors are ideal in a sweep.
-    params : dict of array_like
-        Values per row, broadcast to a common length N. Keys: fields of the
-        controller (e.g. ``K``, ``D``, ``Kc``, ``Ti``), of the contact (``k``,
-        ``damping``, ``lever_arm``; ``load_gain`` is its deprecated
-        name), or ``xc`` (a constant surface position, rad).
+    world : World, sequence of World, or a plant
+        The base world (:class:`World`); or one World per row, which may differ
+        in their contact (``k``, ``damping``, ``lever_arm``) and constant
+        surface position only (they become those swept columns); or a plant
+        with the keywords ``contact``, ``surface``, ``x0``, ``dt``, ``friction``
+        (the older form, as for :func:`~forcekit.simulation.simulate`).
+        Sensors are ideal in a sweep: a World with other sensors is refused.
+    controller : Controller or sequence of Controller
+        A built-in controller; or one per row, of one type, differing in
+        numeric fields only (they become swept columns).
+    duration, reference, torque_limit, divergence_limit, allow_true_state
+        As for :func:`~forcekit.simulation.simulate`.
+    params : dict of array_like, optional
+        Values per row, broadcast with each other and with the sequences above
+        to a common length N. Keys: fields of the controller (e.g. ``K``, ``D``,
+        ``Kc``, ``Ti``), of the contact (``k``, ``damping``, ``lever_arm``;
+        ``load_gain`` is its deprecated name), or ``xc`` (a constant surface
+        position, rad).  Needed unless a sequence gives the rows.
     record : bool
         Keep the trajectories (N x samples x 4 states, plus force and command);
         memory grows with N times the number of samples.
-    friction : JointFriction, optional
-        Stick-slip friction on the motor, the same for every row (not swept).
 
     Returns
     -------
     BatchResult
     """
+    base_world, world_columns = _world_rows(
+        world, dict(contact=contact, surface=surface, x0=x0, dt=dt, friction=friction))
+    controller, controller_columns = _controller_columns(controller)
     if not isinstance(controller, Controller):
         raise ParameterError(f"controller = {type(controller).__name__}: expected a built-in controller")
-    if not isinstance(params, dict) or not params:
+    listed = {**world_columns, **controller_columns}
+    if params is None and listed:
+        params = {}
+    if not isinstance(params, dict) or not (params or listed):
         raise ParameterError(f"params = {params!r}: expected a non-empty dict of name -> values")
+    both = set(params) & set(listed)
+    if both:
+        raise ParameterError(f"params[{sorted(both)[0]!r}]: also varies across the worlds or "
+                             "controllers given: expected it in one place")
+    rows = {**params, **listed}
     try:
-        arrays = dict(zip(params, np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in params.values()))))
+        arrays = dict(zip(rows, np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in rows.values()))))
     except ValueError as exc:
         raise ParameterError(f"params: the value arrays do not broadcast together ({exc})") from None
     arrays = {name: np.ascontiguousarray(a.reshape(-1)) for name, a in arrays.items()}
@@ -171,6 +191,7 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
                       stacklevel=2)
         arrays = {("lever_arm" if n == "load_gain" else n): a for n, a in arrays.items()}
     N = next(iter(arrays.values())).size
+    arrays.pop(_ROWS, None)        # it only carried the number of rows
     ctrl_fields = {f.name for f in dataclasses.fields(controller)}
     for name, a in arrays.items():
         if name not in ctrl_fields and name not in _CONTACT_FIELDS and name != "xc":
@@ -179,13 +200,20 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
                 f"({', '.join(sorted(ctrl_fields))}), a contact field (k, damping, lever_arm) or 'xc'")
         if not np.all(np.isfinite(a)):
             raise ParameterError(f"params[{name!r}]: expected finite values, found NaN or inf")
-    if (any(n in arrays for n in _CONTACT_FIELDS) or "xc" in arrays) and contact is None:
+    if (any(n in arrays for n in _CONTACT_FIELDS) or "xc" in arrays) and base_world.contact is None:
         raise ParameterError("params: contact fields or xc are swept, but contact = None")
-    model, _ = as_plant(model)           # a python-control system, read as (4.5)
-    run = prepare(model, controller, duration=duration, reference=reference, contact=contact,
-                  surface=surface if "xc" not in arrays else 0.0, x0=x0, dt=dt,
-                  torque_limit=torque_limit, divergence_limit=divergence_limit,
-                  allow_true_state=allow_true_state, friction=friction)
+    for name in ("position_sensor", "force_sensor"):
+        sensor = getattr(base_world, name)
+        if not ideal_sensor(sensor):
+            raise ParameterError(f"World.{name} = {sensor!r}: sensors are ideal in a sweep; expected "
+                                 f"the ideal {type(sensor).__name__}() (simulate runs sensor models)")
+    model = base_world.joint           # a python-control system, read as (4.5)
+    run = prepare(base_world if "xc" not in arrays else dataclasses.replace(base_world, surface=0.0),
+                  controller.Ts, duration=duration,
+                  uses_true_state=bool(getattr(controller, "uses_true_state", False)),
+                  reference=reference, torque_limit=torque_limit, divergence_limit=divergence_limit,
+                  allow_true_state=allow_true_state)
+    friction = base_world.friction
     g, n = run.grid, run.x0.size
     ctrl_over = {k: a for k, a in arrays.items() if k in ctrl_fields}
     cp, _ = _controller_rows(controller, ctrl_over, N)
@@ -241,3 +269,68 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
         signals = {"x": rx, "u": ru, "force": rf}
     return BatchResult(params=arrays, final_state=x, final_force=f_end, max_force=fmax,
                        switches=n_ev, status=status, t_end=t_end, t=g.t_samples, signals=signals)
+
+
+def _world_rows(world, keywords: dict[str, Any]) -> tuple[World, dict[str, list[float]]]:
+    """The base World of a sweep and, for a sequence of Worlds, the columns they vary."""
+    if not isinstance(world, (list, tuple)):
+        return world_of(world, keywords, "simulate_batch"), {}
+    if not world or not all(isinstance(w, World) for w in world):
+        raise ParameterError("world: expected a World, a non-empty sequence of Worlds, or a plant")
+    if any(value is not _NOT_GIVEN for value in keywords.values()):
+        name = next(n for n, value in keywords.items() if value is not _NOT_GIVEN)
+        raise ParameterError(f"simulate_batch: {name} is given with Worlds: expected it in each World")
+    base = world[0]
+    fixed = [f.name for f in dataclasses.fields(World) if f.name not in ("contact", "surface")]
+    for i, w in enumerate(world[1:], start=1):
+        for name in fixed:
+            if not _same(getattr(w, name), getattr(base, name)):
+                raise ParameterError(
+                    f"world[{i}].{name} differs from world[0].{name}: a sweep's worlds may differ in "
+                    "their contact and constant surface only")
+        if (w.contact is None) != (base.contact is None):
+            raise ParameterError(f"world[{i}].contact: expected every world with a contact, or none")
+    columns: dict[str, list[float]] = {}
+    if base.contact is not None:
+        for name in _CONTACT_FIELDS:
+            values = [getattr(w.contact, name) for w in world]
+            if len(world) == 1 or len(set(values)) > 1:
+                columns[name] = values
+    surfaces = [w.surface for w in world]
+    if any(not _same(s, surfaces[0]) for s in surfaces):
+        if not all(isinstance(s, Constant) for s in surfaces):
+            raise ParameterError("world[*].surface: worlds of a sweep differ in the surface; expected "
+                                 "constant surface positions (swept as xc)")
+        columns["xc"] = [s.level for s in surfaces]
+    return base, columns or {_ROWS: [0.0] * len(world)}
+
+
+def _controller_columns(controller) -> tuple[Any, dict[str, list[float]]]:
+    """The base controller of a sweep and, for a sequence, the numeric fields it varies."""
+    if not isinstance(controller, (list, tuple)):
+        return controller, {}
+    if not controller or not all(isinstance(c, Controller) for c in controller):
+        raise ParameterError("controller: expected a built-in controller or a non-empty sequence of them")
+    base = controller[0]
+    if any(type(c) is not type(base) for c in controller):
+        raise ParameterError(f"controller: expected controllers of one type ({type(base).__name__})")
+    columns: dict[str, list[float]] = {}
+    for f in dataclasses.fields(base):
+        values = [getattr(c, f.name) for c in controller]
+        if all(_same(x, values[0]) for x in values):
+            continue
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in values):
+            raise ParameterError(f"controller[*].{f.name} differs between the controllers: a sweep varies "
+                                 "numeric fields only")
+        columns[f.name] = [float(x) for x in values]
+    return base, columns or {_ROWS: [0.0] * len(controller)}
+
+
+def _same(a, b) -> bool:
+    """Equal values (arrays compared element-wise; anything else by ==, then identity)."""
+    if a is b:
+        return True
+    try:
+        return bool(np.all(a == b)) if isinstance(a, np.ndarray) or isinstance(b, np.ndarray) else a == b
+    except (TypeError, ValueError):
+        return False

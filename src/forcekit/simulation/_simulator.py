@@ -15,32 +15,27 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 import numpy as np
 
 from .._core import validate as v
 from .._core.errors import DivergenceError, ParameterError
-from ..control._controller import Controller
+from ..control import Controller
 from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
-from ..models._contact import ContactSpring
-from ..models._friction import JointFriction
-from ..models._lti_plant import PlantConversion, as_plant
-from ..models._sensors import ForceSensor, PositionSensor, SensorModel
-from ..signals import Signal, as_signal, describe
+from ..models import ContactSpring, ForceSensor, JointFriction, PlantConversion, PositionSensor, SensorModel
+from ..signals import as_signal, describe
 from . import _kernel
 from .._core.budget import check_run_size
 from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
 from ._result import SimulationResult
 from ._stepper import PlantStepper
+from ._world import SignalLike, World, as_world
 
-__all__ = ["simulate", "Engine"]
+__all__ = ["simulate", "prepare", "Engine"]
 
 Engine = Literal["compiled", "python"]
-# a number, a Signal, samples (t, values) or a function f(t) -> float (see signals.as_signal)
-SignalLike = Union[float, Signal, tuple, Callable[[float], float]]
 _NO_CONTACT = ContactSpring.measuring_only(k=1.0)  # free motion: nothing to locate
 # Memory a run holds per controller sample (the engine's buffers and the result's
 # read-only copies: t, 4 states, command, force, two measurements, sensor noise)
@@ -99,30 +94,40 @@ def _noise(sensor, n: int) -> np.ndarray:
     return np.zeros(1)
 
 
-def prepare(model, controller, *, duration, reference=0.0, contact=None, surface=math.inf,
-            x0=None, position_sensor=None, force_sensor=None, external_force=0.0, dt=None,
-            torque_limit=math.inf, divergence_limit=1e6, allow_true_state=None,
-            friction=None) -> _Run:
-    Ts = getattr(controller, "Ts", None)
-    n_sub, h = substeps(Ts, dt)
+def prepare(world: World, Ts: float, *, duration: float, uses_true_state: bool = False,
+            reference: SignalLike = 0.0, torque_limit: float = math.inf, divergence_limit: float = 1e6,
+            allow_true_state: bool | None = None) -> _Run:
+    """The arrays both engines (and the runtime's simulated joint) run on, validated once.
+
+    Parameters
+    ----------
+    world : World
+        The plant and what it meets.
+    Ts : float
+        The controller period (s); ``world.dt`` must divide it.
+    duration : float
+        Simulated time (s).
+    uses_true_state : bool
+        Whether the controller reads the true state (``velocity='true'``).
+    reference, torque_limit, divergence_limit, allow_true_state
+        As for :func:`simulate`.
+    """
+    if not isinstance(world, World):
+        raise ParameterError(f"world = {type(world).__name__}: expected a World")
+    n_sub, h = substeps(Ts, world.dt)
     grid = Grid(Ts=float(Ts), h=h, n_sub=n_sub, n_samples=sample_count(duration, Ts))
     check_run_size(duration, grid.Ts, grid.n_samples + 1, bytes_per_sample=_BYTES_PER_SAMPLE,
                    n_steps=grid.n_samples * n_sub + 1, bytes_per_step=_BYTES_PER_STEP)
-    if contact is not None and not isinstance(contact, ContactSpring):
-        raise ParameterError(f"contact = {contact!r}: expected a ContactSpring or None")
+    contact, friction = world.contact, world.friction
     contact_used = contact if contact is not None else _NO_CONTACT
-    surface = as_signal("surface", surface if contact is not None else math.inf)
-    model, conversion = as_plant(model)
+    surface = world.surface              # at inf without a contact (the World refuses others)
+    model, conversion = world.joint, world.plant_conversion
     A, B, B_load = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     n = A.shape[0]
-    x0 = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(-1)
-    if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"x0 = {describe(x0)}: expected {n} finite initial states")
+    x0 = np.zeros(n) if world.x0 is None else np.array(world.x0, dtype=float)
     Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.lever_arm)
     stick, hold_row = None, None
     if friction is not None:
-        if not isinstance(friction, JointFriction):
-            raise ParameterError(f"friction = {friction!r}: expected a JointFriction or None")
         Am, Ms, hold_row = friction_modes(Am, E, friction.viscous)
         stick = (*discretise(Ms, h, n), Ms)
     Maug = augmented(Am, E)
@@ -135,17 +140,13 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     ref = _sampled(as_signal("reference", reference), t_smp, "reference")
     if not np.all(np.isfinite(ref)):
         raise ParameterError(f"reference = {describe(reference)}: expected finite values")
-    fext = _sampled(as_signal("external_force", external_force), t_int, "external_force")
+    fext = _sampled(world.external_force, t_int, "external_force")
     if contact is None and np.any(fext != 0):
         raise ParameterError(
             "external_force is given but contact = None: expected contact=ContactSpring(lever_arm=...) "
             "to say how the force reaches the arm (surface may stay at inf)")
-    position_sensor = position_sensor or PositionSensor()
-    force_sensor = force_sensor or ForceSensor()
-    for name, sensor in (("position_sensor", position_sensor), ("force_sensor", force_sensor)):
-        if not isinstance(sensor, SensorModel):
-            raise ParameterError(f"{name} = {sensor!r}: expected a sensor model (with start(Ts, n))")
-    needs_truth = bool(getattr(controller, "uses_true_state", False))
+    position_sensor, force_sensor = world.position_sensor, world.force_sensor
+    needs_truth = bool(uses_true_state)
     if allow_true_state is None:
         allow_true_state = needs_truth
     if needs_truth and not allow_true_state:
@@ -172,21 +173,43 @@ def prepare(model, controller, *, duration, reference=0.0, contact=None, surface
     )
 
 
-def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
-             contact: ContactSpring | None = None, surface: SignalLike = math.inf,
-             x0=None, position_sensor: PositionSensor | None = None,
-             force_sensor: ForceSensor | None = None, external_force: SignalLike = 0.0,
-             dt: float | None = None, torque_limit: float = math.inf,
+class _NotGiven:
+    """The default of a World keyword of :func:`simulate`: taken from the World."""
+
+    def __repr__(self) -> str:
+        return "<World default>"
+
+
+_NOT_GIVEN: Any = _NotGiven()
+def world_of(world_or_model, keywords: dict[str, Any], where: str) -> World:
+    """The World of a call: given, or built from the model and the keywords passed."""
+    given = {name: value for name, value in keywords.items() if value is not _NOT_GIVEN}
+    return as_world(world_or_model, given, where=where)
+
+
+def simulate(world, controller, *, duration: float, reference: SignalLike = 0.0,
+             contact: ContactSpring | None = _NOT_GIVEN, surface: SignalLike = _NOT_GIVEN,
+             x0=_NOT_GIVEN, position_sensor: PositionSensor | None = _NOT_GIVEN,
+             force_sensor: ForceSensor | None = _NOT_GIVEN, external_force: SignalLike = _NOT_GIVEN,
+             dt: float | None = _NOT_GIVEN, torque_limit: float = math.inf,
              divergence_limit: float = 1e6, allow_true_state: bool | None = None,
              engine: Engine = "compiled", max_events: int = 10_000,
              meta: dict[str, Any] | None = None,
-             friction: JointFriction | None = None) -> SimulationResult:
-    """Simulate a joint model under a discrete controller, with contact.
+             friction: JointFriction | None = _NOT_GIVEN) -> SimulationResult:
+    """Simulate a joint under a discrete controller, with contact.
+
+    ``simulate(world, controller, duration=..., reference=...)`` runs a
+    :class:`World`; the older form ``simulate(model, controller, contact=...,
+    surface=..., ...)`` builds the World from the plant and those keywords
+    (``contact``, ``surface``, ``friction``, ``position_sensor``,
+    ``force_sensor``, ``external_force``, ``dt``, ``x0``; their defaults are
+    the World's) and runs the same.
 
     Parameters
     ----------
-    model : TwoMassJoint, control.StateSpace or control.TransferFunction
-        The plant: any object with ``A``, ``B``, ``B_load`` (states [motor pos,
+    world : World, or TwoMassJoint, control.StateSpace or control.TransferFunction
+        The plant and what it meets (:class:`World`), or the plant alone (the
+        older form): any object with ``A``, ``B``, ``B_load`` (states [motor pos,
         motor vel, arm pos, arm vel]), or a python-control system with inputs
         named ``'tau'`` (and ``'load'``) and output ``'phi1'`` (and ``'phi2'``),
         in any coordinates: it is read as the two-mass joint of eq. (4.5) by
@@ -202,26 +225,10 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
         :class:`~forcekit.signals.Signal`, samples with their times ``(t, values)``
         (linear between them, :class:`~forcekit.signals.Interpolated`) or a
         function ``f(t) -> float`` (:func:`~forcekit.signals.as_signal`).
-    contact : ContactSpring, optional
-        The surface model; None for free motion.  Its force pushes the arm back
-        through ``contact.lever_arm``; ``ContactSpring.measuring_only(k)`` is the
-        analysis model of (5.8)-(5.9), whose force only the controller sees.
-    surface : float, Signal, (t, values) or callable
-        Surface position xc (rad), possibly time-varying (held over each internal
-        step); the same forms as ``reference``.
-    x0 : array_like, optional
-        Initial plant state (default at rest at 0).
-    position_sensor, force_sensor : SensorModel, optional
-        Sensor models (default ideal): :class:`PositionSensor`, :class:`ForceSensor`,
-        or, with ``engine='python'``, any object with ``start(Ts, n_samples)``.
-    external_force : float, Signal, (t, values) or callable
-        A force on the end effector (N), positive like the contact force (pushing
-        against +x), e.g. a hand pushing the arm. It acts through
-        ``contact.lever_arm`` and the force sensor measures it with the contact
-        force; without a surface pass ``contact=ContactSpring(lever_arm=...)``
-        and leave ``surface`` at inf.
-    dt : float, optional
-        Internal step (s); Ts must be a whole multiple of it. Default Ts.
+    contact, surface, friction, position_sensor, force_sensor, external_force, dt, x0
+        The older form only, with a plant as ``world``: the fields of
+        :class:`World` (see there for their units and defaults).  With a World
+        they are refused: say ``dataclasses.replace(world, contact=...)``.
     torque_limit : float
         Actuator saturation (Nm), applied after the controller.
     divergence_limit : float
@@ -235,9 +242,6 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
         Contact switches kept in ``result.events``.
     meta : dict, optional
         Carried into the result.
-    friction : JointFriction, optional
-        Coulomb friction with stiction on the motor (sec. 7.2), stick-slip
-        switches located inside the steps (both engines).
 
     Returns
     -------
@@ -250,11 +254,13 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
     DivergenceError
         The state left ``divergence_limit``.
     """
-    run = prepare(model, controller, duration=duration, reference=reference, contact=contact,
-                  surface=surface, x0=x0, position_sensor=position_sensor,
-                  force_sensor=force_sensor, external_force=external_force, dt=dt,
-                  torque_limit=torque_limit, divergence_limit=divergence_limit,
-                  allow_true_state=allow_true_state, friction=friction)
+    world = world_of(world, dict(contact=contact, surface=surface, friction=friction,
+                                 position_sensor=position_sensor, force_sensor=force_sensor,
+                                 external_force=external_force, dt=dt, x0=x0), "simulate")
+    run = prepare(world, getattr(controller, "Ts", None), duration=duration,
+                  uses_true_state=bool(getattr(controller, "uses_true_state", False)),
+                  reference=reference, torque_limit=torque_limit,
+                  divergence_limit=divergence_limit, allow_true_state=allow_true_state)
     if engine == "compiled":
         if not isinstance(controller, Controller):
             raise ParameterError(
