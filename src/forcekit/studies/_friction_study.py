@@ -25,6 +25,7 @@ Henriksson 2000, sec. 6.3, sec. 7.2, Figs 6.4, 6.7 and 7.3; Karnopp 1985.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -144,8 +145,8 @@ class FrictionStudy:
     def _release(name: str, friction):
         sc = load_scenario(name)
         spec = sc.runs[0]
-        return simulate(sc.model, spec.controller, duration=spec.duration, reference=spec.reference,
-                        **{**sc.world(spec), "friction": friction})
+        return simulate(dataclasses.replace(spec.world, friction=friction), spec.controller,
+                        duration=spec.duration, reference=spec.reference)
 
 
 def _plot(ramp, releases):

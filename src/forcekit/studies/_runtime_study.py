@@ -53,10 +53,9 @@ def _check(id_: str, run: str, quantity: str, value: float, bound: float, source
 def _same_trajectory(name: str, duration: float) -> tuple[CheckResult, Any]:
     sc = load_scenario(name)
     spec = sc.runs[0]
-    world = sc.world(spec)
-    sim = simulate(sc.model, spec.controller, duration=duration, reference=spec.reference,
-                   engine="python", **world)
-    joint = SimulatedJoint(sc.model, **world)
+    sim = simulate(spec.world, spec.controller, duration=duration, reference=spec.reference,
+                   engine="python")
+    joint = SimulatedJoint(spec.world)
     rep = run_loop(spec.controller, joint, duration=duration, reference=spec.reference,
                    clock="simulated")
     diff = max(float(np.max(np.abs(rep.position - sim.position_measured))),
@@ -89,7 +88,7 @@ class RuntimeStudy:
         spec = sc.runs[0]
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "stop.fklog"
-            stop = run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)),
+            stop = run_loop(spec.controller, SimulatedJoint(spec.world),
                             duration=spec.duration, reference=spec.reference, clock="simulated",
                             limits=SafetyLimits(force=FORCE_LIMIT), log=path,
                             meta={"scenario": "fig5.4", "run": spec.label})
@@ -103,7 +102,7 @@ class RuntimeStudy:
                                  "forcekit.runtime.SafetyLimits(force=5): the loop settles at 7.5 N, "
                                  "eq. (5.6)"))
             full = Path(tmp) / "full.fklog"
-            run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)), duration=4.0,
+            run_loop(spec.controller, SimulatedJoint(spec.world), duration=4.0,
                      reference=spec.reference, clock="simulated", log=full)
             checks.append(self._cut_log(full, Path(tmp)))
         if progress is not None:
@@ -142,7 +141,7 @@ class RuntimeStudy:
                       "forcekit.runtime.read_log: Arrow IPC stream, batches flushed as written")
 
     def _realtime(self, sc, spec) -> dict[str, float]:
-        rep = run_loop(spec.controller, SimulatedJoint(sc.model, **sc.world(spec)),
+        rep = run_loop(spec.controller, SimulatedJoint(spec.world),
                        duration=self.realtime_seconds, reference=spec.reference, clock="realtime",
                        limits=SafetyLimits(missed_deadlines=10**9))
         return rep.timing()

@@ -63,6 +63,7 @@ Henriksson 2000, sec. 5.5 and ch. 6 (the case studies), eqs. (5.5)-(5.6)
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -72,7 +73,7 @@ from typing import Any
 import numpy as np
 
 from .._core.io import read_toml
-from .._core.errors import ScenarioError
+from .._core.errors import ParameterError, ScenarioError
 from ..control import ObserverDirectForceController, ObserverImpedanceController
 from ..control._controller import Controller
 from ..models import ContactSpring, ForceSensor, JointFriction, PositionSensor, irb2000_joint1
@@ -81,7 +82,7 @@ from ..signals import Constant, Signal, Steps
 from ._metrics import METRICS, Metric
 from ._predictions import predicted as _predicted
 from ._registry import _REGISTERED, FILE_COMMANDS, scenario_directory, validate_name  # noqa: F401
-from ..simulation._result import SimulationResult
+from ..simulation import SimulationResult, World
 from ._scenario_controllers import (ALL_CONTROLLER_TYPES, CONTROLLER_TYPES,  # noqa: F401
                                     OBSERVER_CONTROLLER_TYPES, parse_controller)
 from ._scenario_fields import (SIGNAL_TYPES, _build, _fail, _integer, _is_zero,  # noqa: F401
@@ -122,7 +123,10 @@ class RunSpec:
 
     ``design`` holds the design keys an observer-based controller was made from
     (None for the chapter-5 laws); ``model`` is the plant (needed to predict the
-    stationary point of observer-based loops).
+    stationary point of observer-based loops).  ``position_sensor``,
+    ``force_sensor``, ``x0``, ``dt`` and ``friction`` are the scenario's; with
+    the plant, the run's contact, surface and external force they make
+    :attr:`world`, the :class:`~forcekit.simulation.World` the run simulates.
     """
 
     label: str
@@ -135,6 +139,20 @@ class RunSpec:
     external_force: Signal = _NO_FORCE
     design: dict[str, Any] | None = None
     model: TwoMassJoint | None = None
+    position_sensor: PositionSensor = field(default_factory=PositionSensor)
+    force_sensor: ForceSensor = field(default_factory=ForceSensor)
+    x0: tuple[float, ...] | None = None
+    dt: float | None = None
+    friction: JointFriction | None = None
+
+    @functools.cached_property
+    def world(self) -> World:
+        """The World this run simulates: the plant and what it meets, built once."""
+        if self.model is None:
+            raise ParameterError(f"RunSpec {self.label!r}: model = None: expected the plant to build its World")
+        return World(self.model, contact=self.contact, surface=self.surface, friction=self.friction,
+                     position_sensor=self.position_sensor, force_sensor=self.force_sensor,
+                     external_force=self.external_force, dt=self.dt, x0=self.x0)
 
     @property
     def params(self) -> dict[str, Any]:
@@ -465,25 +483,30 @@ class Scenario:
         friction = (_build(origin, JointFriction, _keyed(friction_table, "friction"), "friction")
                     if friction_table is not None else None)
         panels, figure_title = _figure_table(origin, data)
+        x0 = _initial_state(origin, head)
+        dt = _number(origin, head, "dt", "scenario.dt", positive=True) if "dt" in head else None
+        runs = [_with_world(origin, f"runs[{i}]", dataclasses.replace(
+                    spec, position_sensor=position_sensor, force_sensor=force_sensor, x0=x0, dt=dt,
+                    friction=friction)) for i, spec in enumerate(runs)]
         return cls(
             name=name, title=_text(origin, head, "title", "scenario.title"),
             source=_source(origin, head, path), duration=duration,
             model=model, runs=tuple(runs),
             checks=_checks(origin, data, runs), plot_until=plot_until, panels=panels,
             figure_title=figure_title, position_sensor=position_sensor, force_sensor=force_sensor,
-            x0=_initial_state(origin, head),
-            dt=_number(origin, head, "dt", "scenario.dt", positive=True) if "dt" in head else None,
-            path=path, friction=friction,
+            x0=x0, dt=dt, path=path, friction=friction,
             notes=" ".join(_text(origin, head, "notes", "scenario.notes").split()) if "notes" in head else "",
         )
 
     def world(self, spec: RunSpec) -> dict[str, Any]:
-        """What a run's robot meets, as keywords of :func:`simulate` and of
-        :class:`~forcekit.runtime.SimulatedJoint`: contact, surface, initial state,
-        sensors, external force, internal step and friction."""
-        return dict(contact=spec.contact, surface=spec.surface, x0=self.x0,
-                    position_sensor=self.position_sensor, force_sensor=self.force_sensor,
-                    external_force=spec.external_force, dt=self.dt, friction=self.friction)
+        """What a run's robot meets, as the keywords of the older form of :func:`simulate`
+        and of :class:`~forcekit.runtime.SimulatedJoint` (with ``self.model``): contact,
+        surface, initial state, sensors, external force, internal step and friction.
+        ``spec.world`` is the same as one :class:`~forcekit.simulation.World`."""
+        w = spec.world
+        return dict(contact=w.contact, surface=w.surface, x0=w.x0,
+                    position_sensor=w.position_sensor, force_sensor=w.force_sensor,
+                    external_force=w.external_force, dt=w.dt, friction=w.friction)
 
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         """Simulate every run and evaluate the checks.
@@ -493,13 +516,12 @@ class Scenario:
         progress : callable, optional
             Called with 1 after each finished run.
         """
-        from ..simulation._simulator import simulate   # the compiled engine loads here, not with the schema
+        from ..simulation import simulate   # the compiled engine loads here, not with the schema
 
         outcomes: list[RunOutcome] = []
         for spec in self.runs:
             result = simulate(
-                self.model, spec.controller, duration=spec.duration, reference=spec.reference,
-                **self.world(spec),
+                spec.world, spec.controller, duration=spec.duration, reference=spec.reference,
                 meta={"scenario": self.name, "run": spec.label, "params": spec.params,
                       "reference_unit": spec.controller.reference_unit},
             )
@@ -531,6 +553,15 @@ class Scenario:
             return plot_runs(runs, panels=self.panels, title=self.figure_title or self.title,
                              plot_until=self.plot_until)
         return draw
+
+
+def _with_world(origin: str, where: str, spec: RunSpec) -> RunSpec:
+    """The run, its World built (once) and checked now, so a bad file fails as it is read."""
+    try:
+        spec.world  # noqa: B018 - builds and caches the World
+    except ParameterError as exc:
+        raise ScenarioError(f"{origin}: {where}: {exc}") from None
+    return spec
 
 
 def _contact(origin: str, fields: dict[str, tuple[Any, str]]) -> ContactSpring:
