@@ -4,7 +4,8 @@ from ._controller import Controller, ControllerSession
 from ._laws import ComplianceController, DirectForceController, ImpedanceController
 from ._equilibrium import impedance_equilibrium
 from ._lqr import StateFeedbackDesign, lqr_design
-from ._measurement import Measurement
+from ._measurement import Command, Measurement, Wrench
+from ._independent import Independent
 from ._signals import STATE_NAMES, SignalLayout, put_joint, put_time, put_true_state, put_wrench
 from ._observer import (
     ObserverDesign,
@@ -23,6 +24,9 @@ __all__ = [
     "Controller",
     "ControllerSession",
     "Measurement",
+    "Command",
+    "Wrench",
+    "Independent",
     "SignalLayout",
     "STATE_NAMES",
     "put_time",

@@ -3,9 +3,14 @@
 A backend is an object with four methods (:class:`RobotBackend`)::
 
     backend.start(Ts, n_cycles)       # before the first cycle
-    fresh = backend.read(m)           # fill m[M_Q], m[M_F] (and m[M_X:] if allowed)
+    fresh = backend.read(m)           # fill the positions and forces of m (and the true states if allowed)
     backend.write(torque)             # the command of this cycle (Nm), held until the next
     backend.stop()                    # protective stop or end: no torque, brakes if any
+
+``m`` is the measurement vector of ``SignalLayout(backend.n_joints)`` (one
+joint unless the backend says otherwise), filled with the builder of
+:mod:`forcekit.control` (``put_joint``, ``put_true_state``); with several
+joints ``torque`` is an array of one torque per joint.
 
 and, optionally, ``backend.warm_up()``: called after ``start`` and before the
 loop's clock starts, to pay first-call costs (connections, compiled code, the
@@ -29,7 +34,7 @@ import numpy as np
 
 
 from .._core.errors import DivergenceError, ParameterError
-from ..control._measurement import M_F, M_Q, M_X
+from ..control import put_joint, put_true_state
 from .._core.expm import expm_scaled
 from ..simulation._simulator import prepare
 from ..simulation._stepper import PlantStepper
@@ -46,6 +51,8 @@ class RobotBackend(ABC):
 
     #: True if ``read`` may fill the true state (simulated backends, analysis only).
     provides_true_state: bool = False
+    #: Number of joints: the size of the measurement ``read`` fills and of the torques ``write`` takes.
+    n_joints: int = 1
 
     @abstractmethod
     def start(self, Ts: float, n_cycles: int) -> None:
@@ -56,8 +63,8 @@ class RobotBackend(ABC):
         """Fill this cycle's measurement into ``m``; False if no fresh one arrived."""
 
     @abstractmethod
-    def write(self, torque: float) -> None:
-        """Apply the motor torque (Nm) until the next cycle."""
+    def write(self, torque) -> None:
+        """Apply the motor torque (Nm; one per joint with several) until the next cycle."""
 
     @abstractmethod
     def stop(self) -> None:
@@ -135,9 +142,10 @@ class SimulatedJoint(RobotBackend):
             raise ParameterError(f"SimulatedJoint: read beyond the {self._states.shape[0]} "
                                  "cycles it was started for")
         force = self._forces[k]          # recorded with the state by start() or write()
-        m[M_Q] = self._q_sensor.measure(float(x[0]), k)
-        m[M_F] = self._f_sensor.measure(force, k)
-        m[M_X:M_X + 4] = x[:4] if run.allow_true_state else math.nan
+        # the reference slot is the loop's to fill
+        put_joint(m, 1, 0, self._q_sensor.measure(float(x[0]), k), self._f_sensor.measure(force, k),
+                  math.nan)
+        put_true_state(m, 1, 0, x, run.allow_true_state)
         return True
 
     def warm_up(self) -> None:

@@ -3,11 +3,19 @@
 Each cycle, in period slot j (loop time ``t = j Ts``)::
 
     wait for the deadline t0 + j Ts         (realtime clock: sleep, then spin)
-    fresh = backend.read(m)                 measured position and force
+    fresh = backend.read(m)                 measured positions and forces
     supervisor checks the measurement       limits, stale-measurement watchdog
     u = controller.step(state, m)           the very same step() the simulator calls
     torque = supervisor.command(u)          saturation, slew-rate limit, plausibility
     backend.write(torque); log the cycle
+
+**Joints.** The backend's ``n_joints`` (1 unless it says otherwise) sizes the
+measurement (:class:`~forcekit.control.SignalLayout`, filled through its one
+builder), the torques (a float for one joint, an array of ``n`` for several:
+the law returns a float, an array or a :class:`~forcekit.control.Command`),
+the supervisor's per-joint limits and the log's channels (``position[j]``,
+``force[j]``, ``reference[j]``, ``command[j]``, ``torque[j]``; with one joint
+the names stay ``position``, ``force``, ...).  A stop writes zero to every joint.
 
 **Before the clock starts** every first-call cost is paid: the controller is
 stepped a few times on a throw-away state (compiled kernels loaded), the
@@ -61,14 +69,14 @@ import numpy as np
 
 from .. import __version__
 from .._core.errors import ParameterError
-from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
-from ..signals import as_signal
+from ..control import Command, SignalLayout, put_joint, put_time, put_true_state
+from ..signals import Signal, as_signal
 from ..simulation._plan import sample_count
 from ._backend import RobotBackend
 from ._log import FlightRecorder
 from ._safety import Fault, SafetyLimits, Supervisor
 
-__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS"]
+__all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS", "log_columns"]
 
 Clock = Literal["realtime", "simulated"]
 #: Columns of the flight log, one row per cycle.
@@ -79,6 +87,37 @@ LOG_COLUMNS = (("cycle", "int64"), ("t", "float64"), ("position", "float64"),
 #: Units of the log's columns (the reference's is the controller's ``reference_unit``).
 LOG_UNITS = {"cycle": "", "t": "s", "position": "rad", "force": "N", "reference": "rad",
              "command": "Nm", "torque": "Nm", "late": "s", "missed": "", "dropout": "", "fault": ""}
+#: The per-joint channels of the log, in column order.
+JOINT_CHANNELS = ("position", "force", "reference", "command", "torque")
+_NO_STATE = (math.nan,) * 4
+_ONE_JOINT = SignalLayout(1)
+
+
+def log_columns(n_joints: int = 1) -> tuple[tuple[str, str], ...]:
+    """The flight log's columns for ``n_joints`` joints: :data:`LOG_COLUMNS` for one joint,
+    and for several each per-joint channel once per joint (``position[0]``, ``position[1]``, ...)."""
+    if n_joints == 1:
+        return LOG_COLUMNS
+    joints = tuple((f"{name}[{j}]", "float64") for name in JOINT_CHANNELS for j in range(n_joints))
+    return LOG_COLUMNS[:2] + joints + LOG_COLUMNS[7:]
+
+
+def _log_units(n_joints: int, reference_unit) -> dict[str, str]:
+    units = dict(LOG_UNITS)
+    if isinstance(reference_unit, str):
+        reference_unit = (reference_unit,) * n_joints
+    if len(reference_unit) != n_joints:
+        raise ParameterError(f"controller.reference_unit = {reference_unit!r}: expected one unit "
+                             f"or {n_joints}, one per joint")
+    if n_joints == 1:
+        return dict(units, reference=str(reference_unit[0]))
+    for name in JOINT_CHANNELS:
+        unit = units.pop(name)
+        for j in range(n_joints):
+            units[f"{name}[{j}]"] = str(reference_unit[j]) if name == "reference" else unit
+    return units
+
+
 #: Rows a LoopReport keeps in memory by default (the latest; about 88 MB).
 KEEP_ROWS = 1_000_000
 _SPIN = 2e-4          # the last 0.2 ms before a deadline are spent spinning, not sleeping
@@ -102,7 +141,8 @@ class LoopReport:
         Cycles run (commands of the controller written).
     t, position, force, reference, command, torque, late : ndarray
         Per logged row (the last is the final measurement, or the cycle of the
-        fault): loop time (s), measured position (rad), measured force (N),
+        fault; with several joints ``position`` ... ``torque`` have one column
+        per joint): loop time (s), measured position (rad), measured force (N),
         reference, the controller's command (Nm; on the last row, where the
         controller is not stepped, the zero the loop commands when it stops;
         a non-finite command the controller returned is kept as it was), the
@@ -125,6 +165,8 @@ class LoopReport:
     first_row : int
         The cycle number of row 0 (> 0 when the run had more than ``keep_rows``
         rows and only the latest were kept).
+    n_joints : int
+        Number of joints of the backend.
     """
 
     status: str
@@ -147,6 +189,7 @@ class LoopReport:
     counts: dict = field(default_factory=dict)
     first_row: int = 0
     max_late: float = 0.0
+    n_joints: int = 1
 
     @property
     def completed(self) -> bool:
@@ -198,6 +241,14 @@ def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]
         raise ParameterError("the controller reads the true state (velocity='true'), which this "
                              "backend does not provide: expected velocity='derivative' or an "
                              "observer-based law")
+    n_backend = backend.n_joints
+    if isinstance(n_backend, bool) or not isinstance(n_backend, int) or n_backend < 1:
+        raise ParameterError(f"backend.n_joints = {n_backend!r}: expected an integer >= 1")
+    n_law = getattr(controller, "n_joints", 1)
+    if n_law != n_backend:
+        raise ParameterError(f"the controller drives {n_law} joint(s) and the backend has "
+                             f"{n_backend}: expected the same number (e.g. "
+                             "forcekit.control.Independent([...]) of one law per joint)")
     Ts = float(controller.Ts)
     return Ts, sample_count(duration, Ts)          # SamplingError for a bad duration
 
@@ -211,8 +262,9 @@ class _IoWatchdog:
     (the loop, once the call returns, ends without stopping again).
     """
 
-    def __init__(self, backend, supervisor, timeout: float, recorder) -> None:
+    def __init__(self, backend, supervisor, timeout: float, recorder, zero) -> None:
         self._backend, self._supervisor, self._recorder = backend, supervisor, recorder
+        self._zero = zero
         self.timeout = timeout
         self._poll = min(max(timeout / 4, 5e-4), 0.05)
         self._since: float | None = None
@@ -240,7 +292,7 @@ class _IoWatchdog:
                                   f"backend.{what}() blocked for more than {self.timeout * 1e3:.3g} ms "
                                   "(io_timeout): zero torque commanded and the robot stopped by the "
                                   "watchdog while the call hung")
-            errors = _safe_stop(self._backend, already=False)
+            errors = _safe_stop(self._backend, already=False, zero=self._zero)
             actions = {name: errors.get(name, "done") for name in ("zero torque", "stop")}
             if self._recorder is not None:
                 try:
@@ -255,16 +307,20 @@ class _IoWatchdog:
         self._thread.join()
 
 
-def _warm_up(controller, backend, ref, progress) -> None:
+def _warm_up(controller, backend, layout, refs, progress) -> None:
     """Pay the first-call costs before the clock starts, moving nothing.
 
     The controller is stepped on a throw-away state (its kernels load); the
     real state is made at the first cycle from the first real measurement.
     """
-    r0 = float(ref.value(0.0))
-    m = np.full(M_SIZE, np.nan)
-    m[M_T], m[M_Q], m[M_F], m[M_R] = 0.0, 0.0, 0.0, r0
-    scratch = copy.deepcopy(controller.initial_state(0.0, r0))   # never the run's state
+    n = layout.n_joints
+    r0 = [float(ref.value(0.0)) for ref in refs]
+    m = np.full(layout.size, np.nan)
+    put_time(m, 0.0)
+    for j in range(n):
+        put_joint(m, n, j, 0.0, 0.0, r0[j])
+    q0, r0 = (0.0, r0[0]) if n == 1 else (np.zeros(n), np.array(r0))
+    scratch = copy.deepcopy(controller.initial_state(q0, r0))   # never the run's state
     for _ in range(_WARMUP_STEPS):
         controller.step(scratch, m.copy())
     backend.warm_up()
@@ -287,8 +343,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
         The robot, e.g. :class:`SimulatedJoint`.
     duration : float
         Run time (s): ``ceil(duration / Ts)`` periods, then the final measurement.
-    reference : float or Signal
-        The controller's reference (rad or N) as a function of loop time.
+    reference : float or Signal, or a sequence of them
+        The controller's reference (rad or N) as a function of loop time; with
+        several joints, one per joint (a single one is every joint's).
     limits : SafetyLimits, optional
         What the supervisor enforces (default: the watchdogs only).
     log : path, optional
@@ -320,17 +377,26 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     """
     Ts, n = _check(controller, backend, duration, clock, keep_rows)
     limits = SafetyLimits() if limits is None else limits
-    supervisor = Supervisor(limits, Ts)
-    ref = as_signal("reference", reference)
+    layout = SignalLayout(backend.n_joints) if backend.n_joints != 1 else _ONE_JOINT
+    nj = layout.n_joints
+    one = nj == 1
+    supervisor = Supervisor(limits, Ts, nj)
+    refs = _references(reference, nj)
     meta = dict(meta or {})
-    units = dict(LOG_UNITS, reference=str(getattr(controller, "reference_unit", "rad")))
+    units = _log_units(nj, getattr(controller, "reference_unit", "rad"))
+    columns = log_columns(nj)
     meta.update(forcekit=__version__, Ts=Ts, cycles=n, clock=clock, limits=limits.to_dict(),
                 controller=type(controller).__name__, units=units,
                 deadline_policy="skip to the next period boundary; missed periods counted")
+    if not one:
+        meta.update(n_joints=nj)
     size = min(n + 1, keep_rows)
-    rows = np.full((size, len(LOG_COLUMNS)), np.nan)
-    recorder = FlightRecorder(log, LOG_COLUMNS, meta=meta) if log is not None else None
-    m = np.full(M_SIZE, np.nan)
+    rows = np.full((size, len(columns)), np.nan)
+    recorder = FlightRecorder(log, columns, meta=meta) if log is not None else None
+    m = np.full(layout.size, np.nan)
+    P, F = layout.position, layout.force
+    zero = 0.0 if one else np.zeros(nj)
+    truth = backend.provides_true_state
     every = max(1, round(0.1 / Ts))
     try:
         backend.start(Ts, n)
@@ -348,9 +414,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     realtime = clock == "realtime"
     t0 = wall0 = time.perf_counter()
     try:
-        _warm_up(controller, backend, ref, progress)
+        _warm_up(controller, backend, layout, refs, progress)
         if realtime:
-            watchdog = _IoWatchdog(backend, supervisor, limits.io_timeout_for(Ts), recorder)
+            watchdog = _IoWatchdog(backend, supervisor, limits.io_timeout_for(Ts), recorder, zero)
         if recorder is not None:
             recorder.event("start", cycles=n, Ts=Ts, clock=clock)
         # the loop makes no reference cycles: the cyclic collector's pauses are pure jitter
@@ -387,7 +453,10 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             fresh = backend.read(m)
             if watchdog is not None:
                 watchdog.disarm()
-            q, f = supervisor.measurement(k, t, float(m[M_Q]), float(m[M_F]), bool(fresh))
+            if one:
+                q, f = supervisor.measurement(k, t, float(m[1]), float(m[2]), bool(fresh))
+            else:
+                q, f = supervisor.measurement(k, t, m[P].tolist(), m[F].tolist(), bool(fresh))
             code = supervisor.dropout
             if code and dropout_from < 0:
                 dropout_from, dropout_t = k, t
@@ -401,19 +470,31 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                                    **_dropout_fields(dropout_from, dropout_t, k, dropout_kinds))
                 dropout_from, dropout_kinds = -1, set()
             phase = "reference"
-            r = float(ref.value(t))
+            r = float(refs[0].value(t)) if one else [float(s.value(t)) for s in refs]
             u = math.nan
-            torque = 0.0
+            torque = zero
             final = slot >= n
             stepped = False
             if not final and supervisor.fault is None:
-                m[M_T], m[M_Q], m[M_F], m[M_R] = t, q, f, r
-                if not backend.provides_true_state:
-                    m[M_X:M_X + 4] = math.nan
+                # the one builder: time, then each joint's channels
+                put_time(m, t)
+                if one:
+                    put_joint(m, 1, 0, q, f, r)
+                    if not truth:
+                        put_true_state(m, 1, 0, _NO_STATE, False)
+                else:
+                    for j in range(nj):
+                        put_joint(m, nj, j, q[j], f[j], r[j])
+                        if not truth:
+                            put_true_state(m, nj, j, _NO_STATE, False)
                 phase = "step"
                 if state is None:
-                    state = controller.initial_state(q, r)
-                u = float(controller.step(state, m))
+                    state = (controller.initial_state(q, r) if one
+                             else controller.initial_state(np.array(q), np.array(r)))
+                u = controller.step(state, m)
+                if isinstance(u, Command):
+                    u = u.torque
+                u = float(u) if one else Command.torques(u, nj)
                 stepped = True
                 torque = supervisor.command(k, t, u)
                 supervisor.plausibility(k, t, q, f, torque)
@@ -427,9 +508,13 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                     watchdog.disarm()
                 written += 1
             elif not stepped:
-                u = 0.0                 # not asked: the zero the loop commands on stopping
-            row = rows[k % size] = (k, t, q, f, r, u, torque, late, missed, code,
-                                    0 if fault is None else fault.code)
+                u = zero                # not asked: the zero the loop commands on stopping
+            if one:
+                row = (k, t, q, f, r, u, torque, late, missed, code, 0 if fault is None else fault.code)
+            else:
+                row = (k, t, *q, *f, *r, *u, *torque, late, missed, code,
+                       0 if fault is None else fault.code)
+            rows[k % size] = row
             row_done = True
             if recorder is not None:
                 phase = "log"
@@ -459,7 +544,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             watchdog.close()
         if gc_was_on:
             gc.enable()
-        stop_errors = _safe_stop(backend, already=watchdog is not None and watchdog.fired)
+        stop_errors = _safe_stop(backend, already=watchdog is not None and watchdog.fired, zero=zero)
         wall = time.perf_counter() - wall0
         if recorder is not None and log_error is None:
             try:                        # every row on disk now, so a failure is a fault event too
@@ -492,21 +577,32 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     order = np.arange(first, count) % size
     kept = rows[order]
     meta = dict(meta, stop_errors=stop_errors) if stop_errors else meta
+    # the per-joint channels: one column each with one joint, (rows, n) blocks with several
+    joint = {name: (kept[:, 2 + i].copy() if one else kept[:, 2 + i * nj: 2 + (i + 1) * nj].copy())
+             for i, name in enumerate(JOINT_CHANNELS)}
+    tail = 2 + 5 * nj
     return LoopReport(status=status, fault=fault, Ts=Ts, cycles=written, t=kept[:, 1].copy(),
-                      position=kept[:, 2].copy(), force=kept[:, 3].copy(),
-                      reference=kept[:, 4].copy(), command=kept[:, 5].copy(),
-                      torque=kept[:, 6].copy(), late=kept[:, 7].copy(), clock=clock,
+                      **joint, late=kept[:, tail].copy(), clock=clock,
                       log=None if log is None else Path(log), wall_seconds=wall, meta=meta,
-                      missed=kept[:, 8].astype(np.int64), dropout=kept[:, 9].astype(np.int8),
-                      counts=counts, first_row=first, max_late=max_late)
+                      missed=kept[:, tail + 1].astype(np.int64),
+                      dropout=kept[:, tail + 2].astype(np.int8),
+                      counts=counts, first_row=first, max_late=max_late, n_joints=nj)
 
 
-def _safe_stop(backend, already: bool) -> dict[str, str]:
-    """Zero torque, then ``stop()``, each guarded; what failed (call -> error)."""
+def _references(reference, n_joints: int) -> list:
+    """One Signal per joint: a sequence of ``n_joints`` numbers or signals, or one for all."""
+    if (n_joints > 1 and isinstance(reference, list | tuple) and len(reference) == n_joints
+            and all(isinstance(x, Signal | int | float | np.number) or callable(x) for x in reference)):
+        return [as_signal(f"reference[{j}]", x) for j, x in enumerate(reference)]
+    return [as_signal("reference", reference)] * n_joints
+
+
+def _safe_stop(backend, already: bool, zero=0.0) -> dict[str, str]:
+    """Zero torque (to every joint), then ``stop()``, each guarded; what failed (call -> error)."""
     if already:                      # the I/O watchdog did both while a call hung
         return {}
     errors = {}
-    for name, call in (("zero torque", lambda: backend.write(0.0)), ("stop", backend.stop)):
+    for name, call in (("zero torque", lambda: backend.write(zero)), ("stop", backend.stop)):
         try:
             call()
         except Exception as exc:     # noqa: BLE001 - the robot must still be told to stop

@@ -22,6 +22,11 @@ sees every measurement before the controller and every command after it.
 * **Dropouts** that the watchdogs tolerate (a stale read, a single NaN) are
   counted and reported (:attr:`Supervisor.counts`), never silent.
 
+With ``n`` joints every limit is checked per joint (a limit given as one
+number is every joint's, a tuple gives one per joint), a measurement is one
+sample of all joints (a stale or non-finite reading of any joint holds them
+all), and the first fault of any joint latches the one fault of the run.
+
 References
 ----------
 Franka Robotics, libfranka: robot limits and the communication-error
@@ -33,6 +38,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from .._core import validate as v
 from .._core.errors import ParameterError
@@ -62,6 +69,35 @@ _CODE = {kind: code for code, kind in FAULT_CODES.items()}
 _IO_TIMEOUT_FLOOR = 0.02
 
 
+def _per_joint(name: str, value, check):
+    """A number, or a tuple of per-joint numbers, each cleaned by ``check``."""
+    if isinstance(value, tuple | list | np.ndarray):
+        if len(value) == 0:
+            raise ParameterError(f"{name} = {value!r}: expected a number or one per joint")
+        return tuple(check(f"{name}[{j}]", x) for j, x in enumerate(value))
+    return check(name, value)
+
+
+def _window(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (v.real(name, x, allow_inf=True) for x in value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r}: expected (low, high) in rad") from None
+    if not lo < hi:
+        raise ParameterError(f"{name} = {(lo, hi)}: expected low < high")
+    return lo, hi
+
+
+def _joint_value(name: str, value, j: int, n: int):
+    """Joint ``j``'s value of a limit that is one number or one per joint."""
+    if not isinstance(value, tuple) or (name == "position" and not isinstance(value[0], tuple)):
+        return value
+    if len(value) != n:
+        raise ParameterError(f"SafetyLimits.{name} = {value!r}: {len(value)} values; expected "
+                             f"one number for every joint or {n}, one per joint")
+    return value[j]
+
+
 def _count(name: str, value) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ParameterError(f"{name} = {value!r}: expected a whole number of cycles >= 1")
@@ -72,6 +108,10 @@ def _count(name: str, value) -> int:
 class SafetyLimits:
     """What the supervisor enforces; the torque, force, position and velocity limits are
     off (inf) by default, the watchdogs on.
+
+    ``torque``, ``torque_rate``, ``force``, ``velocity``, ``stuck_torque``
+    and ``position`` are each one value for every joint, or a tuple of one
+    value per joint (``position``: a tuple of (low, high) pairs).
 
     Parameters
     ----------
@@ -112,49 +152,60 @@ class SafetyLimits:
         robot and records "read blocked" (or "write blocked").
     """
 
-    torque: float = math.inf
-    torque_rate: float = math.inf
-    force: float = math.inf
-    position: tuple[float, float] = (-math.inf, math.inf)
-    velocity: float = math.inf
+    torque: float | tuple[float, ...] = math.inf
+    torque_rate: float | tuple[float, ...] = math.inf
+    force: float | tuple[float, ...] = math.inf
+    position: tuple[float, float] | tuple[tuple[float, float], ...] = (-math.inf, math.inf)
+    velocity: float | tuple[float, ...] = math.inf
     stale_cycles: int = 3
     missed_deadlines: int = 5
-    stuck_torque: float | None = None
+    stuck_torque: float | tuple[float, ...] | None = None
     stuck_force: float = 1.0
     stuck_cycles: int = 20
     encoder_resolution: float = 0.0
     io_timeout: float | None = None
 
     def __post_init__(self) -> None:
+        positive = lambda name, x: v.positive(name, x, allow_inf=True)  # noqa: E731
         for name in ("torque", "torque_rate", "force", "velocity"):
-            object.__setattr__(self, name, v.positive(f"SafetyLimits.{name}", getattr(self, name),
-                                                      allow_inf=True))
-        try:
-            lo, hi = (v.real("SafetyLimits.position", x, allow_inf=True) for x in self.position)
-        except (TypeError, ValueError):
-            raise ParameterError(f"SafetyLimits.position = {self.position!r}: expected "
-                                 "(low, high) in rad") from None
-        if not lo < hi:
-            raise ParameterError(f"SafetyLimits.position = {(lo, hi)}: expected low < high")
-        object.__setattr__(self, "position", (lo, hi))
+            object.__setattr__(self, name, _per_joint(f"SafetyLimits.{name}", getattr(self, name),
+                                                      positive))
+        pos = self.position
+        per_joint = (isinstance(pos, tuple | list) and len(pos) > 0
+                     and all(isinstance(p, tuple | list | np.ndarray) for p in pos))
+        object.__setattr__(self, "position", _per_joint("SafetyLimits.position", pos, _window)
+                           if per_joint else _window("SafetyLimits.position", pos))
         _count("SafetyLimits.stale_cycles", self.stale_cycles)
         _count("SafetyLimits.missed_deadlines", self.missed_deadlines)
         _count("SafetyLimits.stuck_cycles", self.stuck_cycles)
-        for name in ("stuck_torque", "io_timeout"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, v.positive(f"SafetyLimits.{name}", getattr(self, name),
-                                                          allow_inf=True))
+        if self.stuck_torque is not None:
+            object.__setattr__(self, "stuck_torque", _per_joint("SafetyLimits.stuck_torque",
+                                                                self.stuck_torque, positive))
+        if self.io_timeout is not None:
+            object.__setattr__(self, "io_timeout", positive("SafetyLimits.io_timeout", self.io_timeout))
         object.__setattr__(self, "stuck_force", v.positive("SafetyLimits.stuck_force",
                                                            self.stuck_force, allow_inf=True))
         object.__setattr__(self, "encoder_resolution", v.nonnegative(
             "SafetyLimits.encoder_resolution", self.encoder_resolution))
 
     @property
-    def stuck_torque_effective(self) -> float:
-        """The stuck-encoder torque threshold in force (Nm; inf: the check is off)."""
+    def stuck_torque_effective(self) -> float | tuple[float, ...]:
+        """The stuck-encoder torque threshold in force (Nm; inf: the check is off), per joint
+        where the torque limits are."""
         if self.stuck_torque is not None:
             return self.stuck_torque
+        if isinstance(self.torque, tuple):
+            return tuple(0.9 * x for x in self.torque)
         return 0.9 * self.torque
+
+    def joint(self, j: int, n_joints: int) -> dict[str, float | tuple[float, float]]:
+        """Joint ``j``'s limits of ``n_joints``: ``torque``, ``torque_rate``, ``force``,
+        ``position``, ``velocity`` and ``stuck_torque``, each one number (a window for
+        ``position``); ParameterError if a per-joint tuple has not ``n_joints`` values."""
+        out = {name: _joint_value(name, getattr(self, name), j, n_joints)
+               for name in ("torque", "torque_rate", "force", "position", "velocity")}
+        out["stuck_torque"] = _joint_value("stuck_torque", self.stuck_torque_effective, j, n_joints)
+        return out
 
     def io_timeout_for(self, Ts: float) -> float:
         """The backend I/O timeout in force at period ``Ts`` (s)."""
@@ -164,9 +215,13 @@ class SafetyLimits:
 
     def to_dict(self) -> dict:
         """JSON-friendly mapping (inf as None)."""
-        fin = lambda x: x if math.isfinite(x) else None  # noqa: E731
+        def fin(x):
+            if isinstance(x, tuple):
+                return [fin(y) for y in x]
+            return x if math.isfinite(x) else None
+
         return {"torque": fin(self.torque), "torque_rate": fin(self.torque_rate),
-                "force": fin(self.force), "position": [fin(x) for x in self.position],
+                "force": fin(self.force), "position": fin(self.position),
                 "velocity": fin(self.velocity), "stale_cycles": self.stale_cycles,
                 "missed_deadlines": self.missed_deadlines,
                 "stuck_torque": fin(self.stuck_torque_effective), "stuck_force": fin(self.stuck_force),
@@ -190,6 +245,8 @@ class Fault:
         The offending quantity and the limit it broke (nan where not applicable).
     message : str
         One line for people.
+    joint : int or None
+        The joint whose limit broke, in a run of several joints (None otherwise).
     """
 
     kind: str
@@ -198,6 +255,7 @@ class Fault:
     value: float = math.nan
     limit: float = math.nan
     message: str = ""
+    joint: int | None = None
 
     @property
     def code(self) -> int:
@@ -206,8 +264,11 @@ class Fault:
 
     def to_dict(self) -> dict:
         fin = lambda x: x if math.isfinite(x) else None  # noqa: E731
-        return {"kind": self.kind, "code": self.code, "cycle": self.cycle, "t": self.t,
-                "value": fin(self.value), "limit": fin(self.limit), "message": self.message}
+        out = {"kind": self.kind, "code": self.code, "cycle": self.cycle, "t": self.t,
+               "value": fin(self.value), "limit": fin(self.limit), "message": self.message}
+        if self.joint is not None:
+            out["joint"] = self.joint
+        return out
 
 
 class Supervisor:
@@ -218,6 +279,10 @@ class Supervisor:
     limits : SafetyLimits
     Ts : float
         Loop period (s).
+    n_joints : int
+        Number of joints.  With one joint positions, forces and torques are
+        numbers; with several, sequences of one per joint (and the torques
+        :meth:`command` returns an array).
 
     Attributes
     ----------
@@ -225,45 +290,72 @@ class Supervisor:
         The first fault detected; latched for the rest of the run.
     """
 
-    __slots__ = ("limits", "Ts", "fault", "counts", "dropout", "_last_q", "_last_f", "_last_u",
-                 "_stale", "_late", "_velocity", "_stuck", "_stuck_q", "_stuck_torque")
+    __slots__ = ("limits", "Ts", "n_joints", "fault", "counts", "dropout", "_last_q", "_last_f",
+                 "_last_u", "_stale", "_late", "_velocity", "_stuck", "_stuck_q", "_joints")
 
-    def __init__(self, limits: SafetyLimits, Ts: float) -> None:
+    def __init__(self, limits: SafetyLimits, Ts: float, n_joints: int = 1) -> None:
         if not isinstance(limits, SafetyLimits):
             raise ParameterError(f"limits = {limits!r}: expected SafetyLimits")
+        if isinstance(n_joints, bool) or not isinstance(n_joints, int) or n_joints < 1:
+            raise ParameterError(f"n_joints = {n_joints!r}: expected an integer >= 1")
         self.limits = limits
         self.Ts = v.positive("Ts", Ts)
+        self.n_joints = n_joints
         self.fault: Fault | None = None
         #: what the watchdogs tolerated: stale reads, non-finite readings, missed periods, overruns
         self.counts = {"stale": 0, "non_finite": 0, "missed": 0, "overruns": 0}
         #: the last measurement's code (:data:`DROPOUT_CODES`)
         self.dropout = 0
-        self._last_q, self._last_f, self._last_u = math.nan, 0.0, 0.0
+        # per joint: (torque, torque step per cycle, force, low, high, velocity, stuck torque)
+        self._joints = []
+        for j in range(n_joints):
+            lim = limits.joint(j, n_joints)
+            lo, hi = lim["position"]
+            self._joints.append((lim["torque"], lim["torque_rate"] * self.Ts, lim["force"], lo, hi,
+                                 lim["velocity"], lim["stuck_torque"]))
+        self._last_q, self._last_f = [math.nan] * n_joints, [0.0] * n_joints
+        self._last_u = [0.0] * n_joints
         self._stale = self._late = 0
-        self._velocity = 0.0
-        self._stuck, self._stuck_q = 0, math.nan
-        self._stuck_torque = limits.stuck_torque_effective
+        self._velocity = [0.0] * n_joints
+        self._stuck, self._stuck_q = [0] * n_joints, [math.nan] * n_joints
 
     @property
-    def velocity(self) -> float:
-        """The latest backward-difference velocity estimate (rad/s)."""
-        return self._velocity
+    def velocity(self) -> float | tuple[float, ...]:
+        """The latest backward-difference velocity estimate (rad/s), per joint with several."""
+        return self._velocity[0] if self.n_joints == 1 else tuple(self._velocity)
 
-    def _trip(self, kind: str, cycle: int, t: float, value: float, limit: float, message: str) -> bool:
+    def _trip(self, kind: str, cycle: int, t: float, value: float, limit: float, message: str,
+              joint: int | None = None) -> bool:
         if self.fault is None:
-            self.fault = Fault(kind, cycle, t, float(value), float(limit), message)
+            if joint is not None and self.n_joints > 1:
+                message = f"joint {joint}: {message}"
+            else:
+                joint = None
+            self.fault = Fault(kind, cycle, t, float(value), float(limit), message, joint)
         return True
 
-    def measurement(self, cycle: int, t: float, position: float, force: float, fresh: bool):
+    def _joint_values(self, what: str, values) -> list[float]:
+        if self.n_joints == 1:
+            return [values]
+        if len(values) != self.n_joints:
+            raise ParameterError(f"{what}: {len(values)} values; expected {self.n_joints}, one per joint")
+        return [float(x) for x in values]
+
+    def _out(self, values: list[float]):
+        return values[0] if self.n_joints == 1 else list(values)
+
+    def measurement(self, cycle: int, t: float, position, force, fresh: bool):
         """Check one measurement; returns (position, force) to give the controller.
 
-        A stale or non-finite measurement is replaced by the last good one
-        (counted by the watchdog); a limit broken latches :attr:`fault`.
+        A stale or non-finite measurement (of any joint) is replaced by the last
+        good one (counted by the watchdog); a limit broken latches :attr:`fault`.
         """
-        lim = self.limits
-        finite = math.isfinite(position) and math.isfinite(force)
+        qs = self._joint_values("positions", position)
+        fs = self._joint_values("forces", force)
+        finite = all(math.isfinite(x) for x in qs) and all(math.isfinite(x) for x in fs)
         good = fresh and finite
         if not good:
+            lim = self.limits
             self.dropout = 1 if not fresh else 2
             self.counts["stale" if not fresh else "non_finite"] += 1
             self._stale += 1
@@ -271,61 +363,80 @@ class Supervisor:
                 self._trip("stale measurement", cycle, t, self._stale, lim.stale_cycles,
                            f"{self._stale} consecutive cycles without a fresh, finite measurement "
                            f"(tolerated: {lim.stale_cycles})")
-            if math.isnan(self._last_q):
+            if math.isnan(self._last_q[0]):
                 self._trip("stale measurement", cycle, t, math.nan, math.nan,
                            "no valid measurement to start from")
-            return self._last_q, self._last_f
+            return self._out(self._last_q), self._out(self._last_f)
         self._stale = 0
         self.dropout = 0
-        if not math.isnan(self._last_q):
-            self._velocity = (position - self._last_q) / self.Ts
-        self._last_q, self._last_f = position, force
-        if abs(force) > lim.force:
-            self._trip("force limit", cycle, t, force, lim.force,
-                       f"measured force {force:.6g} N exceeds the limit {lim.force:g} N")
-        lo, hi = lim.position
-        if not lo <= position <= hi:
-            self._trip("position limit", cycle, t, position, lo if position < lo else hi,
-                       f"measured position {position:.6g} rad is outside [{lo:g}, {hi:g}] rad")
-        if abs(self._velocity) > lim.velocity:
-            self._trip("velocity limit", cycle, t, self._velocity, lim.velocity,
-                       f"motor velocity {self._velocity:.6g} rad/s (difference of measured "
-                       f"positions) exceeds the limit {lim.velocity:g} rad/s")
+        for j, (q, f) in enumerate(zip(qs, fs)):
+            _, _, force_limit, lo, hi, velocity_limit, _ = self._joints[j]
+            if not math.isnan(self._last_q[j]):
+                self._velocity[j] = (q - self._last_q[j]) / self.Ts
+            self._last_q[j], self._last_f[j] = q, f
+            if abs(f) > force_limit:
+                self._trip("force limit", cycle, t, f, force_limit,
+                           f"measured force {f:.6g} N exceeds the limit {force_limit:g} N", j)
+            if not lo <= q <= hi:
+                self._trip("position limit", cycle, t, q, lo if q < lo else hi,
+                           f"measured position {q:.6g} rad is outside [{lo:g}, {hi:g}] rad", j)
+            w = self._velocity[j]
+            if abs(w) > velocity_limit:
+                self._trip("velocity limit", cycle, t, w, velocity_limit,
+                           f"motor velocity {w:.6g} rad/s (difference of measured "
+                           f"positions) exceeds the limit {velocity_limit:g} rad/s", j)
         return position, force
 
-    def command(self, cycle: int, t: float, u: float) -> float:
-        """The torque to apply (Nm): ``u`` saturated and slew-limited; 0 once faulted."""
-        if self.fault is not None:
-            return 0.0
-        if not math.isfinite(u):
-            self._trip("invalid command", cycle, t, u, math.nan,
-                       f"the controller returned {u!r}: expected a finite torque (Nm)")
-            return 0.0
-        lim = self.limits
-        u = min(max(u, -lim.torque), lim.torque)
-        du = lim.torque_rate * self.Ts
-        u = min(max(u, self._last_u - du), self._last_u + du)
-        self._last_u = u
-        return u
+    def command(self, cycle: int, t: float, u):
+        """The torque to apply (Nm): ``u`` saturated and slew-limited; 0 once faulted.
 
-    def plausibility(self, cycle: int, t: float, position: float, force: float, torque: float) -> None:
+        With several joints ``u`` is one torque per joint and the result an array.
+        """
+        n = self.n_joints
+        us = self._joint_values("torques", u)
+        zero = 0.0 if n == 1 else np.zeros(n)
+        if self.fault is not None:
+            return zero
+        for j, x in enumerate(us):
+            if not math.isfinite(x):
+                self._trip("invalid command", cycle, t, x, math.nan,
+                           f"the controller returned {x!r}: expected a finite torque (Nm)", j)
+                return zero
+        out = []
+        for j, x in enumerate(us):
+            torque_limit, du = self._joints[j][0], self._joints[j][1]
+            x = min(max(x, -torque_limit), torque_limit)
+            last = self._last_u[j]
+            x = min(max(x, last - du), last + du)
+            self._last_u[j] = x
+            out.append(x)
+        return out[0] if n == 1 else np.array(out)
+
+    def plausibility(self, cycle: int, t: float, position, force, torque) -> None:
         """The stuck-encoder check, after the cycle's torque is known (fresh measurements only)."""
-        lim = self.limits
         if self.dropout or self.fault is not None:
             return                      # a held reading is frozen by construction: no evidence
-        if abs(torque) < self._stuck_torque or abs(force) > lim.stuck_force:
-            self._stuck = 0
-            return
-        if self._stuck == 0 or abs(position - self._stuck_q) > lim.encoder_resolution:
-            self._stuck, self._stuck_q = 1, position        # (re)start the streak here
-            return
-        self._stuck += 1
-        if self._stuck > lim.stuck_cycles:
-            self._trip("encoder stuck", cycle, t, position, lim.encoder_resolution,
-                       f"{self._stuck} cycles of torque >= {self._stuck_torque:g} Nm with no contact "
-                       f"force (|F| <= {lim.stuck_force:g} N) and the measured position within "
-                       f"{lim.encoder_resolution:g} rad of {self._stuck_q:.6g} rad: a free joint must "
-                       "move; the encoder is taken as stuck")
+        lim = self.limits
+        qs = self._joint_values("positions", position)
+        fs = self._joint_values("forces", force)
+        us = self._joint_values("torques", torque)
+        for j in range(self.n_joints):
+            q, f, u = qs[j], fs[j], us[j]
+            stuck_torque = self._joints[j][6]
+            if abs(u) < stuck_torque or abs(f) > lim.stuck_force:
+                self._stuck[j] = 0
+                continue
+            if self._stuck[j] == 0 or abs(q - self._stuck_q[j]) > lim.encoder_resolution:
+                self._stuck[j], self._stuck_q[j] = 1, q         # (re)start the streak here
+                continue
+            self._stuck[j] += 1
+            if self._stuck[j] > lim.stuck_cycles:
+                self._trip("encoder stuck", cycle, t, q, lim.encoder_resolution,
+                           f"{self._stuck[j]} cycles of torque >= {stuck_torque:g} Nm with no contact "
+                           f"force (|F| <= {lim.stuck_force:g} N) and the measured position within "
+                           f"{lim.encoder_resolution:g} rad of {self._stuck_q[j]:.6g} rad: a free joint "
+                           "must move; the encoder is taken as stuck", j)
+                return
 
     def deadline(self, cycle: int, t: float, missed: int) -> None:
         """Count the periods missed just before this cycle (0 if it started on time)."""
