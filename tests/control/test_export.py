@@ -26,7 +26,7 @@ from forcekit.control import (
     butterworth_observer,
     lqr_design,
 )
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from forcekit.control import SignalLayout, put_joint, put_time, put_true_state
 from forcekit.models import irb2000_joint1
 
 JOINT = irb2000_joint1()
@@ -78,11 +78,12 @@ def test_exported_system_steps_like_the_law(law):
     state = law.initial_state(float(v[0, 0]), float(v[0, 2]))
     x0 = law.linear_state(state)
     u_law = np.empty(n)
-    m = np.full(M_SIZE, math.nan)
+    m = np.full(SignalLayout(1).size, math.nan)
     for kk in range(n):
-        m[M_T], m[M_Q], m[M_F], m[M_R] = kk * law.Ts, v[kk, 0], v[kk, 1], v[kk, 2]
-        if law.uses_true_state:
-            m[M_X + 1] = v[kk, 3]
+        put_time(m, kk * law.Ts)
+        put_joint(m, 1, 0, v[kk, 0], v[kk, 1], v[kk, 2])
+        if law.uses_true_state:         # only the motor velocity w1 is an input
+            put_true_state(m, 1, 0, (math.nan, v[kk, 3], math.nan, math.nan), True)
         u_law[kk] = law.step(state, m)
     resp = control.forced_response(ss, T=np.arange(n) * law.Ts, U=v.T, X0=x0)
     np.testing.assert_allclose(np.ravel(resp.outputs), u_law, rtol=0, atol=1e-9 * np.abs(u_law).max())

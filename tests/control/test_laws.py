@@ -16,7 +16,9 @@ from forcekit.control import (
     Measurement,
     impedance_equilibrium,
 )
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_X
+from forcekit.control import SignalLayout
+
+ONE = SignalLayout(1)
 
 
 def meas(q=0.0, F=0.0, r=0.0, t=0.0, truth=None):
@@ -123,15 +125,15 @@ def test_controller_conformance(ctrl):
     a, b = ctrl.session(0.3, 1.0), ctrl.session(0.3, 1.0)
     state_id = id(a.state)
     assert a.state.shape == (ctrl.state_size,)
-    m = np.empty(M_SIZE)
+    m = np.empty(ONE.size)
     for i in range(300):
-        m[:] = np.nan  # the true state stays NaN: must not leak into the command
-        m[0], m[M_Q], m[M_F], m[M_R] = i * ctrl.Ts, rng.normal(), abs(rng.normal()), 1.0
-        ua, ub = a.step(m), b.step(Measurement(t=m[0], position=m[M_Q], force=m[M_F], reference=1.0))
+        # the true state stays NaN: must not leak into the command
+        sample = Measurement(t=i * ctrl.Ts, position=rng.normal(), force=abs(rng.normal()), reference=1.0)
+        ua, ub = a.step(sample.to_array(m)), b.step(sample)
         assert math.isfinite(ua) and abs(ua) <= ctrl.torque_limit
         assert ua == ub
     assert id(a.state) == state_id
-    assert not ctrl.uses_true_state and np.isnan(m[M_X])
+    assert not ctrl.uses_true_state and np.all(np.isnan(m[ONE.true_state]))
 
 
 @pytest.mark.parametrize("make, match", [

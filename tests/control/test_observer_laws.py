@@ -17,9 +17,11 @@ from forcekit.control import (
     butterworth_observer,
     lqr_design,
 )
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_X
+from forcekit.control import SignalLayout
 from forcekit.models import ContactSpring
 from forcekit.simulation import replay, simulate
+
+ONE = SignalLayout(1)
 
 
 @pytest.fixture(scope="module")
@@ -268,16 +270,16 @@ def test_controller_conformance(preset, i):
     a, b = ctrl.session(0.3, 1.0), ctrl.session(0.3, 1.0)
     state_id = id(a.state)
     assert a.state.shape == (ctrl.state_size,)
-    m = np.empty(M_SIZE)
+    m = np.empty(ONE.size)
     for k in range(300):
-        m[:] = np.nan  # the true state stays NaN: must not leak into the command
-        m[0], m[M_Q], m[M_F], m[M_R] = k * ctrl.Ts, rng.normal(), abs(rng.normal()), 1.0
-        ua, ub = a.step(m), b.step(Measurement(t=m[0], position=m[M_Q], force=m[M_F], reference=1.0))
+        # the true state stays NaN: must not leak into the command
+        sample = Measurement(t=k * ctrl.Ts, position=rng.normal(), force=abs(rng.normal()), reference=1.0)
+        ua, ub = a.step(sample.to_array(m)), b.step(sample)
         assert math.isfinite(ua) and abs(ua) <= ctrl.torque_limit
         assert ua == ub
     assert id(a.state) == state_id
     assert np.all(np.isfinite(a.state))
-    assert not ctrl.uses_true_state and np.isnan(m[M_X])
+    assert not ctrl.uses_true_state and np.all(np.isnan(m[ONE.true_state]))
 
 
 @pytest.mark.parametrize("i", range(4), ids=["impedance", "impedance-switch", "compliance", "direct-force"])

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from forcekit.control import ImpedanceController
-from forcekit.control._measurement import M_F, M_Q
+from forcekit.control import SignalLayout, put_joint, put_time
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import FlightRecorder, SafetyLimits, SimulatedJoint, read_log, run_loop
 from forcekit.runtime import _backend
 
+ONE = SignalLayout(1)
+Q, F = ONE.index("position[0]"), ONE.index("force[0]")
 README_LIMITS = SafetyLimits(torque=0.6, force=20.0, position=(-1.0, 12.0), velocity=30.0)
 
 
@@ -138,9 +140,9 @@ class StuckEncoder(Recording):
     def read(self, m):
         fresh = super().read(m)
         if self.cycle == self.at:
-            self.frozen = m[M_Q]
+            self.frozen = m[Q]
         if self.cycle >= self.at:
-            m[M_Q] = self.frozen
+            m[Q] = self.frozen
         return fresh
 
 
@@ -270,13 +272,14 @@ def test_the_first_contact_costs_little_once_warmed_up():
     joint = Recording()
     joint.start(0.005, 200)
     joint.warm_up()
-    m = np.full(16, np.nan)
+    m = np.full(ONE.size, np.nan)
     law, state = _law(), None
     costs = []
     for k in range(200):
         joint.read(m)
-        m[0], m[3] = k * 0.005, 10.0
-        state = law.initial_state(m[M_Q], 10.0) if state is None else state
+        put_time(m, k * 0.005)
+        put_joint(m, 1, 0, m[Q], m[F], 10.0)
+        state = law.initial_state(m[Q], 10.0) if state is None else state
         u = law.step(state, m)
         before = len(joint.events)
         t = time.thread_time()               # CPU time: not inflated by other jobs
@@ -294,7 +297,7 @@ class Dropping(Recording):
         if 50 <= self.cycle <= 52:
             return False
         if self.cycle == 80:
-            m[M_F] = math.nan
+            m[F] = math.nan
         return fresh
 
 

@@ -15,7 +15,7 @@ import pytest
 
 import forcekit
 from forcekit import ParameterError
-from forcekit.control import ImpedanceController
+from forcekit.control import ImpedanceController, SignalLayout
 from forcekit.models import ContactSpring, ForceSensor, PositionSensor, irb2000_joint1
 from forcekit.runtime import (FAULT_CODES, RobotBackend, SafetyLimits, SimulatedJoint, read_log,
                               run_loop)
@@ -238,7 +238,7 @@ def test_every_cycle_is_in_the_log(tmp_path):
 
 _CRASH = """
 import sys
-from forcekit.control import ImpedanceController
+from forcekit.control import ImpedanceController, SignalLayout
 from forcekit.models import ContactSpring, irb2000_joint1
 from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 ctrl = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6, Ts=0.001)
@@ -315,7 +315,7 @@ def test_simulated_joint_checks_its_world_at_once():
         SimulatedJoint(irb2000_joint1(), contact="spring")
     joint = SimulatedJoint(irb2000_joint1())
     with pytest.raises(ParameterError, match="start"):
-        joint.read(np.empty(8))
+        joint.read(np.empty(SignalLayout(1).size))
 
 
 class _WontStart(_Flaky):

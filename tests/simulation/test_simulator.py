@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 
 from forcekit import DivergenceError, ParameterError, SamplingError
 from forcekit.control import DirectForceController, ImpedanceController
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from forcekit.control import SignalLayout, put_joint, put_time, put_true_state
 from forcekit.models import ContactSpring, ForceSensor, PositionSensor
 from forcekit.signals import Sinusoid
 from forcekit.simulation import simulate
@@ -42,12 +42,13 @@ def ivp_sampled_loop(model, controller, contact, xc, xr, duration, x0=None):
     x = np.zeros(4) if x0 is None else np.array(x0, float)
     state = controller.initial_state(x[0], xr)
     X, events = [x.copy()], []
-    m = np.empty(M_SIZE)
+    m = np.empty(SignalLayout(1).size)
     for kk in range(n):
         t0, t1 = kk * Ts, (kk + 1) * Ts
         F = float(contact.force(x[2], x[3], xc))
-        m[M_T], m[M_Q], m[M_F], m[M_R] = t0, x[0], F, xr
-        m[M_X:] = x if controller.uses_true_state else math.nan
+        put_time(m, t0)
+        put_joint(m, 1, 0, x[0], F, xr)
+        put_true_state(m, 1, 0, x, controller.uses_true_state)
         u = controller.step(state, m)
         t = t0
         while t < t1 - 1e-15:
@@ -232,7 +233,7 @@ def test_controller_sees_nan_instead_of_true_state(preset):
             return np.zeros(1)
 
         def step(self, state, m):
-            seen.append(m[M_X:].copy())
+            seen.append(m[SignalLayout(1).true_state].copy())
             return 0.0
 
     simulate(preset, Spy(), duration=0.02, engine="python")

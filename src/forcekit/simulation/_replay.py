@@ -7,12 +7,10 @@ an integrator) sample by sample, and its commands exactly.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._core.errors import ParameterError
-from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from ..control import SignalLayout, put_joint, put_time, put_true_state
 from ._result import SimulationResult
 
 __all__ = ["replay"]
@@ -35,12 +33,12 @@ def replay(controller, result: SimulationResult) -> tuple[np.ndarray, np.ndarray
     N = result.t.size - 1
     state = controller.initial_state(float(result.x[0, 0]), float(result.reference[0]))
     states, u = np.empty((N, state.size)), np.empty(N)
-    m = np.empty(M_SIZE)
+    m = np.empty(SignalLayout(1).size)
     truth = bool(getattr(controller, "uses_true_state", False))
     for kk in range(N):
-        m[M_T], m[M_Q], m[M_F], m[M_R] = (result.t[kk], result.position_measured[kk],
-                                          result.force_measured[kk], result.reference[kk])
-        m[M_X:M_X + 4] = result.x[kk] if truth else math.nan
+        put_time(m, result.t[kk])
+        put_joint(m, 1, 0, result.position_measured[kk], result.force_measured[kk], result.reference[kk])
+        put_true_state(m, 1, 0, result.x[kk], truth)
         u[kk] = controller.step(state, m)
         states[kk] = state
     return states, u
