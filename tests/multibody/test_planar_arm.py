@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from forcekit import DivergenceError, ParameterError, SamplingError
-from forcekit.control import impedance_equilibrium
-from forcekit.multibody import PlanarArm, TaskSpaceImpedance, simulate_arm
+from forcekit.control import Measurement, SignalLayout, Wrench, impedance_equilibrium
+from forcekit.multibody import PlanarArm, SimulatedArm, TaskSpaceImpedance, simulate_arm
+from forcekit.runtime import SafetyLimits, read_log, run_loop
 
 ARM = PlanarArm()
 
@@ -25,16 +26,16 @@ def pressing():
 def test_kinematics_agree_with_the_closed_form():
     # MuJoCo's tip position and Jacobian against x = l1 c1 + l2 c12, z = l1 s1 + l2 s12
     l1, l2 = ARM.lengths
-    sess = TaskSpaceImpedance(ARM).session([0.0, 0.0])
+    law = TaskSpaceImpedance(ARM)
     rng = np.random.default_rng(0)
     for q in rng.uniform(-2.5, 2.5, (10, 2)):
-        x, J = sess.tip(q)
+        x, J = law.tip(q)
         c1, s1, c12, s12 = math.cos(q[0]), math.sin(q[0]), math.cos(q.sum()), math.sin(q.sum())
         np.testing.assert_allclose(x, [l1 * c1 + l2 * c12, l1 * s1 + l2 * s12], atol=1e-12)
         np.testing.assert_allclose(J, [[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]],
                                    atol=1e-12)
         q_ik = ARM.inverse_kinematics(x, elbow="down" if math.sin(q[1]) >= 0 else "up")
-        np.testing.assert_allclose(sess.tip(q_ik)[0], x, atol=1e-12)
+        np.testing.assert_allclose(law.tip(q_ik)[0], x, atol=1e-12)
 
 
 def test_free_space_reaches_the_reference_exactly():
@@ -71,10 +72,70 @@ def test_pressing_the_screen_settles_at_eqs_5_5_and_5_6_in_2d(pressing):
 
 def test_velocity_estimate_is_the_ramp_invariant_filtered_derivative():
     ctrl = TaskSpaceImpedance(ARM, K=1.0, D=0.0, Ts=0.005, derivative_time_constant=0.01)
-    sess = ctrl.session([0.0, 0.0])
+    state = ctrl.initial_state([0.0, 0.0], [0.0, 0.0])
     for n in range(1, 400):
-        sess.step(np.array([0.3, -0.2]) * n * ctrl.Ts, np.zeros(2))
-    np.testing.assert_allclose(sess.velocity, [0.3, -0.2], rtol=1e-12)     # a ramp's slope, exactly
+        ctrl.step(state, Measurement(n * ctrl.Ts, np.array([0.3, -0.2]) * n * ctrl.Ts))
+    np.testing.assert_allclose(ctrl.velocity(state), [0.3, -0.2], rtol=1e-12)  # a ramp's slope, exactly
+
+
+def test_the_law_has_the_contract_of_every_law():
+    # a two-joint law: Ts, initial_state, step over the two-joint signals, torques per joint
+    law = TaskSpaceImpedance(ARM, K=200.0, D=20.0)
+    assert law.n_joints == 2 and law.layout == SignalLayout(2) and law.reference_unit == "m"
+    q0 = ARM.inverse_kinematics((0.45, 0.0))
+    a, b = law.initial_state(q0, [0.5, 0.1]), law.initial_state(q0, [0.5, 0.1])
+    wrench = Wrench(force=(-3.0, 0.0, 0.0), frame="base")
+    for k in range(20):
+        q = q0 + 0.01 * k * np.array([1.0, -0.5])
+        m = Measurement(k * law.Ts, q, reference=[0.5, 0.1], wrench=wrench)
+        tau = law.step(a, m)
+        assert tau.shape == (2,) and np.all(np.isfinite(tau))
+        # the vector of the same measurement, without its wrench: the same torques
+        np.testing.assert_array_equal(law.step(b, Measurement(m.t, q, reference=[0.5, 0.1]).to_array()), tau)
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(ParameterError, match="two-joint layout"):
+        law.step(a, np.zeros(8))
+
+
+def test_the_old_session_spelling_still_works_with_a_warning():
+    law = TaskSpaceImpedance(ARM, K=200.0, D=20.0)
+    q0 = ARM.inverse_kinematics((0.45, 0.0))
+    with pytest.warns(DeprecationWarning, match="session"):
+        sess = law.session(q0)
+    state = law.initial_state(q0, [0.5, 0.1])
+    for k in range(10):
+        q = q0 + 0.01 * k
+        np.testing.assert_array_equal(sess.step(q, np.array([0.5, 0.1])),
+                                      law.step(state, Measurement(k * law.Ts, q, reference=[0.5, 0.1])))
+    np.testing.assert_array_equal(sess.velocity, law.velocity(state))
+    np.testing.assert_array_equal(sess.tip(q0)[1], law.tip(q0)[1])
+
+
+def test_the_arm_under_the_runtime_loop_equals_its_simulation(tmp_path):
+    # the multibody law under run_loop, against the arm as a backend: the same numbers
+    # as simulate_arm, bit for bit (the loop's supervisor sees the same joint signals)
+    law = TaskSpaceImpedance(ARM, K=200.0, D=20.0)
+    ref = (ARM.screen_position + 0.05, 0.0)
+    res = simulate_arm(ARM, law, duration=1.5, reference=ref)
+    arm = SimulatedArm(ARM)
+    rep = run_loop(law, arm, duration=1.5, reference=ref, clock="simulated",
+                   limits=SafetyLimits(torque=(60.0, 60.0)), log=tmp_path / "arm.fklog")
+    assert rep.completed and rep.n_joints == 2
+    np.testing.assert_array_equal(rep.position, res.q)
+    np.testing.assert_array_equal(np.clip(rep.command[:-1], -ARM.torque_limit, ARM.torque_limit),
+                                  res.torque)
+    np.testing.assert_array_equal(arm.torque, res.torque)
+    np.testing.assert_array_equal(arm.tip, res.tip)
+    np.testing.assert_array_equal(arm.force, res.force)
+    np.testing.assert_array_equal(rep.reference, np.tile(ref, (rep.t.size, 1)))
+    log = read_log(rep.log)
+    assert log.units["reference[0]"] == "m" and log.units["torque[1]"] == "Nm"
+    np.testing.assert_array_equal(log.columns["position[1]"], res.q[:, 1])
+    assert res.force[-1] > 1.0                        # it pressed the screen
+    # the tip's wrench: the screen pushes back along -x with the normal force, no torque
+    np.testing.assert_allclose(arm.wrench[:, 0], -res.force, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(arm.wrench[:, 1:], 0.0, rtol=0, atol=1e-12)
+    assert arm.stopped
 
 
 def test_bad_input():

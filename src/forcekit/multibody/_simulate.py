@@ -3,7 +3,10 @@
 As in dm_control, the controller period must be a whole multiple of the
 physics step (else :class:`~forcekit.SamplingError`); the torque is held over
 the period.  The force sensor reads the normal contact force between the tip
-and the screen (``mj_contactForce``).
+and the screen (``mj_contactForce``).  The loop is that of the runtime, without
+its clock and supervisor: the law reads the two-joint measurement that
+:class:`~forcekit.multibody.SimulatedArm` fills (angles, the tip's wrench) and
+the reference, and its torques drive the arm.
 """
 
 from __future__ import annotations
@@ -15,12 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from .._core import validate as v
+from .._core.budget import check_run_size
 from .._core.errors import DivergenceError, ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
-from .._core.budget import check_run_size
-from ..simulation._plan import sample_count, substeps
-from ._arm import PlanarArm, mujoco_module
-from ._control import TaskSpaceImpedance
+from ..control import put_joint, put_time
+from ..simulation import sample_count, substeps
+from ._arm import PlanarArm
+from ._backend import ARM_LAYOUT, SimulatedArm
 
 __all__ = ["ArmResult", "simulate_arm"]
 
@@ -91,17 +95,7 @@ class ArmResult:
         return to_pandas(self.columns(), self._meta())
 
 
-def _contact_force(mj, model, data, tip_geom, plate_geom, buf) -> float:
-    total = 0.0
-    for i in range(data.ncon):
-        c = data.contact[i]
-        if {int(c.geom1), int(c.geom2)} == {tip_geom, plate_geom}:
-            mj.mj_contactForce(model, data, i, buf)
-            total += buf[0]                      # normal component, contact frame
-    return total
-
-
-def simulate_arm(arm: PlanarArm, controller: TaskSpaceImpedance, *, duration: float, reference,
+def simulate_arm(arm: PlanarArm, controller, *, duration: float, reference,
                  q0=None, divergence_limit: float = 1e3) -> ArmResult:
     """Simulate ``controller`` on ``arm`` for ``duration`` seconds.
 
@@ -109,12 +103,13 @@ def simulate_arm(arm: PlanarArm, controller: TaskSpaceImpedance, *, duration: fl
     ----------
     arm : PlanarArm
         The plant (MuJoCo model).
-    controller : TaskSpaceImpedance
-        The law; its ``Ts`` must be a whole multiple of ``arm.physics_dt``.
+    controller : TaskSpaceImpedance, or any two-joint law
+        The law (``Ts``, ``initial_state``, ``step`` and ``n_joints = 2``); its
+        ``Ts`` must be a whole multiple of ``arm.physics_dt``.
     duration : float
         Simulated time (s).
     reference : (float, float)
-        Tip reference (x, z) (m).
+        Tip reference (x, z) (m): the measurement's ``reference[0:2]``.
     q0 : (float, float), optional
         Initial joint angles (rad); default: the tip 0.15 m in front of the screen
         at z = 0, elbow down.
@@ -125,49 +120,36 @@ def simulate_arm(arm: PlanarArm, controller: TaskSpaceImpedance, *, duration: fl
     -------
     ArmResult
     """
-    mj = mujoco_module()
     if not isinstance(arm, PlanarArm):
         raise ParameterError(f"arm = {arm!r}: expected a PlanarArm")
-    if not isinstance(controller, TaskSpaceImpedance):
-        raise ParameterError(f"controller = {controller!r}: expected a TaskSpaceImpedance")
-    n_sub, _ = substeps(controller.Ts, arm.physics_dt)
-    N = sample_count(duration, controller.Ts)
+    if (not all(hasattr(controller, name) for name in ("Ts", "initial_state", "step"))
+            or getattr(controller, "n_joints", 1) != 2):
+        raise ParameterError(f"controller = {controller!r}: expected a two-joint law "
+                             "(e.g. a TaskSpaceImpedance)")
+    Ts = controller.Ts
+    substeps(Ts, arm.physics_dt)                       # SamplingError before any work
+    N = sample_count(duration, Ts)
     # t, q (2), tip (2), force, screen and torque (2): nine floats per sample
-    check_run_size(duration, controller.Ts, N + 1, bytes_per_sample=72)
+    check_run_size(duration, Ts, N + 1, bytes_per_sample=72)
     ref = np.asarray(reference, dtype=float)
     if ref.shape != (2,) or not np.all(np.isfinite(ref)):
         raise ParameterError(f"reference = {reference!r}: expected a finite tip position (x, z) in m")
-    q0 = arm.inverse_kinematics((arm.screen_position - 0.15, 0.0)) if q0 is None else np.asarray(q0, float)
     v.positive("divergence_limit", divergence_limit)
-    model = arm.model
-    data = mj.MjData(model)
-    data.qpos[:2] = q0
-    mj.mj_forward(model, data)
-    session = controller.session(data.qpos[:2].copy())
-    tip_geom = mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, "tip")
-    plate_geom = mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, "plate")
-    site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, "tip")
-    buf = np.zeros(6)
-    t = np.arange(N + 1) * controller.Ts
-    Q, TIP, F, S, U = (np.empty((N + 1, 2)), np.empty((N + 1, 2)), np.empty(N + 1),
-                       np.empty(N + 1), np.empty((N, 2)))
-    lim = arm.torque_limit
-    for k in range(N + 1):
-        Q[k] = data.qpos[:2]
-        TIP[k] = data.site_xpos[site][[0, 2]]
-        F[k] = _contact_force(mj, model, data, tip_geom, plate_geom, buf)
-        S[k] = data.qpos[2]
-        if k == N:
-            break
-        tau = np.clip(session.step(Q[k].copy(), ref), -lim, lim)
-        U[k] = tau
-        data.ctrl[:2] = tau
-        for _ in range(n_sub):
-            mj.mj_step(model, data)
-        if not np.all(np.abs(data.qvel[:2]) <= divergence_limit):
-            raise DivergenceError(f"the arm diverged at t = {(k + 1) * controller.Ts:.6g} s (a joint "
-                                  f"speed exceeded {divergence_limit:g} rad/s)",
-                                  time=(k + 1) * controller.Ts)
+    plant = SimulatedArm(arm, q0=q0, divergence_limit=divergence_limit)
+    plant.start(Ts, N)
+    t = np.arange(N + 1) * Ts
+    m = np.full(ARM_LAYOUT.size, math.nan)
+    state = None
+    for k in range(N):
+        plant.read(m)
+        put_time(m, t[k])
+        for j in range(2):
+            put_joint(m, 2, j, m[1 + j], m[3 + j], ref[j])
+        if state is None:
+            state = controller.initial_state(m[1:3].copy(), ref)
+        plant.write(controller.step(state, m))
+    Q = plant.q
     if not math.isfinite(float(np.sum(Q))):
         raise DivergenceError("the arm's state became non-finite", time=float(t[-1]))
-    return ArmResult(t=t, q=Q, tip=TIP, force=F, screen=S, torque=U)
+    return ArmResult(t=t, q=Q, tip=plant.tip, force=plant.force, screen=plant.screen,
+                     torque=plant.torque)

@@ -34,7 +34,7 @@ import numpy as np
 
 
 from .._core.errors import DivergenceError, ParameterError
-from ..control import put_joint, put_true_state
+from ..control import SignalLayout, put_joint, put_true_state
 from .._core.expm import expm_scaled
 from ..simulation._simulator import prepare
 from ..simulation._stepper import PlantStepper
@@ -45,6 +45,8 @@ MAX_SIMULATED_CYCLES = 2**23
 
 __all__ = ["RobotBackend", "SimulatedJoint"]
 
+_ONE_JOINT = SignalLayout(1)
+
 
 class RobotBackend(ABC):
     """The interface between the loop and a robot (simulated or real)."""
@@ -53,6 +55,12 @@ class RobotBackend(ABC):
     provides_true_state: bool = False
     #: Number of joints: the size of the measurement ``read`` fills and of the torques ``write`` takes.
     n_joints: int = 1
+
+    @property
+    def layout(self) -> SignalLayout:
+        """The measurement ``read`` fills: ``SignalLayout(n_joints)`` unless the backend adds a
+        wrench (then its ``read`` fills the wrench slots too)."""
+        return SignalLayout(self.n_joints) if self.n_joints != 1 else _ONE_JOINT
 
     @abstractmethod
     def start(self, Ts: float, n_cycles: int) -> None:

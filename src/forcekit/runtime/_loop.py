@@ -90,7 +90,6 @@ LOG_UNITS = {"cycle": "", "t": "s", "position": "rad", "force": "N", "reference"
 #: The per-joint channels of the log, in column order.
 JOINT_CHANNELS = ("position", "force", "reference", "command", "torque")
 _NO_STATE = (math.nan,) * 4
-_ONE_JOINT = SignalLayout(1)
 
 
 def log_columns(n_joints: int = 1) -> tuple[tuple[str, str], ...]:
@@ -244,6 +243,10 @@ def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]
     n_backend = backend.n_joints
     if isinstance(n_backend, bool) or not isinstance(n_backend, int) or n_backend < 1:
         raise ParameterError(f"backend.n_joints = {n_backend!r}: expected an integer >= 1")
+    layout = backend.layout
+    if not isinstance(layout, SignalLayout) or layout.n_joints != n_backend:
+        raise ParameterError(f"backend.layout = {layout!r}: expected a SignalLayout of "
+                             f"backend.n_joints = {n_backend} joint(s)")
     n_law = getattr(controller, "n_joints", 1)
     if n_law != n_backend:
         raise ParameterError(f"the controller drives {n_law} joint(s) and the backend has "
@@ -377,7 +380,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     """
     Ts, n = _check(controller, backend, duration, clock, keep_rows)
     limits = SafetyLimits() if limits is None else limits
-    layout = SignalLayout(backend.n_joints) if backend.n_joints != 1 else _ONE_JOINT
+    layout = backend.layout
     nj = layout.n_joints
     one = nj == 1
     supervisor = Supervisor(limits, Ts, nj)

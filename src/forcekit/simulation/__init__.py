@@ -12,11 +12,13 @@ from .._core.lazy import lazy_attributes
 _LAZY = {
     "STATUS_NAMES": "._batch", "BatchResult": "._batch", "simulate_batch": "._batch",
     "replay": "._replay",
+    "sample_count": "._plan", "substeps": "._plan",
     "SimulationResult": "._result",
     "simulate": "._simulator",
 }
 
-__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
+__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES",
+           "sample_count", "substeps"]
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
