@@ -150,3 +150,29 @@ def test_a_group_refuses_what_is_not_a_backend():
         JointGroup([spy, spy])
     with pytest.raises(ParameterError, match="expected \\(2,\\)"):
         JointGroup([_Spy(0.0), _Spy(0.0)]).write([1.0, 2.0, 3.0])
+
+
+def test_limits_are_one_number_for_every_joint_or_one_per_joint():
+    lim = SafetyLimits(torque=(1.0, 2.0), force=5.0, position=((-1.0, 1.0), (-2.0, 2.0)),
+                       velocity=(3.0, math.inf))
+    assert lim.joint(1, 2) == {"torque": 2.0, "torque_rate": math.inf, "force": 5.0,
+                               "position": (-2.0, 2.0), "velocity": math.inf, "stuck_torque": 1.8}
+    assert lim.stuck_torque_effective == (0.9, 1.8)
+    d = lim.to_dict()
+    assert d["torque"] == [1.0, 2.0] and d["position"] == [[-1.0, 1.0], [-2.0, 2.0]]
+    assert d["velocity"] == [3.0, None] and d["force"] == 5.0
+    with pytest.raises(ParameterError, match=r"SafetyLimits.torque\[1\] = -1"):
+        SafetyLimits(torque=(1.0, -1.0))
+    with pytest.raises(ParameterError, match=r"SafetyLimits.position\[0\] = \(1.0, -1.0\): expected low < high"):
+        SafetyLimits(position=((1.0, -1.0), (0.0, 1.0)))
+    with pytest.raises(ParameterError, match="expected a number or one per joint"):
+        SafetyLimits(force=())
+
+
+def test_a_position_window_per_joint_stops_the_joint_outside_its_own():
+    law = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0)
+    spies = [_Spy(0.0), _Spy(0.0)]
+    # both joints at 0 rad: joint 0's window holds it, joint 1's does not
+    rep = run_loop(Independent([law, law]), JointGroup(spies), duration=0.1, clock="simulated",
+                   limits=SafetyLimits(position=((-1.0, 1.0), (0.5, 1.0))))
+    assert rep.fault.kind == "position limit" and rep.fault.joint == 1 and rep.fault.limit == 0.5

@@ -350,11 +350,14 @@ class Supervisor:
         A stale or non-finite measurement (of any joint) is replaced by the last
         good one (counted by the watchdog); a limit broken latches :attr:`fault`.
         """
-        qs = self._joint_values("positions", position)
-        fs = self._joint_values("forces", force)
-        finite = all(math.isfinite(x) for x in qs) and all(math.isfinite(x) for x in fs)
-        good = fresh and finite
-        if not good:
+        one = self.n_joints == 1
+        if one:                         # the common case without building lists
+            finite = math.isfinite(position) and math.isfinite(force)
+        else:
+            qs = self._joint_values("positions", position)
+            fs = self._joint_values("forces", force)
+            finite = all(math.isfinite(x) for x in qs) and all(math.isfinite(x) for x in fs)
+        if not (fresh and finite):
             lim = self.limits
             self.dropout = 1 if not fresh else 2
             self.counts["stale" if not fresh else "non_finite"] += 1
@@ -369,23 +372,30 @@ class Supervisor:
             return self._out(self._last_q), self._out(self._last_f)
         self._stale = 0
         self.dropout = 0
-        for j, (q, f) in enumerate(zip(qs, fs)):
-            _, _, force_limit, lo, hi, velocity_limit, _ = self._joints[j]
-            if not math.isnan(self._last_q[j]):
-                self._velocity[j] = (q - self._last_q[j]) / self.Ts
-            self._last_q[j], self._last_f[j] = q, f
-            if abs(f) > force_limit:
-                self._trip("force limit", cycle, t, f, force_limit,
-                           f"measured force {f:.6g} N exceeds the limit {force_limit:g} N", j)
-            if not lo <= q <= hi:
-                self._trip("position limit", cycle, t, q, lo if q < lo else hi,
-                           f"measured position {q:.6g} rad is outside [{lo:g}, {hi:g}] rad", j)
-            w = self._velocity[j]
-            if abs(w) > velocity_limit:
-                self._trip("velocity limit", cycle, t, w, velocity_limit,
-                           f"motor velocity {w:.6g} rad/s (difference of measured "
-                           f"positions) exceeds the limit {velocity_limit:g} rad/s", j)
+        if one:
+            self._check_joint(0, position, force, cycle, t)
+        else:
+            for j in range(self.n_joints):
+                self._check_joint(j, qs[j], fs[j], cycle, t)
         return position, force
+
+    def _check_joint(self, j: int, q: float, f: float, cycle: int, t: float) -> None:
+        """Joint ``j``'s velocity estimate and its force, position and velocity limits."""
+        _, _, force_limit, lo, hi, velocity_limit, _ = self._joints[j]
+        if not math.isnan(self._last_q[j]):
+            self._velocity[j] = (q - self._last_q[j]) / self.Ts
+        self._last_q[j], self._last_f[j] = q, f
+        if abs(f) > force_limit:
+            self._trip("force limit", cycle, t, f, force_limit,
+                       f"measured force {f:.6g} N exceeds the limit {force_limit:g} N", j)
+        if not lo <= q <= hi:
+            self._trip("position limit", cycle, t, q, lo if q < lo else hi,
+                       f"measured position {q:.6g} rad is outside [{lo:g}, {hi:g}] rad", j)
+        w = self._velocity[j]
+        if abs(w) > velocity_limit:
+            self._trip("velocity limit", cycle, t, w, velocity_limit,
+                       f"motor velocity {w:.6g} rad/s (difference of measured "
+                       f"positions) exceeds the limit {velocity_limit:g} rad/s", j)
 
     def command(self, cycle: int, t: float, u):
         """The torque to apply (Nm): ``u`` saturated and slew-limited; 0 once faulted.
@@ -393,50 +403,65 @@ class Supervisor:
         With several joints ``u`` is one torque per joint and the result an array.
         """
         n = self.n_joints
-        us = self._joint_values("torques", u)
-        zero = 0.0 if n == 1 else np.zeros(n)
+        if n == 1:
+            if self.fault is not None:
+                return 0.0
+            if not math.isfinite(u):
+                self._trip("invalid command", cycle, t, u, math.nan,
+                           f"the controller returned {u!r}: expected a finite torque (Nm)")
+                return 0.0
+            return self._limit(0, u)
         if self.fault is not None:
-            return zero
-        for j, x in enumerate(us):
+            return np.zeros(n)
+        us = self._joint_values("torques", u)
+        for j, x in enumerate(us):      # all refused before any joint's state moves
             if not math.isfinite(x):
                 self._trip("invalid command", cycle, t, x, math.nan,
                            f"the controller returned {x!r}: expected a finite torque (Nm)", j)
-                return zero
-        out = []
-        for j, x in enumerate(us):
-            torque_limit, du = self._joints[j][0], self._joints[j][1]
-            x = min(max(x, -torque_limit), torque_limit)
-            last = self._last_u[j]
-            x = min(max(x, last - du), last + du)
-            self._last_u[j] = x
-            out.append(x)
-        return out[0] if n == 1 else np.array(out)
+                return np.zeros(n)
+        return np.array([self._limit(j, x) for j, x in enumerate(us)])
+
+    def _limit(self, j: int, u: float) -> float:
+        """Joint ``j``'s saturation, then its slew-rate limit from the last command."""
+        torque_limit, du = self._joints[j][0], self._joints[j][1]
+        u = min(max(u, -torque_limit), torque_limit)
+        last = self._last_u[j]
+        u = min(max(u, last - du), last + du)
+        self._last_u[j] = u
+        return u
 
     def plausibility(self, cycle: int, t: float, position, force, torque) -> None:
         """The stuck-encoder check, after the cycle's torque is known (fresh measurements only)."""
         if self.dropout or self.fault is not None:
             return                      # a held reading is frozen by construction: no evidence
-        lim = self.limits
+        if self.n_joints == 1:
+            self._stuck_joint(0, position, force, torque, cycle, t)
+            return
         qs = self._joint_values("positions", position)
         fs = self._joint_values("forces", force)
         us = self._joint_values("torques", torque)
         for j in range(self.n_joints):
-            q, f, u = qs[j], fs[j], us[j]
-            stuck_torque = self._joints[j][6]
-            if abs(u) < stuck_torque or abs(f) > lim.stuck_force:
-                self._stuck[j] = 0
-                continue
-            if self._stuck[j] == 0 or abs(q - self._stuck_q[j]) > lim.encoder_resolution:
-                self._stuck[j], self._stuck_q[j] = 1, q         # (re)start the streak here
-                continue
-            self._stuck[j] += 1
-            if self._stuck[j] > lim.stuck_cycles:
-                self._trip("encoder stuck", cycle, t, q, lim.encoder_resolution,
-                           f"{self._stuck[j]} cycles of torque >= {stuck_torque:g} Nm with no contact "
-                           f"force (|F| <= {lim.stuck_force:g} N) and the measured position within "
-                           f"{lim.encoder_resolution:g} rad of {self._stuck_q[j]:.6g} rad: a free joint "
-                           "must move; the encoder is taken as stuck", j)
+            if self._stuck_joint(j, qs[j], fs[j], us[j], cycle, t):
                 return
+
+    def _stuck_joint(self, j: int, q: float, f: float, u: float, cycle: int, t: float) -> bool:
+        """Joint ``j``'s stuck-encoder streak; True if it tripped."""
+        lim = self.limits
+        stuck_torque = self._joints[j][6]
+        if abs(u) < stuck_torque or abs(f) > lim.stuck_force:
+            self._stuck[j] = 0
+            return False
+        if self._stuck[j] == 0 or abs(q - self._stuck_q[j]) > lim.encoder_resolution:
+            self._stuck[j], self._stuck_q[j] = 1, q             # (re)start the streak here
+            return False
+        self._stuck[j] += 1
+        if self._stuck[j] <= lim.stuck_cycles:
+            return False
+        return self._trip("encoder stuck", cycle, t, q, lim.encoder_resolution,
+                          f"{self._stuck[j]} cycles of torque >= {stuck_torque:g} Nm with no contact "
+                          f"force (|F| <= {lim.stuck_force:g} N) and the measured position within "
+                          f"{lim.encoder_resolution:g} rad of {self._stuck_q[j]:.6g} rad: a free joint "
+                          "must move; the encoder is taken as stuck", j)
 
     def deadline(self, cycle: int, t: float, missed: int) -> None:
         """Count the periods missed just before this cycle (0 if it started on time)."""
