@@ -163,7 +163,8 @@ def test_limits_are_one_number_for_every_joint_or_one_per_joint():
     assert d["velocity"] == [3.0, None] and d["force"] == 5.0
     with pytest.raises(ParameterError, match=r"SafetyLimits.torque\[1\] = -1"):
         SafetyLimits(torque=(1.0, -1.0))
-    with pytest.raises(ParameterError, match=r"SafetyLimits.position\[0\] = \(1.0, -1.0\): expected low < high"):
+    with pytest.raises(ParameterError,
+                       match=r"SafetyLimits.position\[0\] = \(1.0, -1.0\): expected low < high"):
         SafetyLimits(position=((1.0, -1.0), (0.0, 1.0)))
     with pytest.raises(ParameterError, match="expected a number or one per joint"):
         SafetyLimits(force=())

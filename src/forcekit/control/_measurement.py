@@ -161,8 +161,9 @@ class Measurement:
         if true_state is not None:
             xs = np.asarray(true_state, dtype=float)
             if xs.size != 4 * n or (xs.ndim == 2 and xs.shape != (n, 4)) or xs.ndim > 2:
-                raise ParameterError(f"Measurement.true_state = {xs.tolist()!r}: expected "
-                                     f"{'4 values [phi1, w1, phi2, w2]' if n == 1 else f'({n}, 4) values, [phi1, w1, phi2, w2] per joint'}")
+                shape = "4 values" if n == 1 else f"({n}, 4) values, per joint"
+                raise ParameterError(f"Measurement.true_state = {xs.tolist()!r}: expected {shape} "
+                                     "[phi1, w1, phi2, w2]")
             x = xs.reshape(n, 4)
         if wrench is not None and not isinstance(wrench, Wrench):
             raise ParameterError(f"Measurement.wrench = {wrench!r}: expected a Wrench or None")
