@@ -18,8 +18,8 @@ from matplotlib.colors import to_rgb
 from forcekit.studies import MapSpec, run_map
 from forcekit.identification import pole_zero_map
 from forcekit.identification._validation import plot_pole_zero as plot_pole_zero_maps
-from forcekit.studies import _chapter4 as ch4
-from forcekit.report._velocity_figures import plot_sensitivity
+from forcekit.report import _chapter4_figures as ch4
+from forcekit.report import plot_map, plot_sensitivity
 from forcekit.studies._velocity_study import VelocityEstimationStudy
 from forcekit.studies import load_scenario
 
@@ -149,7 +149,7 @@ def small_map(preset):
 
 
 def test_stability_map_is_a_colour_map_with_colour_bars(small_map):
-    fig = small_map.plot()
+    fig = plot_map(small_map)
     fig.canvas.draw()
     panels = [ax for ax in fig.axes if not hasattr(ax, "_colorbar")]
     meshes = [m for ax in panels for m in ax.collections if m.get_array() is not None]
@@ -169,13 +169,13 @@ def test_stability_map_is_a_colour_map_with_colour_bars(small_map):
 
 def test_runtime_stop_figure_calls_the_simulated_sensor_simulated(preset, screen):
     from forcekit.control import ImpedanceController
-    from forcekit.studies._runtime_study import _plot_stop
+    from forcekit.report._study_figures import plot_protective_stop
     from forcekit.runtime import SafetyLimits, SimulatedJoint, run_loop
 
     law = ImpedanceController(K=5, D=1, Kc=0.02, Ti=2.0, torque_limit=0.6)
     rep = run_loop(law, SimulatedJoint(preset, contact=screen, surface=7.0), duration=1.0,
                    reference=10.0, clock="simulated", limits=SafetyLimits(force=1.0))
-    fig = _plot_stop(rep)
+    fig = plot_protective_stop(rep, force_limit=1.0)
     texts = _legend_and_title_texts(fig)
     assert any("force" in t for t in texts)
     assert [t for t in texts if re.search(r"\bmeasured\b", t, re.I)] == []

@@ -62,8 +62,8 @@ def test_every_registered_scenario_is_reported(report):
     for outcome in report.scenarios:
         # every figure a scenario made is a PNG named after it (the measured-data
         # scenario makes none when the data folder is absent)
-        for stem, _ in outcome.figures:
-            assert (report.out_dir / f"{stem}.png").read_bytes()[:8] == PNG_MAGIC
+        for spec in outcome.figures:
+            assert (report.out_dir / f"{spec.stem}.png").read_bytes()[:8] == PNG_MAGIC
         if outcome.name != "measured-data":
             assert outcome.figures
     assert not [f for f in files if f.endswith(".tmp")]
@@ -94,8 +94,8 @@ def test_index_html_is_offline_and_complete(report):
     html = (report.out_dir / "index.html").read_text()
     assert "Henriksson" in html and "Observer-based Impedance Control in Robotics" in html
     for outcome in report.scenarios:
-        for stem, _ in outcome.figures:
-            assert f'src="{stem}.png"' in html
+        for spec in outcome.figures:
+            assert f'src="{spec.stem}.png"' in html
     assert not re.search(r"""(src|href)=["']?(https?:)?//""", html)
     assert html.count("<tr>") >= len(report.checks)
     # Figs 6.4-6.6's deflections and the thesis observer are declared not reproduced:

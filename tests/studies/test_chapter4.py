@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from forcekit.report import figure_png, reproduce
+from forcekit.report import draw_figure, figure_png, reproduce
 from forcekit.studies._chapter4 import (CH4_SENSOR, Chapter4Outcome, Chapter4Study,
                                        consistent_plant)
 from forcekit.studies import ScenarioOutcome, list_scenarios, load_scenario
@@ -76,10 +76,10 @@ def test_seven_theta_form_reported_not_identifiable(outcome):
 
 
 def test_figures_render(outcome):
-    stems = [stem for stem, _ in outcome.figures]
+    stems = [spec.stem for spec in outcome.figures]
     assert stems[0] == "ch4" and {"ch4-step", "ch4-prbs", "ch4-bode", "ch4-pzmap"} <= set(stems)
-    for _, draw in outcome.figures:
-        assert figure_png(draw())[:8] == PNG_MAGIC
+    for spec in outcome.figures:
+        assert figure_png(draw_figure(spec))[:8] == PNG_MAGIC
 
 
 def test_reproduce_writes_the_chapter(tmp_path, outcome):

@@ -34,5 +34,7 @@ def test_torque_ramp():
 
 
 def test_figure(outcome):
-    fig = outcome.figures[0][1]()
+    from forcekit.report import draw_figure
+
+    fig = draw_figure(outcome.figures[0])
     assert len(fig.axes) == 4

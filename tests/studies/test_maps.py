@@ -105,7 +105,9 @@ def test_field_table_csv_and_figure(serial_map, tmp_path):
     import pyarrow.parquet as pq
 
     assert pq.read_table(tmp_path / "map.parquet").num_rows == 6
-    fig = serial_map.plot()
+    from forcekit.report import plot_map
+
+    fig = plot_map(serial_map)
     assert len(fig.axes) == 4                       # two panels and their colour bars
     assert fig.axes[0].get_xlabel() == "K" and fig.axes[0].get_ylabel() == "k"
     assert fig.axes[0].get_yscale() == "linear"
@@ -242,5 +244,7 @@ def test_pwq_map_matches_the_direct_certificate(preset):
     assert by_point[(0.1, 2000.0)]["certified"] is False
     assert by_point[(0.1, 2000.0)]["simulated"] != "settled"
     assert m.counts["certified but not settled"] == 0
-    fig = m.plot()
+    from forcekit.report import plot_map
+
+    fig = plot_map(m)
     assert [ax.get_xlabel() for ax in fig.axes[:2]] == ["Kc", "Kc"]   # the panels, then colour bars

@@ -30,5 +30,7 @@ def test_thesis_equilibria_in_two_dimensions(outcome):
 
 
 def test_figure(outcome):
-    fig = outcome.figures[0][1]()
-    assert len(fig.axes) == 2 and "multibody-2d" == outcome.figures[0][0]
+    from forcekit.report import draw_figure
+
+    fig = draw_figure(outcome.figures[0])
+    assert len(fig.axes) == 2 and "multibody-2d" == outcome.figures[0].stem

@@ -27,9 +27,11 @@ def test_every_check_passes_and_compares(outcome):
 
 def test_stop_figure_and_notes(outcome):
     assert "Protective stop at t =" in outcome.notes and f"> {FORCE_LIMIT:g} N" in outcome.notes
-    stem, draw = outcome.figures[0]
-    fig = draw()
-    assert stem == "runtime-loop" and len(fig.axes) == 3
+    from forcekit.report import draw_figure
+
+    spec = outcome.figures[0]
+    fig = draw_figure(spec)
+    assert spec.stem == "runtime-loop" and len(fig.axes) == 3
     force = fig.axes[1].lines[0].get_ydata()
     assert force[-1] > FORCE_LIMIT and np.all(force[:-1] <= FORCE_LIMIT)
 

@@ -126,7 +126,7 @@ def test_fig54_checks_all_pass(fig54_outcome):
     # Fig 5.4's velocity axis (0-6 rad/s) is not reproduced with the assumed 0.6 Nm:
     # declared, counted apart, not a pass
     assert peak.outcome == "not reproduced" and peak.value > 6.0 and "torque limit" in peak.reason
-    stems = [stem for stem, _ in fig54_outcome.figures]
+    stems = [spec.stem for spec in fig54_outcome.figures]
     assert stems == ["fig5.4"]
 
 

@@ -98,7 +98,7 @@ def test_scenario_loads_and_its_checks_pass(outcomes, name):
         assert c.thesis is not None or "bound" in c.tolerance or "min" in c.tolerance
         # a declared not-reproduced check fails its comparison and says why
         assert c.passed == (c.status != "not-reproduced") and (c.reason or c.status != "not-reproduced")
-    assert [stem for stem, _ in outcome.figures] == [name]
+    assert [spec.stem for spec in outcome.figures] == [name]
 
 
 def test_fig63_ends_at_the_closed_loop_point_not_the_nominal(outcomes):

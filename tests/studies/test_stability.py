@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from forcekit.report import check_record, figure_png
+from forcekit.report import check_record, draw_figure, figure_png
 from forcekit.studies._stability import (THESIS_A1_BAR, THESIS_A2, PiecewiseQuadraticStudy, PopovStudy,
                                         StabilityOutcome)
 from forcekit.studies import ScenarioOutcome, list_scenarios, load_scenario
@@ -86,9 +86,9 @@ def test_cells_table_and_figure(pwq):
     assert labels == {"no contact", "contact"}
     for r in rows:
         assert np.asarray(r["A"]).shape == (5, 5) and len(r["a"]) == 5
-    stem, draw = pwq.figures[0]
-    assert stem == "stability-5.4"
-    assert figure_png(draw())[:8] == PNG
+    spec = pwq.figures[0]
+    assert spec.stem == "stability-5.4" and spec.kind == "pwa-cells"
+    assert figure_png(draw_figure(spec))[:8] == PNG
     assert "certificate" in pwq.notes
     json.dumps([check_record(c) for c in pwq.checks], allow_nan=False)
 
@@ -109,9 +109,9 @@ def test_popov_checks(popov):
 
 
 def test_popov_figure_in_the_thesis_style(popov):
-    stem, draw = popov.figures[0]
-    assert stem == "popov-fig6.2"
-    fig = draw()
+    spec = popov.figures[0]
+    assert spec.stem == "popov-fig6.2"
+    fig = draw_figure(spec)
     assert fig.axes[0].get_title() == "Popov plot for ss(A-B*L,B,[0 0 1 0],0)"
     assert figure_png(fig)[:8] == PNG
     assert "kmax" in popov.notes

@@ -113,13 +113,15 @@ def test_deterministic_with_the_seed():
 def test_figures_are_drawn(outcome):
     from matplotlib.figure import Figure
 
-    stems = [stem for stem, _ in outcome.figures]
+    from forcekit.report import draw_figure
+
+    stems = [spec.stem for spec in outcome.figures]
     assert stems == ["velocity-estimation", "velocity-estimation-sensitivity"]
-    for _, draw in outcome.figures:
-        fig = draw()
+    for spec in outcome.figures:
+        fig = draw_figure(spec)
         assert isinstance(fig, Figure) and fig.axes
     # the error panel's legend carries the three RMS values
-    texts = [t.get_text() for t in outcome.figures[0][1]().axes[-1].get_legend().get_texts()]
+    texts = [t.get_text() for t in draw_figure(outcome.figures[0]).axes[-1].get_legend().get_texts()]
     est = outcome.estimates
     for value in (est.rms_observer, est.rms_thesis_observer, est.rms_derivative):
         assert any(f"RMS {value:.3g} rad/s" in t for t in texts)

@@ -23,9 +23,9 @@ from ._lure import (  # noqa: E402
     contact_slope,
     hurwitz_limit,
 )
-from ._popov_margins import circle_criterion, popov_lmi, popov_sweep  # noqa: E402
+from ._popov_margins import check_solver, circle_criterion, popov_lmi, popov_sweep  # noqa: E402
 from ._popov import ContactPopov, PopovAnalysis, impedance_popov, plot_popov, popov_criterion  # noqa: E402
 
 __all__ += ["LureSystem", "PopovMargin", "CircleMargin", "PopovAnalysis", "ContactPopov",
             "popov_sweep", "popov_lmi", "popov_criterion", "circle_criterion", "hurwitz_limit",
-            "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov"]
+            "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov", "check_solver"]

@@ -30,8 +30,7 @@ from .._core.validate import frozen
 from scipy import linalg
 
 from .._core.errors import ParameterError
-from ..control._lqr import StateFeedbackDesign
-from ..control._observer import ObserverDesign
+from ..control import ObserverDesign, StateFeedbackDesign
 
 __all__ = ["SeparationCertificate", "separation_certificate"]
 

@@ -21,12 +21,12 @@ import numpy as np
 from .._core import validate as v
 from .._core.deprecation import renamed_keyword
 from .._core.errors import ParameterError
-from ..control._observer_laws import (
+from ..control import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,
 )
-from ..models._contact import IRB2000_LEVER_ARM
+from ..models import IRB2000_LEVER_ARM
 
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium"]
 

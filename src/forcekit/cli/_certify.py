@@ -87,9 +87,9 @@ def pwq_document(cert) -> dict[str, Any]:
 
 
 def _pwq_certified(cert) -> bool:
-    from ..studies._map_points import _is_certified
+    from ..studies import is_certified
 
-    return bool(_is_certified(cert))
+    return bool(is_certified(cert))
 
 
 @certify_app.command("pwq", cls=renamed_flags(IMPEDANCE_RENAMES))
@@ -123,7 +123,7 @@ def certify_pwq_command(
     as_json: _JsonOption = False,
 ) -> None:
     """A Lyapunov certificate of the impedance loop (5.8)/(5.9) or of SYSTEM.toml."""
-    from ..analysis._popov_margins import check_solver
+    from ..analysis import check_solver
 
     with _errors_exit_2(), flags_named(_LOOP_FLAGS):
         if method not in ("quadratic", "piecewise"):
@@ -250,8 +250,7 @@ def certify_popov_command(
     overwrite: OverwriteOption = False,
 ) -> None:
     """Popov criterion for the contact loop of (6.8): kmax, its multiplier and the slope c k (Fig 6.2)."""
-    from ..analysis import impedance_popov, plot_popov
-    from ..analysis._popov_margins import check_solver
+    from ..analysis import check_solver, impedance_popov, plot_popov
 
     with _errors_exit_2(), flags_named(_WEIGHT_FLAGS):
         solver = check_solver(solver)
@@ -393,10 +392,8 @@ def map_command(
 ) -> None:
     """Certify every point of a parameter grid and simulate it; write OUT/map.png and OUT/map.csv."""
     from .._core.io import atomic_write_bytes, atomic_write_text, join_under, output_folder, require_parent
-    from ..studies._maps import check_store
-    from ..studies._map_values import MAP_KINDS, MapSpec, parse_axis
-    from ..studies._maps import run_map
-    from ..analysis._popov_margins import check_solver
+    from ..analysis import check_solver
+    from ..studies import MAP_KINDS, MapSpec, check_store, parse_axis, run_map
 
     with _errors_exit_2(), flags_named({v: k for k, v in _MAP_FLAGS.get(kind, {}).items()}):
         if kind not in MAP_KINDS:
@@ -454,10 +451,10 @@ def map_command(
             show = sys.stderr.isatty() if progress is None else progress
             smap = run_map(spec, store=store, resume=resume, executor=executor,
                            workers=workers, scheduler=scheduler, progress=show)
-            from ..report import figure_png
+            from ..report import figure_png, plot_map
 
             figure, csv_table, doc = (join_under(out, name) for name in names)
-            atomic_write_bytes(figure, figure_png(smap.plot()))
+            atomic_write_bytes(figure, figure_png(plot_map(smap)))
             smap.to_csv(csv_table)
             summary = {"kind": kind, "points": spec.size, "computed": smap.computed, "reused": smap.reused,
                        "seconds": smap.seconds, "counts": smap.counts, "figure": str(figure),

@@ -276,7 +276,7 @@ def identify_document(path: Path, structure: str, *, orders: str | None = None,
         except (AttributeError, NotImplementedError):
             fits[kind] = None
     if hasattr(estimator, "observation"):            # IDIM: the force the model reconstructs
-        from ..identification._arx import fit_percent_value
+        from ..identification import fit_percent_value
 
         W, force, _ = estimator.observation(part)
         fits["force"] = _identify_json_number(

@@ -120,7 +120,7 @@ def run_command(
     """
     from ..runtime import SafetyLimits, SimulatedJoint, run_loop
     from ..studies import load_scenario, require_command
-    from ..simulation._plan import sample_count
+    from ..simulation import sample_count
 
     with _errors_exit_2(), flags_named(_RUN_FLAGS):
         if clock not in ("realtime", "simulated"):

@@ -26,7 +26,7 @@ def scenarios_command(
     (identification, certificates, measured data, ...) are evaluated by
     ``forcekit reproduce --scenario NAME``.
     """
-    from ..studies._registry import scenario_catalogue
+    from ..studies import scenario_catalogue
 
     with _errors_exit_2():
         found = scenario_catalogue()   # names, titles, sources: no scenario is built (fast start)
@@ -66,7 +66,7 @@ def simulate_command(
         require_command(sc, "simulate", scenario)
         if duration is not None:
             sc = _with_duration(sc, duration)
-        from ..report import check_record, figure_png, jsonable, run_record
+        from ..report import check_record, draw_figure, figure_png, jsonable, run_record
 
         bar, advance = _progress_bar(int(getattr(sc, "run_count", 1)), sys.stderr.isatty())
         with bar:
@@ -76,8 +76,8 @@ def simulate_command(
                              "checks": [check_record(c) for c in outcome.checks]})
         text = json.dumps(document, allow_nan=False)
         if out is not None:
-            _write_outputs(out, outcome, json.dumps(document, indent=2, allow_nan=False), figure_png,
-                           overwrite=overwrite)
+            _write_outputs(out, outcome, json.dumps(document, indent=2, allow_nan=False),
+                           lambda spec: figure_png(draw_figure(spec)), overwrite=overwrite)
     if as_json:
         typer.echo(text)
     else:
@@ -105,15 +105,15 @@ def _with_duration(sc: Any, duration: float) -> Any:
     return dataclasses.replace(sc, duration=duration, runs=runs, checks=(), plot_until=plot_until)
 
 
-def _write_outputs(out: Path, outcome: Any, text: str, figure_png, *, overwrite: bool = False) -> None:
-    """Render everything first, then write: CSV and Parquet per run, PNG, JSON.
+def _write_outputs(out: Path, outcome: Any, text: str, render, *, overwrite: bool = False) -> None:
+    """Render everything first, then write: CSV and Parquet per run, PNG (``render(spec)``), JSON.
 
     Every name is joined under ``out`` (a name that leaves it is refused) and
     checked before the first write; existing files need ``overwrite``.
     """
     from .._core.io import atomic_write_bytes, atomic_write_text, join_under, output_folder
 
-    pngs = [(f"{stem}.png", figure_png(draw())) for stem, draw in outcome.figures]
+    pngs = [(f"{spec.stem}.png", render(spec)) for spec in outcome.figures]
     stems: list[str] = []
     for run in outcome.runs:
         stem = f"{outcome.name}_{slug(run.label)}"
@@ -142,7 +142,7 @@ def _print_outcome(outcome: Any) -> None:
                       _fmt(pred.get("x_inf")), _fmt(pred.get("F_inf")))
     console.print(table)
     if outcome.checks:
-        from ..report._check_text import tally
+        from ..report import tally
 
         console.print(_checks_table(outcome.checks, with_scenario=False))
         counts = tally(outcome.checks)
@@ -156,7 +156,7 @@ def _checks_table(checks, with_scenario: bool = True) -> Table:
     report's (``reproduce``, ``with_scenario``) those of not-reproduced and skipped
     checks only, the rest being in index.html and results.json.
     """
-    from ..report._check_text import natural_form, status_label
+    from ..report import natural_form, status_label
 
     styles = {"pass": "[green]pass[/]", "fail": "[bold red]FAIL[/]",
               "not reproduced": "[yellow]not reproduced[/]", "skipped": "[dim]skipped[/]"}
@@ -211,7 +211,7 @@ def reproduce_command(
 
 def _print_verdict(console, counts, tail: str = "") -> None:
     """The one-line verdict with the count of each class, coloured by the worst outcome."""
-    from ..report._check_text import breakdown, verdict
+    from ..report import breakdown, verdict
 
     kind, headline = verdict(counts)
     style = {"ok": "green", "declared": "yellow", "skipped": "yellow", "fail": "bold red"}[kind]

@@ -41,6 +41,7 @@ from ._armax import ARMAX  # noqa: E402
 from ._arx import (  # noqa: E402
     ARX,
     NotFittedError,
+    fit_percent_value,
     load_polynomial_model,
     save_polynomial_model,
 )
@@ -68,7 +69,7 @@ __all__ += [
     "ARX", "ARMAX", "NotFittedError", "save_polynomial_model", "load_polynomial_model",
     "residual_analysis", "ResidualAnalysis", "coherence", "Coherence", "spectral_estimate",
     "model_frequency_response", "FrequencyResponse", "pole_zero_map", "PoleZeroMap",
-    "compare", "Comparison", "fit_percent",
+    "compare", "Comparison", "fit_percent", "fit_percent_value",
     "plot_residuals", "plot_coherence", "plot_bode", "plot_pole_zero", "plot_comparison",
 ]
 

@@ -12,7 +12,7 @@ Figs 6.3-6.9 (control signal, observer velocity, position reference).
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,24 +20,10 @@ import numpy as np
 
 from .._core.errors import ParameterError
 from .._core.io import atomic_write_bytes
+from ..studies import PANELS   # the panels' vocabulary is the scenario schema's
 
 __all__ = ["PANELS", "plot_runs", "figure_png", "save_figure"]
 
-# panel name -> (y label, signal of a SimulationResult)
-PANELS: dict[str, tuple[str, Callable[[Any], np.ndarray]]] = {
-    "position": ("Position (rad)", lambda r: r.x[:, 2]),        # arm position x3
-    "motor_position": ("Motor position (rad)", lambda r: r.x[:, 0]),
-    "velocity": ("Velocity (rad/sec)", lambda r: r.x[:, 1]),     # motor velocity x2
-    "arm_velocity": ("Arm velocity (rad/sec)", lambda r: r.x[:, 3]),
-    "force": ("Force (N)", lambda r: r.force),                   # true contact force
-    "torque": ("Torque (Nm)", lambda r: r.u),
-    "control": ("Control signal (Nm)", lambda r: r.u),           # the thesis' name for u
-    # true motor velocity x2, with the observer's estimate (replayed) in gray
-    "velocity_estimate": ("Velocity (rad/sec)", lambda r: r.x[:, 1]),
-    # position reference: the inner loop's r of direct force control (replayed),
-    # else the run's own reference
-    "position_reference": ("Position ref (rad)", lambda r: r.reference),
-}
 # solid, dashed, dash-dot, then denser patterns; dotted is kept for references
 LINE_STYLES = ("-", "--", "-.", (0, (6, 2, 1, 2, 1, 2)), (0, (10, 3)), (0, (3, 1, 3, 4)))
 _GRID = dict(color="0.88", linewidth=0.5)
@@ -147,9 +133,12 @@ def _padded(values: np.ndarray, n: int) -> np.ndarray:
 def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The observer's estimate of the motor velocity at each sample (observer-based laws)."""
     from ..control._layout import OB_S_XH
-    from ..control._observer_laws import _ObserverLaw
+    from ..control import (ObserverComplianceController, ObserverDirectForceController,
+                           ObserverImpedanceController)
 
-    if not isinstance(getattr(run, "controller", None), _ObserverLaw):
+    observer_laws = (ObserverImpedanceController, ObserverComplianceController,
+                     ObserverDirectForceController)
+    if not isinstance(getattr(run, "controller", None), observer_laws):
         return None
     states = _states(run, cache)
     return _padded(states[:, OB_S_XH + 1], run.result.t.size)

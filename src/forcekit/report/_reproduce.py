@@ -28,6 +28,7 @@ from .._core.errors import ScenarioError
 from .._core.io import atomic_write_bytes, atomic_write_text
 from ..studies import CheckResult, ScenarioOutcome, list_scenarios, load_scenario, validate_name
 from ._check_text import comparison, exit_status, natural_form, tally
+from ._draw import draw_figure
 from ._figures import figure_png
 from ._html import render_index
 
@@ -166,13 +167,13 @@ def reproduce(out_dir: str | Path = "reproduce", scenarios: Iterable[Any] | None
     pngs: dict[str, bytes] = {}
     figures: dict[str, list[str]] = {}
     for outcome in outcomes:
-        for stem, draw in outcome.figures:
-            validate_name(f"scenario {outcome.name!r}", "figure", stem)
-            file_name = f"{stem}.png"
+        for spec in outcome.figures:
+            validate_name(f"scenario {outcome.name!r}", "figure", spec.stem)
+            file_name = f"{spec.stem}.png"
             if file_name in pngs:
                 raise ScenarioError(f"scenario {outcome.name!r}: figure {file_name} is "
                                     "already drawn by another scenario: expected unique figure names")
-            pngs[file_name] = figure_png(draw())
+            pngs[file_name] = figure_png(draw_figure(spec))
             figures.setdefault(outcome.name, []).append(file_name)
     checks = tuple(c for o in outcomes for c in o.checks)
     counts = tally(checks)

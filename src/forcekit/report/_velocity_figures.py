@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import math
 import textwrap
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..simulation import SimulationResult
-from ..studies._velocity_estimators import VelocityEstimates
+if TYPE_CHECKING:
+    from ..simulation import SimulationResult
+    from ..studies import VelocityEstimates
 
 __all__ = ["plot_velocity_estimates", "plot_sensitivity"]
 

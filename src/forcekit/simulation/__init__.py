@@ -11,12 +11,13 @@ from .._core.lazy import lazy_attributes
 # name -> the submodule that defines it
 _LAZY = {
     "STATUS_NAMES": "._batch", "BatchResult": "._batch", "simulate_batch": "._batch",
-    "replay": "._replay",
+    "replay": "._replay", "sample_count": "._plan",
     "SimulationResult": "._result",
     "simulate": "._simulator",
 }
 
-__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES"]
+__all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES",
+           "sample_count"]
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

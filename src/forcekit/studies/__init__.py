@@ -2,6 +2,10 @@
 
 A scenario is a TOML file (``scenarios/``) or a Python-defined study; both are
 listed by :func:`list_scenarios` and built by :func:`load_scenario`.  The
+studies compute; :mod:`forcekit.report` draws and writes.  An outcome's
+``figures`` are :class:`FigureSpec` values (stem, kind, data: what the figure
+shows, with its labels), so loading and running a scenario imports neither
+the report nor matplotlib; ``forcekit.report.draw_figure(spec)`` draws one.  The
 Python-defined studies are registered here, explicitly, by name, title and
 source only: a study's module (and what it imports: the solvers,
 python-control, the compiled kernels) loads when the study is loaded, so
@@ -26,6 +30,10 @@ _LAZY = {
     "STATUSES": "._scenario", "within_tolerance": "._scenario",
     "MapSpec": "._map_values", "StabilityMap": "._map_values", "plot_map": "._map_values",
     "evaluate_point": "._map_points", "run_map": "._maps",
+    "MAP_KINDS": "._map_values", "parse_axis": "._map_values", "is_certified": "._map_points",
+    "check_store": "._maps",
+    "FigureSpec": "._figure_specs", "PANELS": "._figure_specs", "DEFAULT_PANELS": "._figure_specs",
+    "Chapter4Outcome": "._chapter4", "VelocityEstimates": "._velocity_estimators",
 }
 
 __all__ = [
@@ -34,6 +42,8 @@ __all__ = [
     "load_scenario", "list_scenarios", "register_scenario", "scenario_catalogue",
     "scenario_directory", "scenario_commands", "require_command", "validate_name",
     "MapSpec", "StabilityMap", "plot_map", "evaluate_point", "run_map",
+    "MAP_KINDS", "parse_axis", "is_certified", "check_store",
+    "FigureSpec", "PANELS", "DEFAULT_PANELS", "Chapter4Outcome", "VelocityEstimates",
     "STUDIES",
 ]
 

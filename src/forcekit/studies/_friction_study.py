@@ -33,6 +33,7 @@ import numpy as np
 from ..models import JointFriction
 from ..simulation import simulate
 from ..studies import CheckResult, ScenarioOutcome, load_scenario
+from ._figure_specs import FigureSpec
 
 __all__ = ["FrictionStudy", "FIG_7_3_FRICTION", "torque_ramp"]
 
@@ -137,7 +138,8 @@ class FrictionStudy:
                              "'does not fully return'", "fraction", status="assumption",
                              assumption=_LEVELS))
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks),
-                               ((NAME, lambda r=ramp, rel=releases: _plot(r, rel)),),
+                               (FigureSpec(NAME, "friction", {"ramp": ramp, "releases": releases,
+                                                               "release": RELEASE}),),
                                notes=" ".join(notes))
 
     @staticmethod
@@ -146,33 +148,3 @@ class FrictionStudy:
         spec = sc.runs[0]
         return simulate(sc.model, spec.controller, duration=spec.duration, reference=spec.reference,
                         **{**sc.world(spec), "friction": friction})
-
-
-def _plot(ramp, releases):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10.0, 6.0), layout="constrained")
-    grid = fig.add_gridspec(3, 2)
-    axu, axq, axw = (fig.add_subplot(grid[i, 0]) for i in range(3))
-    axu.plot(ramp.t[:-1], ramp.u[:-1], color="black", linewidth=1.0)
-    axu.set_ylabel("Input torque (Nm)")
-    axu.set_title("Visualisation of friction phenomena (cf. Fig 7.3)")
-    axq.plot(ramp.t, ramp.x[:, 0], color="black", linewidth=1.0)
-    axq.set_ylabel("position (rad)")
-    axw.plot(ramp.t, ramp.x[:, 1], color="black", linewidth=1.0)
-    axw.set_ylabel("velocity (rad/sec)")
-    axw.set_xlabel("time (sec)")
-    ax_rel = fig.add_subplot(grid[:, 1])
-    for (name, (law, fractions)), color in zip(releases.items(), ("black", "0.45")):
-        for with_f, ls in ((False, ":"), (True, "-")):
-            res = fractions[with_f][1]
-            ax_rel.plot(res.t, res.x[:, 2], color=color, linestyle=ls, linewidth=1.0,
-                        label=f"{law}, {'with' if with_f else 'no'} friction")
-    ax_rel.axvline(RELEASE, color="0.7", linewidth=0.8)
-    ax_rel.set_xlabel("time (sec)")
-    ax_rel.set_ylabel("Arm position (rad)")
-    ax_rel.set_title("A 50 N push released at 11 s (Figs 6.4, 6.7)")
-    ax_rel.legend(frameon=False, fontsize=8)
-    for ax in (axu, axq, axw, ax_rel):
-        ax.grid(True, color="0.9")
-    return fig

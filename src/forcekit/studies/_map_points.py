@@ -86,7 +86,7 @@ def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
                                Ti=Ti)
         cert = certify(system, method=p["method"], solver=p["solver"])
         verified = bool(getattr(cert.verification, "passed", False))
-        rec.update(status=str(cert.status), certified=_is_certified(cert), verified=verified,
+        rec.update(status=str(cert.status), certified=is_certified(cert), verified=verified,
                    margin=_float_or_none(getattr(cert, "margin", None)),
                    solve_seconds=_float_or_none(getattr(cert, "solve_seconds", None)))
     except ForcekitError as exc:
@@ -98,7 +98,7 @@ def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
         rec.update(_simulate(model, p, ctrl))
     except ForcekitError as exc:
         rec.update(simulated="error", sim_message=str(exc))
-    from ..analysis._impedance_pwa import contact_equilibrium
+    from ..analysis import contact_equilibrium
 
     rec["x_inf"] = contact_equilibrium(*(float(p[n]) for n in ("K", "k", "xc", "xr")))
     return rec
@@ -106,7 +106,7 @@ def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
 
 def _popov_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
     from ..control import ObserverImpedanceController, butterworth_observer, lqr_design
-    from ..analysis._popov import impedance_popov
+    from ..analysis import impedance_popov
 
     rec: dict[str, Any] = {}
     try:
@@ -136,7 +136,7 @@ def _float_or_none(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _is_certified(cert) -> bool | None:
+def is_certified(cert) -> bool | None:
     """True/False for a solved certificate problem; None for solver trouble (no result)."""
     status = str(cert.status).lower()
     if "trouble" in status or "error" in status:

@@ -1,11 +1,11 @@
-"""Stability maps as values: the grid of parameters, the records over it, and their figure.
+"""Stability maps as values: the grid of parameters and the records over it.
 
 Inside: :data:`MAP_KINDS` (the defaults and the sweepable parameters of each
 kind), :func:`parse_axis` (axis values from the command line),
 :func:`point_key` (the store key of a grid point), :class:`MapSpec` (kind,
 axes, fixed parameters and model, with its fingerprint), :class:`StabilityMap`
 (the records in grid order, their counts, table, CSV and Parquet) and
-:func:`plot_map` (certified region beside the simulated outcomes).  The points
+its figure is drawn by :func:`forcekit.report.plot_map`.  The points
 are evaluated in :mod:`forcekit.studies._map_points` and run, stored and
 resumed in :mod:`forcekit.studies._maps`, whose notes describe the map and its
 store.
@@ -25,6 +25,7 @@ import io
 import json
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -282,103 +283,15 @@ class StabilityMap:
         pq.write_table(pa.table(columns), str(path))
 
     def plot(self, **kwargs):
+        """Deprecated: the report draws maps, ``forcekit.report.plot_map(smap)``."""
         return plot_map(self, **kwargs)
 
 
-# --- the figure ----------------------------------------------------------------------------
-
-# categorical colour maps (one colour per outcome, read off the colour bars): green for
-# certified / settled, red for diverged, neutral for inconclusive or failed evaluations
-_CERT_COLORS = {"certified": "#1a9850", "not certified": "#f0f0f0", "trouble": "#9e9ac8"}
-_SIM_COLORS = {"settled": "#1a9850", "not settled": "#fee08b", "diverged": "#d73027",
-               "chattering": "#fc8d59", "error": "#bdbdbd"}
-
-
-def _edges(values: np.ndarray) -> tuple[np.ndarray, bool]:
-    v = np.asarray(values, float)
-    if v.size == 1:
-        return np.array([v[0] - 0.5, v[0] + 0.5]) if v[0] == 0 else v[0] * np.array([0.9, 1.1]), False
-    log = bool(np.all(v > 0) and v.size > 2 and np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0]), rtol=1e-6)
-               and not np.allclose(np.diff(v), v[1] - v[0], rtol=1e-6))
-    u = np.log(v) if log else v
-    mid = 0.5 * (u[1:] + u[:-1])
-    e = np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
-    return (np.exp(e) if log else e), log
-
-
 def plot_map(smap: StabilityMap, *, title: str | None = None):
-    """Certified region (left) beside the simulated outcomes (right) on the first two axes.
+    """Deprecated: use :func:`forcekit.report.plot_map` (the report draws, the studies compute)."""
+    warnings.warn("forcekit.studies.plot_map and StabilityMap.plot() are deprecated: use "
+                  "forcekit.report.plot_map(smap)", DeprecationWarning, stacklevel=3)
+    # looked up at call time, by name: the studies stage does not build on the report
+    import importlib
 
-    Each panel is a categorical colour map with a colour bar naming the
-    outcomes; the certified cells are hatched over the simulated outcomes.  Maps
-    with more than two axes need the others fixed (one value).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.colors import ListedColormap
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Rectangle
-
-    spec = smap.spec
-    names = list(spec.axes)
-    swept = [n for n in names if len(spec.axes[n]) > 1] or names[:1]
-    if len(swept) > 2:
-        raise ParameterError(f"plot_map: {len(swept)} swept axes ({', '.join(swept)}): the figure shows "
-                             "at most two; fix the others or use the table")
-    cert = smap.field("certified").reshape(-1, order="F")
-    sim = smap.field("simulated").reshape(-1, order="F")
-    shape = spec.shape
-    # indices along the (at most two) swept axes
-    sel = [names.index(n) for n in swept]
-    xname = swept[0]
-    yname = swept[1] if len(swept) > 1 else None
-    nx = shape[sel[0]]
-    ny = shape[sel[1]] if yname else 1
-    cert_code = np.full((ny, nx), 2.0)
-    sim_code = np.full((ny, nx), 4.0)
-    sim_cats = list(_SIM_COLORS)
-    for flat, rec in enumerate(smap.records):
-        idx = np.unravel_index(flat, shape, order="F")
-        i, j = idx[sel[0]], (idx[sel[1]] if yname else 0)
-        c = cert[flat]
-        cert_code[j, i] = 0.0 if c is True else (1.0 if c is False else 2.0)
-        s = sim[flat]
-        sim_code[j, i] = float(sim_cats.index(s)) if s in sim_cats else 4.0
-    xe, xlog = _edges(np.asarray(spec.axes[xname]))
-    ye, ylog = _edges(np.asarray(spec.axes[yname])) if yname else (np.array([0.0, 1.0]), False)
-    fig = Figure(figsize=(10.0, 4.4), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 2, sharex=True, sharey=True)
-    cmap_c = ListedColormap(list(_CERT_COLORS.values()))
-    cmap_s = ListedColormap(list(_SIM_COLORS.values()))
-    for ax, code, cmap, names_c, ttl in (
-            (axes[0], cert_code, cmap_c, list(_CERT_COLORS), "certified (Lyapunov/Popov)"),
-            (axes[1], sim_code, cmap_s, sim_cats, "simulated (sampled-data loop); hatched: certified")):
-        n = len(names_c)
-        mesh = ax.pcolormesh(xe, ye, code, cmap=cmap, vmin=-0.5, vmax=n - 0.5, edgecolors="0.8",
-                             linewidth=0.3)
-        bar = fig.colorbar(mesh, ax=ax, ticks=np.arange(n), location="bottom", shrink=0.9,
-                           aspect=40, pad=0.02)
-        bar.ax.set_xticklabels(names_c, fontsize="small")
-        bar.ax.tick_params(length=0)
-        ax.set_title(ttl, fontsize="medium")
-        ax.set_xlabel(xname)
-        if xlog:
-            ax.set_xscale("log")
-        if ylog:
-            ax.set_yscale("log")
-    # the certified cells hatched over the simulated outcomes
-    for j, i in zip(*np.nonzero(cert_code == 0.0)):
-        axes[1].add_patch(Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j], fill=False,
-                                    hatch="///", edgecolor="0.15", linewidth=0.0))
-    if yname:
-        axes[0].set_ylabel(yname)
-    else:
-        axes[0].set_yticks([])
-    fixed = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
-                      for k, v in spec.fixed.items() if k not in ("solver", "Ts"))
-    fig.suptitle(title or f"Stability map ({spec.kind}): {fixed}", fontsize="small")
-    return fig
+    return importlib.import_module("forcekit.report").plot_map(smap, title=title)

@@ -20,11 +20,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
-from ..identification import ARMAX, ARX, IODataset, RigidJointIDIM, load_emps
-from ..identification._idim import simulate_emps
+from ..identification import ARMAX, ARX, IODataset, RigidJointIDIM, load_emps, simulate_emps
 from ..studies import CheckResult, ScenarioOutcome, within_tolerance
+from ._figure_specs import FigureSpec
 
 __all__ = ["MeasuredDataStudy", "data_directory"]
 
@@ -74,7 +73,7 @@ class MeasuredDataStudy:
 
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         checks: list[CheckResult] = []
-        figures: list[tuple[str, Callable[[], Any]]] = []
+        figures: list[FigureSpec] = []
         notes: list[str] = []
         emps = self.directory / "emps" / "DATA_EMPS.mat"
         pulses = self.directory / "emps" / "DATA_EMPS_PULSES.mat"
@@ -92,7 +91,7 @@ class MeasuredDataStudy:
             notes.append(f"EMPS IDIM-LS: {params} (condition number {idim.condition_number_:.3g}); "
                          f"pulses file: position fit {fit:.3f} %, max error "
                          f"{1e6 * sim.max_error(val.qm):.1f} um.")
-            figures.append(("measured-data", lambda rec=val, s=sim: _plot_emps(rec, s)))
+            figures.append(FigureSpec("measured-data", "emps", {"record": val, "sim": sim}))
         else:
             checks += _skipped(_EMPS_CHECKS, [p for p in (emps, pulses) if not p.is_file()],
                                self.directory)
@@ -109,7 +108,10 @@ class MeasuredDataStudy:
                          "validation; " + "; ".join(
                              f"{k}: simulation fit {m.fit_percent(val, 'simulation'):.1f} %, prediction "
                              f"{m.fit_percent(val, 'prediction'):.2f} %" for k, m in models.items()) + ".")
-            figures.append(("measured-data-robot-arm", lambda d=val, ms=models: _plot_arm(d, ms)))
+            figures.append(FigureSpec("measured-data-robot-arm", "robot-arm", {
+                "measured": val.y[:, 0],
+                "simulations": tuple((label, m.simulate(val, initial="estimate"),
+                                      m.fit_percent(val, "simulation")) for label, m in models.items())}))
         else:
             checks += _skipped(_ARM_CHECKS, [arm], self.directory)
             notes.append(f"DaISy robot_arm.dat not found under {self.directory}: not run "
@@ -118,41 +120,3 @@ class MeasuredDataStudy:
             progress(1)
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks), tuple(figures),
                                notes=" ".join(notes))
-
-
-def _plot_emps(record, sim):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.5, 5.0))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    ax1.plot(record.t, record.qm, color="black", linewidth=1.0, label="measured")
-    ax1.plot(sim.t, sim.q, color="gray", linestyle="--", linewidth=1.0, label="identified model, closed loop")
-    ax1.set_ylabel("Position (m)")
-    ax1.legend(frameon=False)
-    ax2.plot(sim.t, 1e6 * (sim.q - record.qm[: sim.q.size]), color="black", linewidth=0.8)
-    ax2.set_ylabel("Error (um)")
-    ax2.set_xlabel("time (sec)")
-    ax1.set_title("EMPS pulses file: measured vs simulated position")
-    for ax in (ax1, ax2):
-        ax.grid(True, color="0.9")
-    fig.tight_layout()
-    return fig
-
-
-def _plot_arm(val, models):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.5, 3.6))
-    ax = fig.subplots()
-    y = val.y[:, 0]
-    ax.plot(np.arange(y.size), y, color="black", linewidth=1.0, label="measured")
-    for (label, m), style in zip(models.items(), ("--", ":")):
-        ax.plot(np.arange(y.size), m.simulate(val, initial="estimate"), color="gray", linestyle=style, linewidth=1.0,
-                label=f"{label} ({m.fit_percent(val, 'simulation'):.1f} %)")
-    ax.set_xlabel("sample (validation half)")
-    ax.set_ylabel("Arm acceleration")
-    ax.set_title("DaISy robot arm: validation simulation")
-    ax.legend(frameon=False)
-    ax.grid(True, color="0.9")
-    fig.tight_layout()
-    return fig

@@ -27,7 +27,7 @@ from ..control import ObserverDirectForceController, ObserverImpedanceController
 from ._predictions import equilibrium_at, is_observer_law
 
 if TYPE_CHECKING:
-    from ..simulation._result import SimulationResult
+    from ..simulation import SimulationResult
     from ._scenario import RunSpec
 
 __all__ = ["Metric", "METRICS", "reference_intervals"]
@@ -273,7 +273,7 @@ def position_limit_headroom(run: RunSpec, result: SimulationResult, after: float
     """Distance (rad) the inner-loop position reference r kept from its nearer limit;
     <= 0 iff r reached a limit (observer-based direct force control, eq. (6.10))."""
     from ..control._layout import OB_S_RPOS
-    from ..simulation._replay import replay
+    from ..simulation import replay
 
     states, _ = replay(run.controller, result)
     r = states[:, OB_S_RPOS]  # the r used at each step

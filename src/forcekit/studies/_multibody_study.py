@@ -23,6 +23,7 @@ import numpy as np
 from ..control import impedance_equilibrium
 from ..multibody import PlanarArm, TaskSpaceImpedance, simulate_arm
 from ..studies import CheckResult, ScenarioOutcome
+from ._figure_specs import FigureSpec
 
 __all__ = ["MultibodyStudy"]
 
@@ -79,41 +80,15 @@ class MultibodyStudy:
                  + "; ".join(f"K = {K:g}: x = {r.tip[-1, 0]:.6f} m vs {xi:.6f}, F = {r.force[-1]:.4f} N "
                              f"vs {Fi:.4f}" for K, r, xi, Fi in runs) + ".")
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks),
-                               ((NAME, lambda rs=tuple(runs), a=arm: _plot(rs, a)),), notes=notes)
+                               (self._figure(tuple(runs), arm),), notes=notes)
 
-
-def _plot(runs, arm):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9.0, 4.2))
-    ax_path, ax_force = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.0, 1.3)})
-    styles = ("-", "--", ":")
-    xc = arm.screen_position
-    lo, hi = arm.screen_height
-    ax_path.axvline(xc, color="0.6", linewidth=3, label="screen at rest")
-    for (K, res, x_inf, _), ls in zip(runs, styles):
-        ax_path.plot(res.tip[:, 0], res.tip[:, 1], color="black", linestyle=ls, linewidth=1.0,
-                     label=f"K = {K:g} N/m")
-        ax_force.plot(res.t, res.force, color="black", linestyle=ls, linewidth=1.0, label=f"K = {K:g} N/m")
-        ax_force.axhline(impedance_equilibrium(K, arm.screen_stiffness, xc + DEPTH, xc)[1],
-                         color="0.6", linestyle=ls, linewidth=0.8)
-    q = arm.inverse_kinematics((xc, 0.0))
-    l1, l2 = arm.lengths
-    elbow = (l1 * np.cos(q[0]), l1 * np.sin(q[0]))
-    ax_path.plot([0, elbow[0], xc], [0, elbow[1], 0.0], color="0.4", linewidth=2.0, marker="o",
-                 markersize=4, label="arm at contact")
-    ax_path.set_xlim(-0.05, xc + 0.1)
-    ax_path.set_ylim(min(lo, -0.45), 0.2)
-    ax_path.set_aspect("equal")
-    ax_path.set_xlabel("x (m)")
-    ax_path.set_ylabel("z (m)")
-    ax_path.set_title("Tip path")
-    ax_path.legend(frameon=False, fontsize=7, loc="lower left")
-    ax_force.set_xlabel("time (sec)")
-    ax_force.set_ylabel("Contact force (N)")
-    ax_force.set_title("Force; gray: F_inf of (5.6)")
-    ax_force.legend(frameon=False, fontsize=8)
-    for ax in (ax_path, ax_force):
-        ax.grid(True, color="0.9")
-    fig.tight_layout()
-    return fig
+    @staticmethod
+    def _figure(runs: tuple, arm: PlanarArm) -> FigureSpec:
+        """The tip paths and forces, with the arm drawn at its contact pose (tip on the screen)."""
+        xc = arm.screen_position
+        q = arm.inverse_kinematics((xc, 0.0))
+        l1, _ = arm.lengths
+        elbow = (l1 * np.cos(q[0]), l1 * np.sin(q[0]))
+        return FigureSpec(NAME, "multibody", {
+            "runs": runs, "screen_position": xc, "screen_height": arm.screen_height,
+            "arm_at_contact": ((0, 0), elbow, (xc, 0.0))})

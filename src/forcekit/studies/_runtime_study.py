@@ -35,6 +35,7 @@ from .._core.errors import ParameterError
 from ..runtime import SafetyLimits, SimulatedJoint, read_log, run_loop
 from ..simulation import simulate
 from ..studies import CheckResult, ScenarioOutcome, load_scenario
+from ._figure_specs import FigureSpec
 
 __all__ = ["RuntimeStudy"]
 
@@ -120,7 +121,8 @@ class RuntimeStudy:
         if progress is not None:
             progress(1)
         return ScenarioOutcome(NAME, self.title, self.source, (), tuple(checks),
-                               ((NAME, lambda r=stop: _plot_stop(r)),), notes=" ".join(notes))
+                               (FigureSpec(NAME, "protective-stop", {"rep": stop, "force_limit": FORCE_LIMIT}),),
+                               notes=" ".join(notes))
 
     @staticmethod
     def _cut_log(path: Path, tmp: Path) -> CheckResult:
@@ -146,31 +148,3 @@ class RuntimeStudy:
                        duration=self.realtime_seconds, reference=spec.reference, clock="realtime",
                        limits=SafetyLimits(missed_deadlines=10**9))
         return rep.timing()
-
-
-def _plot_stop(rep):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.5, 5.6))
-    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
-    t = rep.t
-    ax1.plot(t, rep.position, color="black", linewidth=1.0)
-    ax1.set_ylabel("Position (rad)")
-    ax2.plot(t, rep.force, color="black", linewidth=1.0, label="force sensor (simulated joint)")
-    ax2.axhline(FORCE_LIMIT, color="gray", linestyle="--", linewidth=0.8, label="force limit")
-    ax2.set_ylabel("Force (N)")
-    ax2.legend(frameon=False, loc="center left")
-    ax3.step(t, rep.command, where="post", color="gray", linewidth=0.8, label="controller command")
-    ax3.step(t, rep.torque, where="post", color="black", linewidth=1.0, label="applied torque")
-    ax3.set_ylabel("Torque (Nm)")
-    ax3.set_xlabel("time (sec)")
-    ax3.legend(frameon=False, loc="upper right")
-    if rep.fault is not None:
-        for ax in (ax1, ax2, ax3):
-            ax.axvline(rep.fault.t, color="0.6", linewidth=0.8, linestyle=":")
-        ax1.set_title(f"Fig 5.4 controller in the loop: protective stop ({rep.fault.kind}) "
-                      f"at t = {rep.fault.t:.3f} s")
-    for ax in (ax1, ax2, ax3):
-        ax.grid(True, color="0.9")
-    fig.tight_layout()
-    return fig

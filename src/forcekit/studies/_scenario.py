@@ -73,15 +73,15 @@ import numpy as np
 
 from .._core.io import read_toml
 from .._core.errors import ScenarioError
-from ..control import ObserverDirectForceController, ObserverImpedanceController
-from ..control._controller import Controller
-from ..models import ContactSpring, ForceSensor, JointFriction, PositionSensor, irb2000_joint1
-from ..models._two_mass import TwoMassJoint
+from ..control import Controller, ObserverDirectForceController, ObserverImpedanceController
+from ..models import (ContactSpring, ForceSensor, JointFriction, PositionSensor, TwoMassJoint,
+                      irb2000_joint1)
 from ..signals import Constant, Signal, Steps
+from ._figure_specs import DEFAULT_PANELS, PANELS, FigureSpec
 from ._metrics import METRICS, Metric
 from ._predictions import predicted as _predicted
 from ._registry import _REGISTERED, FILE_COMMANDS, scenario_directory, validate_name  # noqa: F401
-from ..simulation._result import SimulationResult
+from ..simulation import SimulationResult
 from ._scenario_controllers import (ALL_CONTROLLER_TYPES, CONTROLLER_TYPES,  # noqa: F401
                                     OBSERVER_CONTROLLER_TYPES, parse_controller)
 from ._scenario_fields import (SIGNAL_TYPES, _build, _fail, _integer, _is_zero,  # noqa: F401
@@ -92,7 +92,6 @@ __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", 
            "Metric", "METRICS", "STATUSES", "within_tolerance"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
-DEFAULT_PANELS = ("position", "velocity", "force")
 _TOP_KEYS = {"scenario", "model", "contact", "surface", "reference", "external_force", "controller",
              "sensors", "friction", "figure", "runs", "checks"}
 _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external_force", "duration"}
@@ -296,10 +295,11 @@ class CheckResult:
 
 @dataclass(frozen=True, eq=False)
 class ScenarioOutcome:
-    """Everything a scenario produced: runs, evaluated checks and figure makers.
+    """Everything a scenario produced: runs, evaluated checks and what its figures show.
 
-    ``figures`` holds ``(file stem, draw)`` pairs; ``draw()`` returns a matplotlib
-    Figure, so nothing is plotted unless asked.
+    ``figures`` holds :class:`~forcekit.studies.FigureSpec` values (file stem,
+    kind, data); :func:`forcekit.report.draw_figure` draws one, so nothing is
+    plotted (and matplotlib is not imported) unless asked.
     """
 
     name: str
@@ -307,7 +307,7 @@ class ScenarioOutcome:
     source: str
     runs: tuple[RunOutcome, ...]
     checks: tuple[CheckResult, ...]
-    figures: tuple[tuple[str, Callable[[], Any]], ...] = ()
+    figures: tuple[FigureSpec, ...] = ()
     notes: str = ""
 
     @property
@@ -493,7 +493,7 @@ class Scenario:
         progress : callable, optional
             Called with 1 after each finished run.
         """
-        from ..simulation._simulator import simulate   # the compiled engine loads here, not with the schema
+        from ..simulation import simulate   # the compiled engine loads here, not with the schema
 
         outcomes: list[RunOutcome] = []
         for spec in self.runs:
@@ -523,14 +523,13 @@ class Scenario:
                                       reason=c.reason))
         runs = tuple(outcomes)
         return ScenarioOutcome(self.name, self.title, self.source, runs, tuple(checks),
-                               figures=((self.name, self._figure_maker(runs)),), notes=self.notes)
+                               figures=(self.figure(runs),), notes=self.notes)
 
-    def _figure_maker(self, runs: tuple[RunOutcome, ...]) -> Callable[[], Any]:
-        def draw():
-            from ..report._figures import plot_runs
-            return plot_runs(runs, panels=self.panels, title=self.figure_title or self.title,
-                             plot_until=self.plot_until)
-        return draw
+    def figure(self, runs: tuple[RunOutcome, ...]) -> FigureSpec:
+        """The scenario's figure of ``runs``: its ``[figure]`` panels over time (the report draws it)."""
+        return FigureSpec(self.name, "runs", {"runs": runs, "panels": self.panels,
+                                              "title": self.figure_title or self.title,
+                                              "plot_until": self.plot_until})
 
 
 def _contact(origin: str, fields: dict[str, tuple[Any, str]]) -> ContactSpring:
@@ -580,8 +579,6 @@ def _initial_state(origin: str, head: Mapping) -> tuple[float, ...] | None:
 
 
 def _figure_table(origin: str, data: Mapping) -> tuple[tuple[str, ...], str | None]:
-    from ..report._figures import PANELS  # lazily: report builds on simulation
-
     table = _table(origin, data, "figure", "figure") or {}
     _only_keys(origin, table, "figure", {"panels", "title"})
     panels = table.get("panels", list(DEFAULT_PANELS))

@@ -34,11 +34,10 @@ from dataclasses import dataclass, fields as dataclass_fields
 from typing import Any
 
 from .._core.errors import ParameterError, ScenarioError
-from ..control import (ComplianceController, DirectForceController, ImpedanceController,
+from ..control import (ComplianceController, Controller, DirectForceController, ImpedanceController,
                       ObserverComplianceController, ObserverDirectForceController,
                       ObserverImpedanceController, butterworth_observer, kalman_observer,
                       lqr_design)
-from ..control._controller import Controller
 from ._scenario_fields import (_build, _fail, _integer, _keyed, _missing, _number, _only_keys,
                                _renamed_key)
 

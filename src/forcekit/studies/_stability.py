@@ -34,12 +34,12 @@ from typing import Any
 
 import numpy as np
 
-from ..models import irb2000_joint1
-from ..models._two_mass import TwoMassJoint
+from ..models import TwoMassJoint, irb2000_joint1
 from ..studies import CheckResult, ScenarioOutcome
+from ._figure_specs import FigureSpec
 
 __all__ = ["PiecewiseQuadraticStudy", "PopovStudy", "StabilityOutcome", "THESIS_A1_BAR",
-           "THESIS_A2", "plot_cells"]
+           "THESIS_A2"]
 
 #: The augmented no-contact matrix [A1 a1; 0 0] printed in sec. 5.4 (Kc = 0.02, Ti = 2, K = 5,
 #: D = 1, k = 5, xc = 7, xr = 10).
@@ -155,7 +155,7 @@ class PiecewiseQuadraticStudy:
 
     def run(self, progress: Callable[[int], Any] | None = None) -> StabilityOutcome:
         from ..analysis import certify
-        from ._map_points import _is_certified
+        from ._map_points import is_certified
 
         system = self.system()
         free, contact = _cell_matrices(system)
@@ -172,7 +172,7 @@ class PiecewiseQuadraticStudy:
             tolerance={"atol": _ENTRY_ATOL},
             passed=bool(np.abs(np.asarray(contact.a, float)).max() <= _ENTRY_ATOL), source=src))
         cert = certify(system, method=self.method, solver=self.solver)
-        ok = _is_certified(cert)
+        ok = is_certified(cert)
         checks.append(CheckResult(
             id=f"{self.method}-quadratic certificate found and verified", scenario=self.name,
             quantity=f"certificate status {cert.status!r}, verification passed (1 = yes)",
@@ -201,10 +201,11 @@ class PiecewiseQuadraticStudy:
                     f"{np.log(2) / rate:.3g} s); the thesis gives no rate." if rate else ""))
         return StabilityOutcome(
             name=self.name, title=self.title, source=self.source, runs=(), checks=tuple(checks),
-            figures=((self.name, lambda: plot_cells(
-                rows, traj, title=f"Cells of (5.9): Kc = {self.Kc:g}, Ti = {self.Ti:g}, K = {self.K:g}, "
-                                  f"D = {self.D:g}, k = {self.k:g}; certificate: {cert.status}",
-                names=system.state_names)),),
+            figures=(FigureSpec(self.name, "pwa-cells", {
+                "rows": rows, "trajectory": traj,
+                "title": f"Cells of (5.9): Kc = {self.Kc:g}, Ti = {self.Ti:g}, K = {self.K:g}, "
+                         f"D = {self.D:g}, k = {self.k:g}; certificate: {cert.status}",
+                "names": system.state_names}),),
             notes=notes, rows=rows, details=cert)
 
 
@@ -244,69 +245,6 @@ def _cell_row(cell) -> dict[str, Any]:
             "a": np.asarray(cell.a, float).tolist(), "G": G.tolist(), "g": g.tolist()}
 
 
-def _region_text(G, g, names=()) -> str:
-    parts = []
-    for row, gi in zip(G, g):
-        terms = []
-        for j, c in enumerate(row):
-            if c == 0:
-                continue
-            name = names[j] if j < len(names) else f"x{j + 1}"
-            name = f"({name})" if any(op in name for op in "+-") else name
-            mag = "" if abs(c) == 1 else f"{abs(c):g} "
-            terms.append(f"{'-' if c < 0 else '+'} {mag}{name}")
-        text = " ".join(terms).lstrip("+ ")
-        if text.startswith("- "):
-            text = "-" + text[2:]
-        parts.append(f"{text} + {gi:g} >= 0" if gi >= 0 else f"{text} - {-gi:g} >= 0")
-    return "; ".join(parts) or "everywhere"
-
-
-def plot_cells(rows, trajectory: dict | None = None, *, title: str = "Cells of the piecewise affine system",
-               names=()):
-    """The cells as a table (region, A_i, a_i) and, when given, the flow from rest and V along it."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    rows = list(rows)
-    blocks = []
-    for i, r in enumerate(rows):
-        A = np.asarray(r["A"])
-        a = np.asarray(r["a"])
-        width = max(len(f"{x:g}") for x in np.concatenate([A.ravel(), a])) + 1
-        lines = [f"cell {i + 1}, {r['label']}:", f"  {_region_text(np.asarray(r['G']), np.asarray(r['g']), names)}"]
-        for row, ai in zip(A, a):
-            lines.append("  [" + " ".join(f"{x:>{width}g}" for x in row) + " ]  [" + f"{ai:>{width}g}" + " ]")
-        blocks.append("\n".join(lines))
-    text = "\n\n".join(blocks) + "\n\ndx/dt = A_i x + a_i in cell i"
-    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
-    FigureCanvasAgg(fig)
-    if trajectory is None:
-        ax_text = fig.subplots()
-    else:
-        grid = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
-        ax_text = fig.add_subplot(grid[:, 0])
-        ax_x = fig.add_subplot(grid[0, 1])
-        ax_v = fig.add_subplot(grid[1, 1], sharex=ax_x)
-        t = trajectory["t"]
-        ax_x.plot(t, trajectory["x3"], color="black", linewidth=1.0, label="arm position")
-        ax_x.axhline(trajectory["xc"], color="0.5", linewidth=0.8, linestyle="--", label="surface xc")
-        ax_x.axhline(trajectory["x_inf"], color="0.5", linewidth=0.8, linestyle=":", label="x_inf")
-        ax_x.set_ylabel("Position (rad)")
-        ax_x.legend(fontsize="small", frameon=False, loc="lower right")
-        ax_v.semilogy(t, trajectory["V"], color="black", linewidth=1.0)
-        ax_v.set_ylabel("V(x(t))")
-        ax_v.set_xlabel("time (sec)")
-        ax_x.set_title("the flow of (5.9) from rest at 0, and V along it", fontsize="medium")
-        for ax in (ax_x, ax_v):
-            ax.grid(True, color="0.88", linewidth=0.5)
-    ax_text.axis("off")
-    ax_text.text(0.0, 1.0, text, family="monospace", fontsize=8.5, va="top", ha="left",
-                 transform=ax_text.transAxes)
-    fig.suptitle(title, fontsize="medium")
-    return fig
-
-
 @dataclass(frozen=True)
 class PopovStudy:
     """The Popov analysis of Fig 6.2 (registered as ``popov-fig6.2``).
@@ -344,7 +282,7 @@ class PopovStudy:
     run_count: int = 1
 
     def run(self, progress: Callable[[int], Any] | None = None) -> StabilityOutcome:
-        from ..analysis import impedance_popov, plot_popov
+        from ..analysis import impedance_popov
 
         res = impedance_popov(self.model, self.K, self.D, self.R, self.q3, self.q4, k=self.k,
                               solver=self.solver)
@@ -388,5 +326,5 @@ class PopovStudy:
                  f"{a.circle.kmax:.4g}; linear gains stay stable up to {a.hurwitz:.4g}. Sweep and LMI "
                  f"differ by {a.relative_difference:.2g} (relative).")
         return StabilityOutcome(name=self.name, title=self.title, source=self.source, runs=(),
-                                checks=checks, figures=((self.name, lambda: plot_popov(res)),),
+                                checks=checks, figures=(FigureSpec(self.name, "popov", {"result": res}),),
                                 notes=notes, rows=rows, details=res)

@@ -26,7 +26,7 @@ import numpy as np
 from scipy import linalg
 
 from .._core import validate as v
-from ..control._observer import ObserverDesign
+from ..control import ObserverDesign
 from ..models import PositionSensor
 from ..simulation import SimulationResult
 from ..studies import ScenarioOutcome

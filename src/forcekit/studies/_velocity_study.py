@@ -56,7 +56,7 @@ Sensor (the thesis prints none of these numbers):
 This module holds the study (settings, cases, runs) and registers the scenario;
 the estimators and their error metrics are in
 :mod:`forcekit.studies._velocity_estimators`, the figures in
-:mod:`forcekit.report._velocity_figures`.
+:mod:`forcekit.report` (``draw_figure`` of the outcome's figure specs).
 
 Notes
 -----
@@ -93,16 +93,14 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from .._core import validate as v
-from ..control import (ObserverImpedanceController, butterworth_observer, impedance_equilibrium,
-                      lqr_design)
-from ..control._observer import ObserverDesign
-from ..models import ContactSpring, PositionSensor, irb2000_joint1
-from ..models._two_mass import TwoMassJoint
+from ..control import (ObserverDesign, ObserverImpedanceController, butterworth_observer,
+                       impedance_equilibrium, lqr_design)
+from ..models import ContactSpring, PositionSensor, TwoMassJoint, irb2000_joint1
 from ..simulation import SimulationResult, replay, simulate
 from ..studies import CheckResult, RunOutcome
 from ._velocity_estimators import (SensitivityCase, VelocityEstimates, VelocityStudyOutcome,
                                    filtered_derivative, observer_estimates, observer_load_bias)
-from ..report._velocity_figures import plot_sensitivity, plot_velocity_estimates
+from ._figure_specs import FigureSpec
 
 __all__ = ["VelocityEstimationStudy", "StudyCase", "NOMINAL_SENSOR"]
 
@@ -405,8 +403,9 @@ class VelocityEstimationStudy:
         return VelocityStudyOutcome(
             name=self.name, title=self.title, source=self.source, runs=runs,
             checks=(check, thesis_check),
-            figures=((self.name, lambda: plot_velocity_estimates(est, result, self.required_ratio)),
-                     (f"{self.name}-sensitivity",
-                      lambda: plot_sensitivity(rows_t, self.required_ratio))),
+            figures=(FigureSpec(self.name, "velocity-estimates", {
+                         "est": est, "result": result, "required_ratio": self.required_ratio}),
+                     FigureSpec(f"{self.name}-sensitivity", "velocity-sensitivity", {
+                         "cases": rows_t, "required_ratio": self.required_ratio})),
             estimates=est, sensitivity=rows_t, transient_until=self.transient_until,
             load_bias=bias)
