@@ -248,3 +248,16 @@ def test_pwq_map_matches_the_direct_certificate(preset):
 
     fig = plot_map(m)
     assert [ax.get_xlabel() for ax in fig.axes[:2]] == ["Kc", "Kc"]   # the panels, then colour bars
+
+
+def test_the_old_plot_spellings_warn_and_draw_through_the_report(serial_map):
+    from forcekit import studies
+    from forcekit.report import plot_map
+
+    expected = [ax.get_xlabel() for ax in plot_map(serial_map).axes]
+    with pytest.warns(DeprecationWarning, match=r"forcekit.report.plot_map"):
+        fig = serial_map.plot()
+    with pytest.warns(DeprecationWarning, match=r"forcekit.report.plot_map"):
+        again = studies.plot_map(serial_map, title="a map")
+    assert [ax.get_xlabel() for ax in fig.axes] == expected == [ax.get_xlabel() for ax in again.axes]
+    assert again._suptitle.get_text() == "a map"

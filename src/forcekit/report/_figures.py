@@ -1,7 +1,10 @@
 """Figures in the style of the thesis: stacked black-line panels over time.
 
 Figures are built on matplotlib's Agg canvas directly (no pyplot, no screen, no
-global state), so they can be drawn from any thread or a headless server.
+global state), so they can be drawn from any thread or a headless server.  The
+panels' names, labels and signals are the scenario schema's
+(:data:`forcekit.studies.PANELS`); a scenario's outcome asks for this figure
+with a ``FigureSpec`` of kind ``"runs"``.
 
 References
 ----------

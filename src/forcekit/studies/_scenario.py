@@ -26,7 +26,9 @@ file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
                   keys K, D, R, q3, q4, observer, Ts and the law's fields (see
                   :mod:`forcekit.studies._scenario_controllers`)
     [sensors.position], [sensors.force]   PositionSensor / ForceSensor fields
-    [figure]      panels = ["position", "velocity", "force"], title (optional)
+    [figure]      panels = ["position", "velocity", "force"] (names from
+                  :data:`forcekit.studies.PANELS`), title (optional); the outcome
+                  carries the figure as a FigureSpec, drawn by the report
     [[runs]]      label, controller = {...}, and optionally reference, surface,
                   contact, external_force, duration
     [[checks]]    id, run, quantity, thesis with rtol and/or atol -- or bound
