@@ -105,7 +105,9 @@ def test_field_table_csv_and_figure(serial_map, tmp_path):
     import pyarrow.parquet as pq
 
     assert pq.read_table(tmp_path / "map.parquet").num_rows == 6
-    fig = serial_map.plot()
+    from forcekit.report import plot_map
+
+    fig = plot_map(serial_map)
     assert len(fig.axes) == 4                       # two panels and their colour bars
     assert fig.axes[0].get_xlabel() == "K" and fig.axes[0].get_ylabel() == "k"
     assert fig.axes[0].get_yscale() == "linear"
@@ -242,5 +244,20 @@ def test_pwq_map_matches_the_direct_certificate(preset):
     assert by_point[(0.1, 2000.0)]["certified"] is False
     assert by_point[(0.1, 2000.0)]["simulated"] != "settled"
     assert m.counts["certified but not settled"] == 0
-    fig = m.plot()
+    from forcekit.report import plot_map
+
+    fig = plot_map(m)
     assert [ax.get_xlabel() for ax in fig.axes[:2]] == ["Kc", "Kc"]   # the panels, then colour bars
+
+
+def test_the_old_plot_spellings_warn_and_draw_through_the_report(serial_map):
+    from forcekit import studies
+    from forcekit.report import plot_map
+
+    expected = [ax.get_xlabel() for ax in plot_map(serial_map).axes]
+    with pytest.warns(DeprecationWarning, match=r"forcekit.report.plot_map"):
+        fig = serial_map.plot()
+    with pytest.warns(DeprecationWarning, match=r"forcekit.report.plot_map"):
+        again = studies.plot_map(serial_map, title="a map")
+    assert [ax.get_xlabel() for ax in fig.axes] == expected == [ax.get_xlabel() for ax in again.axes]
+    assert again._suptitle.get_text() == "a map"

@@ -26,7 +26,9 @@ file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
                   keys K, D, R, q3, q4, observer, Ts and the law's fields (see
                   :mod:`forcekit.studies._scenario_controllers`)
     [sensors.position], [sensors.force]   PositionSensor / ForceSensor fields
-    [figure]      panels = ["position", "velocity", "force"], title (optional)
+    [figure]      panels = ["position", "velocity", "force"] (names from
+                  :data:`forcekit.studies.PANELS`), title (optional); the outcome
+                  carries the figure as a FigureSpec, drawn by the report
     [[runs]]      label, controller = {...}, and optionally reference, surface,
                   contact, external_force, duration
     [[checks]]    id, run, quantity, thesis with rtol and/or atol -- or bound
@@ -74,11 +76,11 @@ import numpy as np
 
 from .._core.io import read_toml
 from .._core.errors import ParameterError, ScenarioError
-from ..control import ObserverDirectForceController, ObserverImpedanceController
-from ..control._controller import Controller
-from ..models import ContactSpring, ForceSensor, JointFriction, PositionSensor, irb2000_joint1
-from ..models._two_mass import TwoMassJoint
+from ..control import Controller, ObserverDirectForceController, ObserverImpedanceController
+from ..models import (ContactSpring, ForceSensor, JointFriction, PositionSensor, TwoMassJoint,
+                      irb2000_joint1)
 from ..signals import Constant, Signal, Steps
+from ._figure_specs import DEFAULT_PANELS, PANELS, FigureSpec
 from ._metrics import METRICS, Metric
 from ._predictions import predicted as _predicted
 from ._registry import _REGISTERED, FILE_COMMANDS, scenario_directory, validate_name  # noqa: F401
@@ -93,7 +95,6 @@ __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", 
            "Metric", "METRICS", "STATUSES", "within_tolerance"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
-DEFAULT_PANELS = ("position", "velocity", "force")
 _TOP_KEYS = {"scenario", "model", "contact", "surface", "reference", "external_force", "controller",
              "sensors", "friction", "figure", "runs", "checks"}
 _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external_force", "duration"}
@@ -314,10 +315,11 @@ class CheckResult:
 
 @dataclass(frozen=True, eq=False)
 class ScenarioOutcome:
-    """Everything a scenario produced: runs, evaluated checks and figure makers.
+    """Everything a scenario produced: runs, evaluated checks and what its figures show.
 
-    ``figures`` holds ``(file stem, draw)`` pairs; ``draw()`` returns a matplotlib
-    Figure, so nothing is plotted unless asked.
+    ``figures`` holds :class:`~forcekit.studies.FigureSpec` values (file stem,
+    kind, data); :func:`forcekit.report.draw_figure` draws one, so nothing is
+    plotted (and matplotlib is not imported) unless asked.
     """
 
     name: str
@@ -325,7 +327,7 @@ class ScenarioOutcome:
     source: str
     runs: tuple[RunOutcome, ...]
     checks: tuple[CheckResult, ...]
-    figures: tuple[tuple[str, Callable[[], Any]], ...] = ()
+    figures: tuple[FigureSpec, ...] = ()
     notes: str = ""
 
     @property
@@ -545,14 +547,13 @@ class Scenario:
                                       reason=c.reason))
         runs = tuple(outcomes)
         return ScenarioOutcome(self.name, self.title, self.source, runs, tuple(checks),
-                               figures=((self.name, self._figure_maker(runs)),), notes=self.notes)
+                               figures=(self.figure(runs),), notes=self.notes)
 
-    def _figure_maker(self, runs: tuple[RunOutcome, ...]) -> Callable[[], Any]:
-        def draw():
-            from ..report._figures import plot_runs
-            return plot_runs(runs, panels=self.panels, title=self.figure_title or self.title,
-                             plot_until=self.plot_until)
-        return draw
+    def figure(self, runs: tuple[RunOutcome, ...]) -> FigureSpec:
+        """The scenario's figure of ``runs``: its ``[figure]`` panels over time (the report draws it)."""
+        return FigureSpec(self.name, "runs", {"runs": runs, "panels": self.panels,
+                                              "title": self.figure_title or self.title,
+                                              "plot_until": self.plot_until})
 
 
 def _with_world(origin: str, where: str, spec: RunSpec) -> RunSpec:
@@ -611,8 +612,6 @@ def _initial_state(origin: str, head: Mapping) -> tuple[float, ...] | None:
 
 
 def _figure_table(origin: str, data: Mapping) -> tuple[tuple[str, ...], str | None]:
-    from ..report._figures import PANELS  # lazily: report builds on simulation
-
     table = _table(origin, data, "figure", "figure") or {}
     _only_keys(origin, table, "figure", {"panels", "title"})
     panels = table.get("panels", list(DEFAULT_PANELS))
