@@ -1,6 +1,8 @@
 """Controller design: the discrete force-control laws and their contract."""
 
 from ._controller import Controller, ControllerSession
+from ._registry import USER_KIND, KernelEntry, kernel_entry, register_kernel, registered_laws
+from ._state_view import StateField, StateView
 from ._laws import ComplianceController, DirectForceController, ImpedanceController
 from ._equilibrium import impedance_equilibrium
 from ._lqr import StateFeedbackDesign, lqr_design
@@ -17,11 +19,20 @@ from ._observer_laws import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,
+    StationaryForm,
 )
 
 __all__ = [
     "Controller",
     "ControllerSession",
+    "register_kernel",
+    "registered_laws",
+    "kernel_entry",
+    "KernelEntry",
+    "USER_KIND",
+    "StateField",
+    "StateView",
+    "StationaryForm",
     "Measurement",
     "SignalLayout",
     "STATE_NAMES",

@@ -5,11 +5,23 @@ it, in a float array the caller owns::
 
     state = ctrl.initial_state(position0, reference0)
     u = ctrl.step(state, measurement)      # updates state in place, returns Nm
+    ctrl.state_view(state).integrator      # its state, by name and unit
 
-:class:`ControllerSession` bundles the two for a fixed-rate loop.  Built-in
-controllers carry a compiled kernel (``kind``, ``parameters()``) that the
-compiled simulator inlines; a user's controller only needs ``Ts``,
-``initial_state`` and ``step`` and runs in the Python simulator.
+The contract (:class:`Controller`):
+
+* ``Ts`` (s); ``reads`` and ``writes``: the measurement channels it reads
+  (:attr:`SignalLayout.labels <forcekit.control.SignalLayout.labels>`) and the
+  commands it writes (``torque[0]``, Nm);
+* ``initial_state(position0, reference0)`` and ``step(state, measurement)``;
+* ``state_view(state)``: named, documented fields instead of slot numbers;
+* ``reference_unit`` (``"rad"`` or ``"N"``), ``uses_true_state``, ``has_observer``;
+* ``equilibrium(...)`` where the law has a closed-form rest point (None otherwise).
+
+A law class that registers a kernel (:func:`~forcekit.control.register_kernel`)
+runs in the compiled simulator too; its packed ``parameters()`` are the
+kernel's ``p``.  :class:`ControllerSession` bundles a law and its state for a
+fixed-rate loop.  A user's object with only ``Ts``, ``initial_state`` and
+``step`` (and no kernel) runs in the Python simulator and the runtime loop.
 """
 
 from __future__ import annotations
@@ -17,13 +29,16 @@ from __future__ import annotations
 import functools
 import math
 from abc import ABC, abstractmethod
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
 from .._core import validate as v
 from .._core.errors import ParameterError
 from ._measurement import M_SIZE, Measurement
+from ._registry import USER_KIND, kernel_entry
+from ._signals import SignalLayout
+from ._state_view import StateField, StateView
 
 __all__ = ["Controller", "ControllerSession", "VelocitySource", "check_limits"]
 
@@ -60,16 +75,38 @@ def compiled_step():
 
 
 class Controller(ABC):
-    """Base of the built-in discrete controllers (frozen dataclasses).
+    """The controller contract, and the base of the built-in laws (frozen dataclasses).
 
-    Subclasses define ``kind`` (kernel code), ``Ts``, ``velocity``,
-    ``derivative_time_constant``, ``prefilter_time_constant`` and
-    ``_pack()``/``_initial_state()``.
+    A subclass defines ``Ts`` (s), ``state_size``, ``parameters()`` (the packed
+    ``p`` of its kernel), ``initial_state()``, its ``state_fields`` and the
+    channels it reads (``_reads``); it registers its kernel with
+    :func:`~forcekit.control.register_kernel`.  :meth:`step` then calls the
+    kernel: the compiled one for a built-in law, the plain Python function for a
+    user's kernel (which the compiled engine compiles itself).
+
+    Attributes
+    ----------
+    Ts : float
+        Sample period (s).
+    state_size : int
+        Length of the state vector.
+    reference_unit : {'rad', 'N'}
+        Unit of the reference the law tracks: a position or a force.
+    has_observer : bool
+        True for the laws of chapter 6, which estimate the plant state with an
+        observer (6.3) (their views have ``observer_state``).
+    state_fields : tuple of StateField
+        The named fields of the state (:meth:`state_view`).
     """
 
-    kind: ClassVar[int]
     state_size: ClassVar[int]
     reference_unit: ClassVar[str] = "rad"
+    has_observer: ClassVar[bool] = False
+    state_fields: ClassVar[tuple[StateField, ...]] = ()
+    #: the measurement channels the law reads besides the true state (one joint)
+    _reads: ClassVar[tuple[str, ...]] = ("position[0]", "force[0]", "reference[0]")
+    #: the true-state channels it reads with ``velocity='true'``
+    _true_state_reads: ClassVar[tuple[str, ...]] = ("w1[0]",)
 
     # --- shared validation --------------------------------------------------
     def _check_common(self) -> None:
@@ -107,6 +144,59 @@ class Controller(ABC):
         return getattr(self, "velocity", None) == "true"
 
     # --- the contract -------------------------------------------------------
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """The measurement channels the law reads (labels of :class:`SignalLayout`)."""
+        return self._reads + (self._true_state_reads if self.uses_true_state else ())
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        """The commands the law writes: the motor torque (Nm)."""
+        return ("torque[0]",)
+
+    @property
+    def layout(self) -> SignalLayout:
+        """The measurement layout the law reads (one joint, no wrench)."""
+        return SignalLayout()
+
+    @property
+    def kind(self) -> int:
+        """The compiled loop's dispatch code, assigned by the registry (for engines only)."""
+        entry = kernel_entry(self)
+        if entry is None:
+            raise ParameterError(f"{type(self).__name__}: no kernel is registered for it "
+                                 "(forcekit.control.register_kernel)")
+        return entry.kind
+
+    @property
+    def has_kernel(self) -> bool:
+        """True if a compiled kernel is registered for the law (it runs in the compiled engine)."""
+        return kernel_entry(self) is not None
+
+    def state_view(self, state: np.ndarray) -> StateView:
+        """The state's named fields (``state`` one state, or ``(N, state_size)`` of them).
+
+        >>> law.state_view(state).integrator            # doctest: +SKIP
+        """
+        return StateView(self, state, self.state_fields)
+
+    def equilibrium(self, *, contact, reference: float, surface: float):
+        """The closed-form rest point ``(x_inf, F_inf)`` against a spring surface, or None.
+
+        Only chapter-5 impedance control has one here, eqs. (5.5)-(5.6); the
+        observer laws' rest points need the plant
+        (:func:`forcekit.analysis.observer_loop_equilibrium`).
+        """
+        return None
+
+    def law_at(self, t: float) -> Controller:
+        """The law in effect at time ``t`` (s): itself, unless it switches form in time."""
+        return self
+
+    def designed_gains(self) -> dict[str, float]:
+        """The gains derived from the law's design, by name (none for the chapter-5 laws)."""
+        return {}
+
     @abstractmethod
     def parameters(self) -> np.ndarray:
         """The packed parameter vector of the compiled kernel."""
@@ -125,7 +215,16 @@ class Controller(ABC):
     def step(self, state: np.ndarray, measurement: Measurement | np.ndarray) -> float:
         """One sample: update ``state`` in place and return the torque command (Nm)."""
         m = measurement.to_array() if isinstance(measurement, Measurement) else measurement
-        return (_COMPILED_STEP or compiled_step())(self.kind, self._packed, state, m)
+        kind, user = self._kernel
+        if user is not None:
+            return float(user(self._packed, state, m))
+        return (_COMPILED_STEP or compiled_step())(kind, self._packed, state, m)
+
+    @functools.cached_property
+    def _kernel(self) -> tuple[int, Any]:
+        # (dispatch code, the user's Python kernel or None), looked up once per value
+        kind = self.kind
+        return kind, (kernel_entry(self).kernel if kind == USER_KIND else None)
 
     def session(self, position0: float, reference0: float = 0.0) -> ControllerSession:
         """A stateful stepper for a fixed-rate loop."""
@@ -178,7 +277,11 @@ class ControllerSession:
         self._p = controller.parameters()
         self._m = np.empty(M_SIZE)
         self._kind = controller.kind
-        self._step = compiled_step()
+        if self._kind == USER_KIND:
+            kernel = kernel_entry(controller).kernel
+            self._step = lambda _kind, p, s, m: float(kernel(p, s, m))
+        else:
+            self._step = compiled_step()
 
     def step(self, measurement: Measurement | np.ndarray) -> float:
         """Torque command (Nm) for this sample's measurement."""

@@ -23,12 +23,15 @@ Discretisation (all exact at the period Ts, input held between samples):
 
 from __future__ import annotations
 
-from numba import njit
+import math
+
+from numba import cfunc, float64, njit
 
 from .._core import jit  # noqa: F401  (drops stale compiled kernels before compiling)
 from ._layout import *  # noqa: F403  (the slot numbers; numba reads them as constants)
 from ._measurement import M_F, M_Q, M_R, M_T, M_X
 from . import _signals
+from .._core.errors import ParameterError
 
 # --- the measurement builder, compiled from the one source (_signals) ---------
 put_time = njit(cache=True, nogil=True, inline="always")(_signals.put_time)
@@ -187,7 +190,7 @@ def observer_step(p, s, m):
 
 @njit(cache=True, nogil=True)
 def controller_step(kind, p, s, m):
-    """Dispatch on the controller kind code (see ``Controller.kind``)."""
+    """Step built-in kernel number ``kind`` (its slot in ``_layout.BUILTIN_KERNELS``)."""
     if kind == 0:
         return impedance_step(p, s, m)
     elif kind == 1:
@@ -196,3 +199,61 @@ def controller_step(kind, p, s, m):
         return direct_force_step(p, s, m)
     else:
         return observer_step(p, s, m)
+
+
+# the dispatch above and the registry's table must list the kernels in one order
+_DISPATCHED = (impedance_step, pd_step, direct_force_step, observer_step)
+if tuple(f.__name__ for f in _DISPATCHED) != BUILTIN_KERNELS:  # noqa: F405
+    raise ImportError("controller_step dispatches the kernels in another order than "
+                      f"_layout.BUILTIN_KERNELS = {BUILTIN_KERNELS}")  # noqa: F405
+
+
+# --- user kernels: compiled once each, passed to the compiled loop as a pointer --
+
+#: The signature of a kernel passed to the compiled loop: ``u = step(p, s, m)``.
+KERNEL_SIGNATURE = float64(float64[::1], float64[::1], float64[::1])
+
+
+@cfunc(KERNEL_SIGNATURE, cache=True, nogil=True)
+def no_user_kernel(p, s, m):
+    """The loop's user-kernel argument for a built-in law (never called: kind >= 0)."""
+    return math.nan
+
+
+_USER_KERNELS: dict[object, object] = {}
+
+
+def user_kernel(step):
+    """The compiled (``cfunc``) twin of a user's ``step(p, s, m) -> u``, built once per function.
+
+    Numba caches it on disk beside the function's module when that module is a
+    file (a ``cfunc`` of a function defined at a module's top level).
+    """
+    compiled = _USER_KERNELS.get(step)
+    if compiled is None:
+        try:
+            compiled = cfunc(KERNEL_SIGNATURE, cache=True, nogil=True)(step)
+        except Exception as exc:  # numba's typing errors are many classes
+            raise ParameterError(
+                f"kernel {getattr(step, '__qualname__', step)!r}: Numba could not compile it as "
+                f"step(p, s, m) -> float ({type(exc).__name__}: {str(exc).splitlines()[0]}); "
+                "use engine='python' or write it in the Numba subset") from None
+        _USER_KERNELS[step] = compiled
+    return compiled
+
+
+def kernel_arguments(law):
+    """``(kind, user_kernel)`` the compiled loop takes for a registered law.
+
+    ``kind`` is the built-in kernel's dispatch code or ``USER_KIND``; the user
+    kernel is the law's compiled ``step`` (:func:`no_user_kernel` for a built-in).
+    """
+    from ._registry import kernel_entry
+
+    entry = kernel_entry(law)
+    if entry is None:
+        raise ParameterError(f"controller = {type(law).__name__}: no compiled kernel is registered for it "
+                             "(forcekit.control.register_kernel); use engine='python'")
+    if entry.builtin:
+        return entry.kind, no_user_kernel
+    return entry.kind, user_kernel(entry.kernel)

@@ -16,12 +16,30 @@ import numpy as np
 from .._core import validate as v
 from . import _layout as k
 from ._controller import Controller, VelocitySource, check_limits
+from ._equilibrium import impedance_equilibrium
+from ._registry import register_kernel
+from ._state_view import StateField
 
 __all__ = ["ImpedanceController", "ComplianceController", "DirectForceController"]
 
 _INF = math.inf
 
 
+def _filtered_rate(law, states):
+    # the filtered derivative the last step used: (e_k - xf_k)/Tf, slots [xf, e]
+    return (states[..., 1 + law._xf] - states[..., law._xf]) / law.derivative_time_constant
+
+
+def _derivative_fields(i_xf: int, signal: str, unit: str, rate_name: str, rate_doc: str) -> tuple[StateField, ...]:
+    return (
+        StateField(rate_name, f"{unit}/s", rate_doc, compute=_filtered_rate),
+        StateField("derivative_filter", unit, f"State xf of the derivative filter s/(Tf s + 1) on the {signal}.",
+                   slot=i_xf),
+        StateField(f"previous_{signal.split()[-1]}", unit, f"The {signal} at the last sample.", slot=i_xf + 1),
+    )
+
+
+@register_kernel("impedance_step")
 @dataclass(frozen=True)
 class ImpedanceController(Controller):
     """Impedance control: P (5.3) or PI (5.4) regulation of the impedance output (5.2).
@@ -70,9 +88,18 @@ class ImpedanceController(Controller):
     derivative_time_constant: float = 0.01
     prefilter_time_constant: float = 0.0
 
-    kind = 0
     state_size = k.IMP_NS
     _state_names = ("integral", "derivative_filter", "previous_error", "reference_filtered")
+    _xf = k.IMP_S_XF
+    state_fields = (
+        StateField("integrator", "Nm", "Integral term of the PI regulator (5.4), with back-calculation; "
+                   "0 for P control.", slot=k.IMP_S_INT),
+        *_derivative_fields(k.IMP_S_XF, "position error", "rad", "error_rate",
+                            "Filtered derivative of the position error xr - x1 used at the last sample "
+                            "(velocity='derivative')."),
+        StateField("filtered_reference", "rad", "The prefiltered reference for the next sample "
+                   "(prefilter_time_constant > 0; else the initial reference).", slot=k.IMP_S_RF),
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ImpedanceController.K", self.K))
@@ -101,6 +128,17 @@ class ImpedanceController(Controller):
         p[k.IMP_BD] = self._derivative_ramp_term()
         return p
 
+    def equilibrium(self, *, contact, reference: float, surface: float):
+        """Stationary ``(x_inf, F_inf)`` against ``contact`` (its ``k``) at ``surface``, eqs. (5.5)-(5.6)."""
+        return impedance_equilibrium(self.K, contact.k, reference, surface)
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[ImpedanceController, ...]:
+        """Representative values for the conformance suite: P, PI with limits, prefilter, true velocity."""
+        return (cls(K=5.0, D=1.0), cls(K=5.0, D=1.0, Ti=0.2, torque_limit=0.5),
+                cls(K=5.0, D=1.0, Ti=0.5, prefilter_time_constant=0.05),
+                cls(K=5.0, D=1.0, velocity="true"))
+
     def initial_state(self, position0: float, reference0: float) -> np.ndarray:
         s = np.zeros(k.IMP_NS)
         rf0 = position0 if self.prefilter_time_constant > 0 else reference0
@@ -109,6 +147,7 @@ class ImpedanceController(Controller):
         return s
 
 
+@register_kernel("pd_step")
 @dataclass(frozen=True)
 class ComplianceController(Controller):
     """Compliance (stiffness) control: low-gain PD position control, no force feedback.
@@ -138,9 +177,23 @@ class ComplianceController(Controller):
     derivative_time_constant: float = 0.01
     prefilter_time_constant: float = 0.0
 
-    kind = 1
     state_size = k.PD_NS
     _state_names = ("derivative_filter", "previous_position", "reference_filtered")
+    _reads = ("position[0]", "reference[0]")
+    _xf = k.PD_S_XF
+    state_fields = (
+        *_derivative_fields(k.PD_S_XF, "measured position", "rad", "velocity_estimate",
+                            "Motor velocity estimate used at the last sample: the filtered derivative of "
+                            "the measured position (velocity='derivative')."),
+        StateField("filtered_reference", "rad", "The prefiltered reference for the next sample "
+                   "(prefilter_time_constant > 0; else the initial reference).", slot=k.PD_S_RF),
+    )
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[ComplianceController, ...]:
+        """Representative values for the conformance suite."""
+        return (cls(K=5.0, D=1.0), cls(K=5.0, D=1.0, torque_limit=0.5, prefilter_time_constant=0.05),
+                cls(K=5.0, D=1.0, velocity="true"))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ComplianceController.K", self.K))
@@ -162,6 +215,7 @@ class ComplianceController(Controller):
         return s
 
 
+@register_kernel("direct_force_step")
 @dataclass(frozen=True)
 class DirectForceController(Controller):
     """Direct force control: outer PI force loop around an inner PD position loop.
@@ -205,11 +259,30 @@ class DirectForceController(Controller):
     derivative_time_constant: float = 0.01
     prefilter_time_constant: float = 0.0
 
-    kind = 2
     state_size = k.DF_NS
     reference_unit = "N"
     _state_names = ("force_integral", "derivative_filter", "previous_position",
                     "reference_filtered", "position_offset", "position_reference")
+    _xf = k.DF_S_XF
+    state_fields = (
+        StateField("integrator", "rad", "Integral term of the outer PI force loop (a position), with "
+                   "back-calculation and conditional integration.", slot=k.DF_S_INT),
+        *_derivative_fields(k.DF_S_XF, "measured position", "rad", "velocity_estimate",
+                            "Motor velocity estimate used at the last sample: the filtered derivative of "
+                            "the measured position (velocity='derivative')."),
+        StateField("filtered_reference", "N", "The prefiltered force reference for the next sample "
+                   "(prefilter_time_constant > 0; else the initial reference).", slot=k.DF_S_RF),
+        StateField("position_offset", "rad", "q0: the start position the outer loop adds to.", slot=k.DF_S_Q0),
+        StateField("position_reference", "rad", "The limited position reference q_ref the inner PD loop "
+                   "tracked at the last sample.", slot=k.DF_S_QREF),
+    )
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[DirectForceController, ...]:
+        """Representative values for the conformance suite."""
+        return (cls(0.1, 0.2, 1.0, 0.1), cls(0.1, 0.2, 1.0, 0.1, torque_limit=0.5, position_limits=(-1.0, 1.0)),
+                cls(0.1, math.inf, 1.0, 0.1, prefilter_time_constant=0.05),
+                cls(0.1, 0.2, 1.0, 0.1, velocity="true"))
 
     def __post_init__(self) -> None:
         n = "DirectForceController"

@@ -9,6 +9,10 @@ that building a law does not import Numba: the kernels load on the first step.
 
 from __future__ import annotations
 
+#: The compiled dispatch table of :func:`forcekit.control.kernels.controller_step`:
+#: a built-in kernel's ``kind`` is its position here (read by the registry only).
+BUILTIN_KERNELS = ("impedance_step", "pd_step", "direct_force_step", "observer_step")
+
 # --- impedance control, eqs. (5.2)-(5.4) ---
 IMP_KC, IMP_INV_TI, IMP_AW, IMP_K, IMP_D, IMP_UMAX = 0, 1, 2, 3, 4, 5
 IMP_VEL_TRUE, IMP_AD, IMP_INV_TF, IMP_AP, IMP_INV_TP, IMP_HAS_PF, IMP_TS = 6, 7, 8, 9, 10, 11, 12

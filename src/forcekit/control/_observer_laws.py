@@ -31,16 +31,72 @@ from . import _layout as k
 from ._controller import Controller, check_limits
 from ._lqr import StateFeedbackDesign
 from ._observer import ObserverDesign
+from ._registry import register_kernel
+from ._state_view import StateField
 
 __all__ = ["ObserverImpedanceController", "ObserverComplianceController",
-           "ObserverDirectForceController"]
+           "ObserverDirectForceController", "StationaryForm"]
 
 _INF = math.inf
 
 
+@dataclass(frozen=True)
+class StationaryForm:
+    """An observer law at rest, as the linear equations a loop equilibrium solves.
+
+    ``u = -L xhat + reference_gain r - force_scaling F``, with the observer (6.3)
+    at rest; ``r`` is the reference itself (position laws) or, when
+    ``holds_force``, whatever position reference the force integrator settles
+    at so that ``F`` equals the reference (direct force control (6.10)).
+
+    Attributes
+    ----------
+    L : ndarray (4,)
+        State feedback gain (Nm per state unit).
+    observer : ObserverDesign
+        The observer (``Phi``, ``Gu``, ``Gf``, ``Kc``).
+    reference_gain : float
+        Gain on r (Nm/rad): ``l1 + l3`` for the position laws, ``lr`` for direct force control.
+    force_scaling : float
+        c (Nm/N): the force term of impedance control (6.8); 0 otherwise.
+    holds_force : bool
+        True if an integrator drives the force to the reference (direct force control).
+    """
+
+    L: np.ndarray
+    observer: ObserverDesign
+    reference_gain: float
+    force_scaling: float
+    holds_force: bool
+
+
+def _conformance_designs():
+    # the thesis' joint, a stiff impedance design and the Butterworth observer (sec. 6.4)
+    from ..models import irb2000_joint1
+    from ._lqr import lqr_design
+    from ._observer import butterworth_observer
+
+    joint = irb2000_joint1()
+    return lqr_design(joint, K=40, D=1), lqr_design(joint, K=5, D=1), butterworth_observer(joint, 110)
+
+
+_COMMON_FIELDS = (
+    StateField("observer_state", "rad, rad/s, rad, rad/s", "The observer's estimate xhat = [phi1, w1, phi2, w2] "
+               "of the plant state (6.3), corrected with the last sample.", slot=slice(k.OB_S_XH, k.OB_S_XH + 4)),
+    StateField("velocity_estimate", "rad/s", "The observer's estimate of the motor velocity w1.",
+               slot=k.OB_S_XH + 1),
+    StateField("previous_torque", "Nm", "The torque command of the last sample (the observer's next "
+               "prediction input).", slot=k.OB_S_UP),
+    StateField("previous_force", "N", "The force measured at the last sample.", slot=k.OB_S_FP),
+    StateField("started", "1", "1 once the first sample was taken (the observer predicts from then on).",
+               slot=k.OB_S_STARTED),
+)
+
+
 class _ObserverLaw(Controller):
-    kind = 3
     state_size = k.OB_NS
+    has_observer = True
+    state_fields = _COMMON_FIELDS
     # the linear part: observer started, the impedance force term switched on
     _logic_states = {k.OB_S_STARTED: 1.0, k.OB_S_ON: 1.0}
     _state_names = ("phi1_hat", "w1_hat", "phi2_hat", "w2_hat", "force_integral",
@@ -98,7 +154,14 @@ class _ObserverLaw(Controller):
         """The observer's state estimate [phi1, w1, phi2, w2] held in a controller state."""
         return state[k.OB_S_XH:k.OB_S_XH + 4]
 
+    def stationary_form(self) -> StationaryForm:
+        """The law at rest as linear equations (for :func:`forcekit.analysis.observer_loop_equilibrium`)."""
+        L = self.feedback.L
+        return StationaryForm(L=L, observer=self.observer, reference_gain=L[0] + L[2],
+                              force_scaling=0.0, holds_force=False)
 
+
+@register_kernel("observer_step")
 @dataclass(frozen=True)
 class ObserverImpedanceController(_ObserverLaw):
     """Observer-based impedance control, eq. (6.8): u = -L (xhat - x_ref) - c F.
@@ -138,9 +201,39 @@ class ObserverImpedanceController(_ObserverLaw):
         object.__setattr__(self, "bumpless_time_constant",
                            v.positive(f"{n}.bumpless_time_constant", self.bumpless_time_constant))
 
+    _reads = ("time", "position[0]", "force[0]", "reference[0]")
+    state_fields = _COMMON_FIELDS + (
+        StateField("bumpless_offset", "Nm", "The decaying offset that takes up the jump c F when the force "
+                   "term switches on.", slot=k.OB_S_BUMP),
+        StateField("switched_on", "1", "1 once the force term of (6.8) is on (from switch_time).",
+                   slot=k.OB_S_ON),
+    )
+
     @property
     def c(self) -> float:
         return self.feedback.c if self.force_scaling is None else self.force_scaling
+
+    def law_at(self, t: float) -> Controller:
+        """Compliance control (6.9) before ``switch_time``, itself from then on."""
+        if self.switch_time > t:
+            return ObserverComplianceController(self.feedback, self.observer, torque_limit=self.torque_limit)
+        return self
+
+    def designed_gains(self) -> dict[str, float]:
+        """``{"c": c}``, the force scaling in use (Nm/N)."""
+        return {"c": float(self.c)}
+
+    def stationary_form(self) -> StationaryForm:
+        """As :meth:`ObserverComplianceController.stationary_form`, with the force term c F (6.8)."""
+        L = self.feedback.L
+        return StationaryForm(L=L, observer=self.observer, reference_gain=L[0] + L[2],
+                              force_scaling=self.c, holds_force=False)
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[ObserverImpedanceController, ...]:
+        """Representative values for the conformance suite: throughout, and switched on at 0.5 s."""
+        fb, _, ob = _conformance_designs()
+        return (cls(fb, ob, torque_limit=0.6), cls(fb, ob, torque_limit=0.6, switch_time=0.5))
 
     def parameters(self) -> np.ndarray:
         p = self._base(k.OB_LAW_IMPEDANCE)
@@ -155,6 +248,7 @@ class ObserverImpedanceController(_ObserverLaw):
         return s
 
 
+@register_kernel("observer_step")
 @dataclass(frozen=True)
 class ObserverComplianceController(_ObserverLaw):
     """Observer-based compliance control, eq. (6.9): u = -L (xhat - x_ref)."""
@@ -169,7 +263,14 @@ class ObserverComplianceController(_ObserverLaw):
     def parameters(self) -> np.ndarray:
         return self._base(k.OB_LAW_COMPLIANCE)
 
+    @classmethod
+    def conformance_examples(cls) -> tuple[ObserverComplianceController, ...]:
+        """A representative value for the conformance suite."""
+        _, soft, ob = _conformance_designs()
+        return (cls(soft, ob, torque_limit=0.6),)
 
+
+@register_kernel("observer_step")
 @dataclass(frozen=True)
 class ObserverDirectForceController(_ObserverLaw):
     """Observer-based direct force control, eq. (6.10) and Fig C.4.
@@ -207,6 +308,13 @@ class ObserverDirectForceController(_ObserverLaw):
     torque_limit: float = _INF
 
     reference_unit = "N"
+    state_fields = _COMMON_FIELDS + (
+        StateField("integrator", "rad", "Integral term of the outer PI force loop (a position), with "
+                   "back-calculation and conditional integration.", slot=k.OB_S_INT),
+        StateField("position_offset", "rad", "r0: the start position the outer loop adds to.", slot=k.OB_S_R0),
+        StateField("position_reference", "rad", "The limited position reference r the inner loop tracked "
+                   "at the last sample (6.10).", slot=k.OB_S_RPOS),
+    )
 
     def __post_init__(self) -> None:
         self._check_designs()
@@ -224,6 +332,22 @@ class ObserverDirectForceController(_ObserverLaw):
     def reference_gain_value(self) -> float:
         """lr in use: ``reference_gain`` or the design's unit-gain value."""
         return self.feedback.lr if self.reference_gain is None else self.reference_gain
+
+    def designed_gains(self) -> dict[str, float]:
+        """``{"lr": lr}``, the reference gain in use (Nm/rad)."""
+        return {"lr": float(self.reference_gain_value)}
+
+    def stationary_form(self) -> StationaryForm:
+        """u = -L xhat + lr r, the force integrator holding F at the reference."""
+        return StationaryForm(L=self.feedback.L, observer=self.observer,
+                              reference_gain=self.reference_gain_value, force_scaling=0.0, holds_force=True)
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[ObserverDirectForceController, ...]:
+        """A representative value for the conformance suite."""
+        fb, _, ob = _conformance_designs()
+        return (cls(fb, ob, force_gain=0.1, force_integral_time=0.5, torque_limit=0.6,
+                    position_limits=(-50, 50)),)
 
     def parameters(self) -> np.ndarray:
         p = self._base(k.OB_LAW_FORCE)
