@@ -21,11 +21,6 @@ import numpy as np
 from .._core import validate as v
 from .._core.deprecation import renamed_keyword
 from .._core.errors import ParameterError
-from ..control._observer_laws import (
-    ObserverComplianceController,
-    ObserverDirectForceController,
-    ObserverImpedanceController,
-)
 from ..models._contact import IRB2000_LEVER_ARM
 
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium"]
@@ -95,10 +90,10 @@ def observer_loop_equilibrium(model, controller, *, reference: float,
         new_default=IRB2000_LEVER_ARM))
     A, B, Bl = (np.asarray(a, float) for a in (model.A, model.B, model.B_load))
     C = np.asarray(model.C, float)
-    if not isinstance(controller, (ObserverImpedanceController, ObserverComplianceController,
-                                   ObserverDirectForceController)):
+    if not callable(getattr(controller, "stationary_form", None)):
         raise ParameterError(f"controller = {type(controller).__name__}: expected an observer-based law")
-    L = controller.feedback.L
+    form = controller.stationary_form()
+    L = form.L
     contact = k is not None
     if contact and xc is None:
         raise ParameterError("k is given but xc is None: expected the surface position too")
@@ -114,28 +109,26 @@ def observer_loop_equilibrium(model, controller, *, reference: float,
     f_x3, f_0 = kk, external_force - kk * (xc if contact else 0.0)  # F = f_x3 x3 + f_0
     # the implemented observer at rest (current estimator on the sampled plant):
     # xhat = (I - Kc C)(Phi xhat + Gu u + Gf F) + Kc C x
-    ob = controller.observer
+    ob = form.observer
     IKC = np.eye(4) - np.outer(ob.Kc, C)
     M[4:8, 0:4] = -np.outer(ob.Kc, C) - f_x3 * np.outer(IKC @ ob.Gf, e3)
     M[4:8, 4:8] = np.eye(4) - IKC @ ob.Phi
     M[4:8, 8] = -IKC @ ob.Gu
     b[4:8] = IKC @ ob.Gf * f_0
-    if isinstance(controller, ObserverDirectForceController):
+    if form.holds_force:
         # u = -L xhat + lr r, and the force integrator holds F = F_ref
-        M[8, 4:8], M[8, 8], M[8, 9] = L, 1.0, -controller.reference_gain_value
+        M[8, 4:8], M[8, 8], M[8, 9] = L, 1.0, -form.reference_gain
         M[9, 2], b[9] = f_x3, reference - f_0
         if not contact:
             raise ParameterError("direct force control has no rest point without a surface (k, xc)")
-    elif isinstance(controller, (ObserverImpedanceController, ObserverComplianceController)):
-        c = controller.c if isinstance(controller, ObserverImpedanceController) else 0.0
+    else:
+        c = form.force_scaling
         # u = -L (xhat - [r, 0, r, 0]) - c F, with r = reference
         M[8, 4:8], M[8, 8] = L, 1.0
         M[8, 2] += c * f_x3
-        M[8, 9] = -(L[0] + L[2])
+        M[8, 9] = -form.reference_gain
         b[8] = -c * f_0
         M[9, 9], b[9] = 1.0, reference
-    else:
-        raise ParameterError(f"controller = {type(controller).__name__}: expected an observer-based law")
     try:
         z = np.linalg.solve(M, b)
     except np.linalg.LinAlgError:

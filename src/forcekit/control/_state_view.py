@@ -51,16 +51,14 @@ class StateField:
     compute: Callable[[Any, np.ndarray], Any] | None = None
 
     def read(self, law: Any, states: np.ndarray) -> Any:
-        """The field's value(s) in ``states`` (a copy: the view never writes)."""
+        """The field's value(s) in ``states``: a float, or a copy (writing it leaves the state alone)."""
         if self.compute is not None:
             out = self.compute(law, states)
         else:
             out = states[..., self.slot]
         if np.ndim(out) == 0:
             return float(out)
-        out = np.array(out, dtype=float)
-        out.setflags(write=False)
-        return out
+        return np.array(out, dtype=float)
 
 
 class StateView:

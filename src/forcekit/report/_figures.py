@@ -146,29 +146,21 @@ def _padded(values: np.ndarray, n: int) -> np.ndarray:
 
 def _velocity_estimate(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The observer's estimate of the motor velocity at each sample (observer-based laws)."""
-    from ..control._layout import OB_S_XH
-    from ..control._observer_laws import _ObserverLaw
-
-    if not isinstance(getattr(run, "controller", None), _ObserverLaw):
+    controller = getattr(run, "controller", None)
+    if not getattr(controller, "has_observer", False):
         return None
     states = _states(run, cache)
-    return _padded(states[:, OB_S_XH + 1], run.result.t.size)
+    return _padded(controller.state_view(states).velocity_estimate, run.result.t.size)
 
 
 def _inner_reference(run: Any, cache: dict[int, Any]) -> np.ndarray | None:
     """The position reference r the force loop gives the inner loop (direct force control)."""
-    from ..control import DirectForceController, ObserverDirectForceController
-    from ..control._layout import DF_S_QREF, OB_S_RPOS
-
     controller = getattr(run, "controller", None)
-    if isinstance(controller, ObserverDirectForceController):
-        index = OB_S_RPOS
-    elif isinstance(controller, DirectForceController):
-        index = DF_S_QREF
-    else:
+    fields = getattr(controller, "state_fields", ())
+    if not any(f.name == "position_reference" for f in fields):
         return None
     states = _states(run, cache)
-    return _padded(states[:, index], run.result.t.size)
+    return _padded(controller.state_view(states).position_reference, run.result.t.size)
 
 
 def _draw_surfaces(ax, runs: tuple, t_end: float) -> None:

@@ -20,7 +20,8 @@ import numpy as np
 
 from .._core.errors import ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
-from ..control._controller import Controller
+from ..control import Controller
+from ..control.kernels import kernel_arguments
 from ..models._contact import ContactSpring
 from ..models._lti_plant import as_plant
 from . import _kernel
@@ -154,8 +155,9 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     -------
     BatchResult
     """
-    if not isinstance(controller, Controller):
-        raise ParameterError(f"controller = {type(controller).__name__}: expected a built-in controller")
+    if not getattr(controller, "has_kernel", False):
+        raise ParameterError(f"controller = {type(controller).__name__}: expected a law with a registered "
+                             "kernel (forcekit.control.register_kernel)")
     if not isinstance(params, dict) or not params:
         raise ParameterError(f"params = {params!r}: expected a non-empty dict of name -> values")
     try:
@@ -228,11 +230,12 @@ def simulate_batch(model, controller: Controller, *, params: dict[str, Any], dur
     x = np.tile(run.x0, (N, 1))
     status, n_ev = np.empty(N, np.int64), np.empty(N, np.int64)
     t_end, fmax, f_end = np.empty(N), np.empty(N), np.empty(N)
+    kind, user_step = kernel_arguments(controller)
     _kernel.run_batch(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar, xc_a, xcd_a, run.fext,
-                      controller.kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
+                      kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
                       np.zeros(1), run.ref, run.allow_true_state, run.torque_limit,
                       run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end,
-                      fpar, hold_row, Phi_s, Gam_s, Maug_s)
+                      fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step)
     failed = status != _kernel.OK
     x[failed] = np.nan
     f_end[failed] = np.nan

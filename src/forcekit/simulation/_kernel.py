@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..control._kernels import controller_step
+from ..control.kernels import controller_step
 from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from .._core.expm import expm_scaled
 
@@ -208,8 +208,12 @@ def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, 
 def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
              kind, cp, cs, harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
              allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm, events,
-             fpar, hold_row, Phi_s, Gam_s, Maug_s):
+             fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step):
     """Simulate one run; returns (status, n_events, t_fail, max_force).
+
+    ``kind, user_step`` come from :func:`forcekit.control.kernels.kernel_arguments`:
+    a built-in law's dispatch code (``kind >= 0``), or a user's compiled kernel
+    called through its pointer (``kind < 0``).
 
     ``fpar = [on, Fc, Fs]`` switches on the motor's stick-slip friction, with
     ``hold_row`` (row 1 of A over B[1]) and the stuck-motor matrices
@@ -276,7 +280,7 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         m[M_R] = _at(ref_a, kk)
         for i in range(4):
             m[M_X + i] = x[i] if allow_true else math.nan
-        u = controller_step(kind, cp, cs, m)
+        u = controller_step(kind, cp, cs, m) if kind >= 0 else user_step(cp, cs, m)
         u = min(max(u, -umax), umax)
         if record:
             rec_u[kk] = u
@@ -359,7 +363,7 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
 def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
               kind, cp, cs, harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
               allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm,
-              status, n_events, t_end, fmax, force_end, fpar, hold_row, Phi_s, Gam_s, Maug_s):
+              status, n_events, t_end, fmax, force_end, fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step):
     """Many runs at once, one row each (parallel over rows).
 
     The step matrices are stored once per distinct contact: Phi (U,2,n,n),
@@ -380,7 +384,7 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
                 Phi[which[i]], Gam[which[i]], Maug[which[i]], x0[i], h, n_sub, n_samples, cpar[i], xc_a[i], xcd_a[i],
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
                 allow_true, umax, div_limit, rec_x[i], rec_u[i], rec_f[i], rec_qm[i], rec_fm[i], ev,
-                fpar, hold_row, Phi_s[which[i]], Gam_s[which[i]], Maug_s[which[i]])
+                fpar, hold_row, Phi_s[which[i]], Gam_s[which[i]], Maug_s[which[i]], user_step)
         else:
             n = x0.shape[1]
             st, ne, te, fm = run_core(
@@ -388,7 +392,7 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
                 fext_a, kind, cp[i], cs[i], harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
                 allow_true, umax, div_limit, np.empty((0, n)), np.empty(0), np.empty(0),
                 np.empty(0), np.empty(0), ev, fpar, hold_row, Phi_s[which[i]], Gam_s[which[i]],
-                Maug_s[which[i]])
+                Maug_s[which[i]], user_step)
         status[i] = st
         n_events[i] = ne
         t_end[i] = te

@@ -23,7 +23,8 @@ import numpy as np
 
 from .._core import validate as v
 from .._core.errors import DivergenceError, ParameterError
-from ..control._controller import Controller
+from ..control import Controller
+from ..control.kernels import kernel_arguments
 from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
@@ -256,10 +257,10 @@ def simulate(model, controller, *, duration: float, reference: SignalLike = 0.0,
                   torque_limit=torque_limit, divergence_limit=divergence_limit,
                   allow_true_state=allow_true_state, friction=friction)
     if engine == "compiled":
-        if not isinstance(controller, Controller):
+        if not getattr(controller, "has_kernel", False):
             raise ParameterError(
-                f"controller = {type(controller).__name__}: the compiled engine takes built-in "
-                "controllers; use engine='python' for your own"
+                f"controller = {type(controller).__name__}: the compiled engine takes laws with a "
+                "registered kernel (forcekit.control.register_kernel); use engine='python' for your own"
             )
         custom = [n for n, s in (("position_sensor", run.position_sensor), ("force_sensor", run.force_sensor))
                   if type(s) not in (PositionSensor, ForceSensor)]
@@ -311,15 +312,16 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
            "qm": np.empty(N + 1), "fm": np.empty(N + 1)}
     events = np.empty((max_events, 2))
     cs = controller.initial_state(float(run.x0[0]), float(run.ref[0]))
+    kind, user_step = kernel_arguments(controller)
     c = run.contact
     status, n_ev, t_fail, _ = _kernel.run_core(
         run.Phi, run.Gam, run.Maug, run.x0.copy(), g.h, g.n_sub, N,
         np.array([c.k, c.damping, c.lever_arm]), run.xc, run.xcd, run.fext,
-        controller.kind, controller.parameters(), cs,
+        kind, controller.parameters(), cs,
         run.position_sensor.harmonics_array(), run.position_sensor.resolution, run.q_noise,
         run.force_sensor.pole(g.Ts), run.force_sensor.resolution, run.f_noise, run.ref,
         run.allow_true_state, run.torque_limit, run.divergence_limit,
-        rec["x"], rec["u"], rec["f"], rec["qm"], rec["fm"], events, *_friction_args(run))
+        rec["x"], rec["u"], rec["f"], rec["qm"], rec["fm"], events, *_friction_args(run), user_step)
     _raise_status(status, t_fail, run)
     rec["events"] = events[: min(n_ev, max_events)].copy()
     return rec

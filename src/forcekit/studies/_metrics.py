@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..control import ObserverDirectForceController, ObserverImpedanceController, impedance_equilibrium
+from ..control import impedance_equilibrium
 from ._predictions import equilibrium_at, is_observer_law
 
 if TYPE_CHECKING:
@@ -272,11 +272,10 @@ def step_overshoot(run: RunSpec, result: SimulationResult, after: float | None, 
 def position_limit_headroom(run: RunSpec, result: SimulationResult, after: float | None) -> float:
     """Distance (rad) the inner-loop position reference r kept from its nearer limit;
     <= 0 iff r reached a limit (observer-based direct force control, eq. (6.10))."""
-    from ..control._layout import OB_S_RPOS
     from ..simulation._replay import replay
 
     states, _ = replay(run.controller, result)
-    r = states[:, OB_S_RPOS]  # the r used at each step
+    r = run.controller.state_view(states).position_reference  # the r used at each step
     lo, hi = run.controller.position_limits
     room = []
     if math.isfinite(hi):
@@ -315,7 +314,7 @@ def _is_observer(run: RunSpec) -> str | None:
 
 
 def _is_observer_impedance(run: RunSpec) -> str | None:
-    if not isinstance(run.controller, ObserverImpedanceController):
+    if "c" not in run.controller.designed_gains():
         return f"needs an observer-impedance run (run {run.label!r} is {run.controller_type!r})"
     return None
 
@@ -328,7 +327,7 @@ def _has_torque_limit(run: RunSpec) -> str | None:
 
 def _has_position_limits(run: RunSpec) -> str | None:
     ctrl = run.controller
-    if not isinstance(ctrl, ObserverDirectForceController) or not any(
+    if not (is_observer_law(ctrl) and ctrl.reference_unit == "N") or not any(
             math.isfinite(x) for x in ctrl.position_limits):
         return f"needs an observer-direct-force run with finite position_limits (run {run.label!r})"
     return None

@@ -23,8 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._core.errors import ParameterError
-from ..control import (ObserverComplianceController, ObserverDirectForceController,
-                      ObserverImpedanceController, impedance_equilibrium)
+from ..control import impedance_equilibrium
 from ..signals import Constant, Signal, Steps
 
 if TYPE_CHECKING:
@@ -33,8 +32,6 @@ if TYPE_CHECKING:
 
 __all__ = ["predicted", "equilibrium_at", "is_observer_law", "NOMINAL_DIFFERS"]
 
-_OBSERVER_LAWS = (ObserverImpedanceController, ObserverComplianceController, ObserverDirectForceController)
-
 NOMINAL_DIFFERS = (
     "eqs. (5.5)-(5.6) with K = (l1 + l3)/c assume the force does not act on the arm; here it "
     "does (through the contact's lever_arm), deflecting the servo, and the observer's model lacks that torque: the "
@@ -42,7 +39,7 @@ NOMINAL_DIFFERS = (
 
 
 def is_observer_law(controller: Any) -> bool:
-    return isinstance(controller, _OBSERVER_LAWS)
+    return bool(getattr(controller, "has_observer", False))
 
 
 def _at(signal: Signal, t: float) -> float:
@@ -64,12 +61,11 @@ def equilibrium_at(run: RunSpec, t: float, *, external_force: float | None = Non
     ctrl = run.controller
     if run.model is None or not is_observer_law(ctrl):
         return None
-    if isinstance(ctrl, ObserverImpedanceController) and ctrl.switch_time > (t if law_time is None else law_time):
-        ctrl = ObserverComplianceController(ctrl.feedback, ctrl.observer, torque_limit=ctrl.torque_limit)
+    ctrl = ctrl.law_at(t if law_time is None else law_time)
     eq = _solve(run, ctrl, t, external_force)
     if eq is None or abs(eq.u) > ctrl.torque_limit:
         return None  # the torque it needs saturates: the linear loop's rest point is not reached
-    if isinstance(ctrl, ObserverDirectForceController):
+    if ctrl.stationary_form().holds_force:
         lo, hi = ctrl.position_limits
         if not lo <= eq.reference <= hi:
             return None  # the force loop would need r beyond its limits
@@ -92,7 +88,7 @@ def _solve(run: RunSpec, ctrl, t: float, external_force: float | None) -> LoopEq
                                            k=contact.k, xc=xc, external_force=fext)
             if eq.in_contact:
                 return eq
-        if isinstance(ctrl, ObserverDirectForceController):
+        if ctrl.stationary_form().holds_force:
             return None
         eq = observer_loop_equilibrium(run.model, ctrl, reference=reference, lever_arm=lever_arm,
                                        external_force=fext)
@@ -110,9 +106,10 @@ def _nominal(run: RunSpec, reference: float, xc: float, fext: float) -> dict[str
     K (xr - x) = F_e + k max(x - xc, 0).
     """
     ctrl = run.controller
-    if not isinstance(ctrl, ObserverImpedanceController) or ctrl.c <= 0:
+    c = ctrl.designed_gains().get("c", 0.0)
+    if c <= 0:
         return None
-    K = ctrl.feedback.servo_stiffness / ctrl.c
+    K = ctrl.feedback.servo_stiffness / c
     x = reference - fext / K
     if run.contact is not None and math.isfinite(xc) and x > xc:
         if fext == 0.0:
@@ -168,7 +165,7 @@ def predicted(run: RunSpec) -> dict[str, Any] | None:
         entry: dict[str, Any] = {"from": t, "reference": _at(run.reference, t),
                                  "external_force": _at(run.external_force, t),
                                  "x_inf": float(eq.x[2]) + 0.0, "F_inf": float(eq.force) + 0.0}
-        if isinstance(ctrl, ObserverDirectForceController):
+        if ctrl.stationary_form().holds_force:
             entry["r_inf"] = float(eq.reference) + 0.0
         nominal = _nominal(run, entry["reference"], run.surface.level, entry["external_force"])
         if nominal is not None and ctrl.switch_time <= end:  # the force term is on by then

@@ -73,7 +73,6 @@ import numpy as np
 
 from .._core.io import read_toml
 from .._core.errors import ScenarioError
-from ..control import ObserverDirectForceController, ObserverImpedanceController
 from ..control._controller import Controller
 from ..models import ContactSpring, ForceSensor, JointFriction, PositionSensor, irb2000_joint1
 from ..models._two_mass import TwoMassJoint
@@ -149,10 +148,7 @@ class RunSpec:
         if self.design is None:
             return {"type": self.controller_type, **fields}
         derived: dict[str, Any] = {"L": [float(x) for x in ctrl.feedback.L]}
-        if isinstance(ctrl, ObserverImpedanceController):
-            derived["c"] = float(ctrl.c)
-        if isinstance(ctrl, ObserverDirectForceController):
-            derived["lr"] = float(ctrl.parameters()[2])
+        derived.update(ctrl.designed_gains())
         return {"type": self.controller_type, **self.design, **fields, **derived}
 
     def predicted(self) -> dict[str, Any] | None:

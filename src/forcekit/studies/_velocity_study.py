@@ -318,8 +318,9 @@ class VelocityEstimationStudy:
             raise v._fail("loop", loop, "'forcekit' or 'thesis'")
         og = self.force_aware_lever_arm if observer_lever_arm is None else observer_lever_arm
         levers = {"forcekit": og, "thesis": 0.0}
-        states, _ = replay(self.controller(levers[loop]), result)
-        w = {loop: states[:, 1].copy()}
+        law = self.controller(levers[loop])
+        states, _ = replay(law, result)
+        w = {loop: law.state_view(states).velocity_estimate}
         other = "thesis" if loop == "forcekit" else "forcekit"
         w[other] = observer_estimates(self.observer(levers[other]), result)[:, 1]
         n = states.shape[0]
