@@ -1,4 +1,4 @@
-"""The discrete force-control laws: analytic references and a conformance check."""
+"""The discrete force-control laws: analytic references (the contract: test_conformance.py)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ from forcekit.control import (
     Measurement,
     impedance_equilibrium,
 )
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_X
 
 
 def meas(q=0.0, F=0.0, r=0.0, t=0.0, truth=None):
@@ -107,31 +106,8 @@ def test_impedance_equilibrium_thesis_numbers():
     assert impedance_equilibrium(5, 5, 6, 7) == (6.0, 0.0)  # reference before the surface
 
 
-ALL = [
-    ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6),
-    ImpedanceController(K=5.0, D=1.0, prefilter_time_constant=0.4, torque_limit=0.6),
-    ComplianceController(K=0.2, D=0.02, torque_limit=0.6, prefilter_time_constant=0.4),
-    DirectForceController(force_gain=0.2, force_integral_time=0.1, position_gain=1.0,
-                          velocity_gain=0.05, torque_limit=0.6, position_limits=(-50, 50)),
-]
-
-
-@pytest.mark.parametrize("ctrl", ALL, ids=lambda c: type(c).__name__)
-def test_controller_conformance(ctrl):
-    """Every built-in law: finite, limited, deterministic, in-place, blind to the truth."""
-    rng = np.random.default_rng(1)
-    a, b = ctrl.session(0.3, 1.0), ctrl.session(0.3, 1.0)
-    state_id = id(a.state)
-    assert a.state.shape == (ctrl.state_size,)
-    m = np.empty(M_SIZE)
-    for i in range(300):
-        m[:] = np.nan  # the true state stays NaN: must not leak into the command
-        m[0], m[M_Q], m[M_F], m[M_R] = i * ctrl.Ts, rng.normal(), abs(rng.normal()), 1.0
-        ua, ub = a.step(m), b.step(Measurement(t=m[0], position=m[M_Q], force=m[M_F], reference=1.0))
-        assert math.isfinite(ua) and abs(ua) <= ctrl.torque_limit
-        assert ua == ub
-    assert id(a.state) == state_id
-    assert not ctrl.uses_true_state and np.isnan(m[M_X])
+# the contract (finite, limited, in place, blind to the truth, both engines, the runtime)
+# is checked over every registered law in test_conformance.py
 
 
 @pytest.mark.parametrize("make, match", [

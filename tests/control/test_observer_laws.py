@@ -17,7 +17,6 @@ from forcekit.control import (
     butterworth_observer,
     lqr_design,
 )
-from forcekit.control._measurement import M_F, M_Q, M_R, M_SIZE, M_X
 from forcekit.models import ContactSpring
 from forcekit.simulation import replay, simulate
 
@@ -248,49 +247,9 @@ def test_force_aware_observer_is_exact_under_a_constant_external_force(preset, d
 
 # --- the controller contract ------------------------------------------------------
 
-def _laws(preset):
-    ob = butterworth_observer(preset, 110)
-    fb = lqr_design(preset, K=40, D=1)
-    return [
-        ObserverImpedanceController(fb, ob, torque_limit=0.6),
-        ObserverImpedanceController(fb, ob, torque_limit=0.6, switch_time=0.5),
-        ObserverComplianceController(lqr_design(preset, K=5, D=1), ob, torque_limit=0.6),
-        ObserverDirectForceController(fb, ob, force_gain=0.1, force_integral_time=0.5, torque_limit=0.6,
-                                      position_limits=(-50, 50)),
-    ]
+# the contract (finite, limited, in place, blind to the truth, both engines, the runtime)
+# is checked over every registered law in test_conformance.py
 
-
-@pytest.mark.parametrize("i", range(4), ids=["impedance", "impedance-switch", "compliance", "direct-force"])
-def test_controller_conformance(preset, i):
-    """Every observer law: finite, limited, deterministic, in-place, blind to the truth."""
-    ctrl = _laws(preset)[i]
-    rng = np.random.default_rng(1)
-    a, b = ctrl.session(0.3, 1.0), ctrl.session(0.3, 1.0)
-    state_id = id(a.state)
-    assert a.state.shape == (ctrl.state_size,)
-    m = np.empty(M_SIZE)
-    for k in range(300):
-        m[:] = np.nan  # the true state stays NaN: must not leak into the command
-        m[0], m[M_Q], m[M_F], m[M_R] = k * ctrl.Ts, rng.normal(), abs(rng.normal()), 1.0
-        ua, ub = a.step(m), b.step(Measurement(t=m[0], position=m[M_Q], force=m[M_F], reference=1.0))
-        assert math.isfinite(ua) and abs(ua) <= ctrl.torque_limit
-        assert ua == ub
-    assert id(a.state) == state_id
-    assert np.all(np.isfinite(a.state))
-    assert not ctrl.uses_true_state and np.isnan(m[M_X])
-
-
-@pytest.mark.parametrize("i", range(4), ids=["impedance", "impedance-switch", "compliance", "direct-force"])
-def test_compiled_and_python_engines_agree(preset, i):
-    ctrl = _laws(preset)[i]
-    ref = 3.0 if isinstance(ctrl, ObserverDirectForceController) else 0.0
-    kw = dict(duration=1.5, reference=ref, contact=ContactSpring(k=5.0, lever_arm=0.006), surface=-0.5,
-              x0=[-1.0, 0.0, -1.0, 0.0])
-    a = simulate(preset, ctrl, engine="compiled", **kw)
-    b = simulate(preset, ctrl, engine="python", **kw)
-    assert a.events.shape[0] > 0  # the contact switched inside the run
-    np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-9 * np.abs(a.x).max())
-    np.testing.assert_allclose(a.u[:-1], b.u[:-1], rtol=1e-9, atol=1e-9 * np.abs(a.u[:-1]).max())
 
 
 @pytest.mark.parametrize("make, match", [

@@ -135,7 +135,7 @@ class ImpedanceController(Controller):
     @classmethod
     def conformance_examples(cls) -> tuple[ImpedanceController, ...]:
         """Representative values for the conformance suite: P, PI with limits, prefilter, true velocity."""
-        return (cls(K=5.0, D=1.0), cls(K=5.0, D=1.0, Ti=0.2, torque_limit=0.5),
+        return (cls(K=5.0, D=1.0), cls(K=5.0, D=1.0, Ti=2.0, torque_limit=0.6),
                 cls(K=5.0, D=1.0, Ti=0.5, prefilter_time_constant=0.05),
                 cls(K=5.0, D=1.0, velocity="true"))
 
@@ -192,8 +192,8 @@ class ComplianceController(Controller):
     @classmethod
     def conformance_examples(cls) -> tuple[ComplianceController, ...]:
         """Representative values for the conformance suite."""
-        return (cls(K=5.0, D=1.0), cls(K=5.0, D=1.0, torque_limit=0.5, prefilter_time_constant=0.05),
-                cls(K=5.0, D=1.0, velocity="true"))
+        return (cls(K=0.2, D=0.02), cls(K=0.2, D=0.02, torque_limit=0.6, prefilter_time_constant=0.4),
+                cls(K=0.2, D=0.02, velocity="true"))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ComplianceController.K", self.K))
@@ -280,9 +280,9 @@ class DirectForceController(Controller):
     @classmethod
     def conformance_examples(cls) -> tuple[DirectForceController, ...]:
         """Representative values for the conformance suite."""
-        return (cls(0.1, 0.2, 1.0, 0.1), cls(0.1, 0.2, 1.0, 0.1, torque_limit=0.5, position_limits=(-1.0, 1.0)),
-                cls(0.1, math.inf, 1.0, 0.1, prefilter_time_constant=0.05),
-                cls(0.1, 0.2, 1.0, 0.1, velocity="true"))
+        return (cls(0.2, 0.1, 1.0, 0.05), cls(0.2, 0.1, 1.0, 0.05, torque_limit=0.6, position_limits=(-50, 50)),
+                cls(0.2, math.inf, 1.0, 0.05, prefilter_time_constant=0.05),
+                cls(0.2, 0.1, 1.0, 0.05, velocity="true"))
 
     def __post_init__(self) -> None:
         n = "DirectForceController"
