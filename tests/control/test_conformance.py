@@ -49,7 +49,7 @@ class ClippedPD(Controller):
     torque_limit: float = 0.4
 
     state_size = 1
-    _reads = ("position[0]", "reference[0]")
+    reads = ("position[0]", "reference[0]")
     state_fields = (StateField("previous_position", "rad", "The position measured at the last sample.",
                                slot=0),)
 

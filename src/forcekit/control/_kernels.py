@@ -232,7 +232,13 @@ def user_kernel(step):
     compiled = _USER_KERNELS.get(step)
     if compiled is None:
         try:
-            compiled = cfunc(KERNEL_SIGNATURE, cache=True, nogil=True)(step)
+            try:
+                compiled = cfunc(KERNEL_SIGNATURE, cache=True, nogil=True)(step)
+            except RuntimeError as exc:
+                if "cannot cache" not in str(exc):
+                    raise
+                # defined where Numba cannot keep a cache file (an interactive session)
+                compiled = cfunc(KERNEL_SIGNATURE, nogil=True)(step)
         except Exception as exc:  # numba's typing errors are many classes
             raise ParameterError(
                 f"kernel {getattr(step, '__qualname__', step)!r}: Numba could not compile it as "
