@@ -246,3 +246,24 @@ def test_python_source_of_the_kernel_equals_the_compiled_kernel(law):
         ua, ub = law.step(sa, m), python_step(p, sb, m)
         assert abs(ua - ub) <= 1e-12 * max(1.0, abs(ua))
     np.testing.assert_allclose(sa, sb, rtol=1e-12, atol=1e-12)
+
+
+def test_registration_refuses_what_it_cannot_run():
+    from forcekit import ParameterError
+
+    with pytest.raises(ParameterError, match="kernel = 'no_such_step': expected one of impedance_step"):
+        register_kernel("no_such_step")
+    with pytest.raises(ParameterError, match="expected a built-in kernel name or a step"):
+        register_kernel(3.0)
+
+    @dataclass(frozen=True)
+    class Unregistered(ClippedPD):
+        pass
+
+    law = Unregistered()
+    assert not law.has_kernel
+    with pytest.raises(ParameterError, match="register_kernel"):
+        simulate(irb2000_joint1(), law, duration=0.1, engine="compiled")
+    # a Controller subclass without a kernel defines its own step()
+    with pytest.raises(ParameterError, match="no kernel is registered"):
+        law.step(law.initial_state(0.0, 0.0), np.zeros(M_SIZE))
