@@ -21,6 +21,7 @@ import numpy as np
 from .._core.errors import ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
 from ..control import Controller
+from ..control.kernels import kernel_arguments
 from ..models import ContactSpring
 from ..signals import Constant
 from . import _kernel
@@ -166,8 +167,9 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
     base_world, world_columns = _world_rows(
         world, dict(contact=contact, surface=surface, x0=x0, dt=dt, friction=friction))
     controller, controller_columns = _controller_columns(controller)
-    if not isinstance(controller, Controller):
-        raise ParameterError(f"controller = {type(controller).__name__}: expected a built-in controller")
+    if not getattr(controller, "has_kernel", False):
+        raise ParameterError(f"controller = {type(controller).__name__}: expected a law with a registered "
+                             "kernel (forcekit.control.register_kernel)")
     listed = {**world_columns, **controller_columns}
     if params is None and listed:
         params = {}
@@ -256,11 +258,12 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
     x = np.tile(run.x0, (N, 1))
     status, n_ev = np.empty(N, np.int64), np.empty(N, np.int64)
     t_end, fmax, f_end = np.empty(N), np.empty(N), np.empty(N)
+    kind, user_step = kernel_arguments(controller)
     _kernel.run_batch(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar, xc_a, xcd_a, run.fext,
-                      controller.kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
+                      kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
                       np.zeros(1), run.ref, run.allow_true_state, run.torque_limit,
                       run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end,
-                      fpar, hold_row, Phi_s, Gam_s, Maug_s)
+                      fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step)
     failed = status != _kernel.OK
     x[failed] = np.nan
     f_end[failed] = np.nan

@@ -168,10 +168,7 @@ class RunSpec:
         if self.design is None:
             return {"type": self.controller_type, **fields}
         derived: dict[str, Any] = {"L": [float(x) for x in ctrl.feedback.L]}
-        if isinstance(ctrl, ObserverImpedanceController):
-            derived["c"] = float(ctrl.c)
-        if isinstance(ctrl, ObserverDirectForceController):
-            derived["lr"] = float(ctrl.parameters()[2])
+        derived.update(ctrl.designed_gains())
         return {"type": self.controller_type, **self.design, **fields, **derived}
 
     def predicted(self) -> dict[str, Any] | None:
