@@ -7,12 +7,18 @@ there could otherwise run stale machine code.  Before any kernel is compiled,
 this module compares a digest of all kernel sources with the one recorded at
 the last compilation and drops the cache files of every kernel module when
 they differ.
+
+:func:`twin` compiles a plain numeric function (scalars and arrays in, no Python
+objects) unchanged, so one source serves the Python engine (which calls it
+directly) and the compiled engine (which calls its twin).  The plain functions
+it calls by name are compiled the same way and bound in the twin's globals.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import types
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parent.parent   # the forcekit package
@@ -23,6 +29,10 @@ KERNEL_SOURCES = (
     _ROOT / "control" / "_signals.py",
     _ROOT / "_core" / "expm.py",
     _ROOT / "simulation" / "_kernel.py",
+    _ROOT / "simulation" / "_hybrid.py",
+    _ROOT / "models" / "_contact.py",
+    _ROOT / "models" / "_friction.py",
+    _ROOT / "models" / "_sensors.py",
 )
 
 
@@ -50,3 +60,31 @@ def purge_stale_cache() -> None:
 
 
 purge_stale_cache()
+
+
+_TWINS: dict = {}
+
+
+def twin(fn):
+    """The compiled twin of the plain function ``fn`` (``numba.njit``, cached, no GIL), made once.
+
+    Globals of ``fn`` that are plain forcekit functions are replaced by their own
+    twins (recursively); compiled functions, modules and constants are kept.
+    """
+    found = _TWINS.get(fn)
+    if found is not None:
+        return found
+    from numba import njit
+    from numba.core.registry import CPUDispatcher
+
+    env = dict(fn.__globals__)
+    for name in fn.__code__.co_names:
+        g = env.get(name)
+        if (isinstance(g, types.FunctionType) and not isinstance(g, CPUDispatcher)
+                and (g.__module__ or "").startswith("forcekit.")):
+            env[name] = twin(g)
+    copy = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
+    copy.__qualname__, copy.__module__, copy.__doc__ = fn.__qualname__, fn.__module__, fn.__doc__
+    compiled = njit(cache=True, nogil=True)(copy)
+    _TWINS[fn] = compiled
+    return compiled

@@ -13,6 +13,17 @@ axis to the contact point reflected to the motor side (m, i.e. Nm of motor-side
 torque per newton).  A spring that only *measures* (the controller sees the
 force, the plant does not feel it) is the thesis' analysis simplification of
 eqs. (5.8)-(5.9); it is an explicit choice, :meth:`ContactSpring.measuring_only`.
+
+The hybrid semantics of the contact are written once, as plain numeric
+functions (:func:`contact_guard`, :func:`contact_force`): the Python engine
+calls them, the compiled engine calls their twins compiled from this source
+(:mod:`forcekit.models.kernels`).  The guard is a witness function in Drake's
+sense, declared with its direction (:data:`CONTACT_GUARD_DIRECTION`).
+
+References
+----------
+Drake, ``systems::WitnessFunction`` and ``WitnessFunctionDirection`` (a guard
+declared once with the sign changes that trigger it).
 """
 
 from __future__ import annotations
@@ -25,7 +36,35 @@ import numpy as np
 from .._core import validate as v
 from .._core.deprecation import renamed_keyword
 
-__all__ = ["ContactSpring", "IRB2000_LEVER_ARM"]
+__all__ = ["ContactSpring", "IRB2000_LEVER_ARM", "contact_guard", "contact_force",
+           "CROSSES_ZERO", "POSITIVE_THEN_NEGATIVE", "CONTACT_GUARD_DIRECTION"]
+
+#: Witness directions: which sign changes of a guard are events.  CROSSES_ZERO: the
+#: mode is ``guard > 0`` and every change of that is one; POSITIVE_THEN_NEGATIVE:
+#: the mode holds while ``guard >= 0`` and ends where the guard drops below zero.
+CROSSES_ZERO, POSITIVE_THEN_NEGATIVE = 0, 1
+
+#: The contact guard enters contact upwards and leaves it downwards.
+CONTACT_GUARD_DIRECTION = CROSSES_ZERO
+
+
+def contact_guard(x3, x4, xc, xcd, c_over_k):
+    """Witness of the contact: positive exactly when the spring-damper of (5.1) pushes.
+
+    ``min(x3 - xc, x3 - xc + (c/k)(x4 - xc'))``: the penetration, and the force
+    over k (the damped spring lets go when the force, not the penetration,
+    reaches zero).  Direction :data:`CONTACT_GUARD_DIRECTION`.
+    """
+    pen = x3 - xc
+    return min(pen, pen + c_over_k * (x4 - xcd))
+
+
+def contact_force(x3, x4, xc, xcd, k, damping):
+    """Contact force (N) of (5.1) at one instant (scalars)."""
+    pen = x3 - xc
+    if pen > 0.0:
+        return max(k * pen + damping * (x4 - xcd), 0.0)
+    return 0.0
 
 #: Lever arm (m, motor side) of the thesis' pen on IRB2000 joint 1: an estimate, not a
 #: measurement.  The thesis does not state it; in Figs 6.7/6.8 compliance control holds

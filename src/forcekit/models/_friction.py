@@ -23,16 +23,83 @@ stick-slip friction in mechanical dynamic systems", ASME J. Dyn. Syst. Meas.
 Control 107(1), 1985; B. Armstrong-Helouvry, P. Dupont, C. Canudas de Wit, "A
 survey of models, analysis tools and compensation methods for the control of
 machines with friction", Automatica 30(7), 1994.
+
+The modes and their switches are written once, as plain numeric functions
+(:func:`holding_torque`, :func:`motor_guard`, :func:`settle`,
+:func:`switch_motor`) that both simulation engines use (the compiled one
+through :mod:`forcekit.models.kernels`).  The motor mode is kept as two numbers,
+``stuck`` (1.0 held, 0.0 slipping) and ``sign`` (+1.0/-1.0, the slipping
+direction); its guard is a witness in Drake's sense, direction
+:data:`MOTOR_GUARD_DIRECTION`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 from .._core import validate as v
 from .._core.errors import ParameterError
+from ._contact import POSITIVE_THEN_NEGATIVE
 
-__all__ = ["JointFriction"]
+__all__ = ["JointFriction", "holding_torque", "motor_guard", "settle", "switch_motor",
+           "initial_motor_mode", "MOTOR_GUARD_DIRECTION"]
+
+#: A motor mode holds while its guard is >= 0 and ends where it drops below zero.
+MOTOR_GUARD_DIRECTION = POSITIVE_THEN_NEGATIVE
+
+
+def holding_torque(hold_row, x, u):
+    """The torque (Nm) friction must supply to keep the motor still at ``x`` under ``u``.
+
+    ``-(r x) - u`` with ``r`` the motor's row of the flow at w1 = 0 over B[1]
+    (:func:`forcekit.simulation` prepares it).
+    """
+    acc = 0.0
+    for j in range(x.shape[0]):
+        acc += hold_row[j] * x[j]
+    return -acc - u
+
+
+def motor_guard(stuck, sign, static, hold_row, x, u):
+    """Witness of the motor mode: ``Fs - |hold|`` while stuck, ``sign * w1`` while slipping.
+
+    The mode holds while it is >= 0 (direction :data:`MOTOR_GUARD_DIRECTION`).
+    """
+    if stuck != 0.0:
+        return static - abs(holding_torque(hold_row, x, u))
+    return sign * x[1]
+
+
+def settle(static, hold_row, x, u):
+    """The motor mode at w1 = 0: ``(stuck, sign)``, stuck if friction can hold it.
+
+    Otherwise it slips the way the net torque pushes (against the holding torque).
+    """
+    req = holding_torque(hold_row, x, u)
+    if abs(req) <= static:
+        return 1.0, 1.0
+    return 0.0, -1.0 if req > 0.0 else 1.0
+
+
+def switch_motor(stuck, sign, static, hold_row, x, u):
+    """The next motor mode ``(stuck, sign)`` where its guard reaches zero at ``x``.
+
+    Stuck, it breaks away against the holding torque; slipping, it stops
+    (``x[1]`` set to 0, in place) and settles (:func:`settle`).
+    """
+    if stuck != 0.0:
+        return 0.0, -1.0 if holding_torque(hold_row, x, u) > 0.0 else 1.0
+    x[1] = 0.0
+    return settle(static, hold_row, x, u)
+
+
+def initial_motor_mode(static, hold_row, x, u):
+    """The motor mode at the first step: settled when ``w1 = 0``, else slipping its way."""
+    if x[1] == 0.0:
+        return settle(static, hold_row, x, u)
+    return 0.0, math.copysign(1.0, x[1])
 
 
 @dataclass(frozen=True)

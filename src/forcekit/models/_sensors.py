@@ -8,6 +8,17 @@ References
 ----------
 Henriksson 2000, eqs. (7.1)-(7.2) (resolver nonlinearity) and Appendix C (force
 sensor noise and low-pass filtering in the Simulink models).
+
+The measurement functions are written once, as plain numeric functions
+(:func:`quantise`, :func:`position_measure`, :func:`force_filter`): the
+built-in sensors' steppers (and so the Python engine) call them, the compiled
+engine calls their twins compiled from this source (:mod:`forcekit.models.kernels`).
+
+Rounding rule: quantisation rounds half up, ``res * floor(x / res + 0.5)``.
+It commutes with a shift by whole steps (``Q(x + res) = Q(x) + res``), as a
+converter's fixed thresholds do, where round-half-to-even would send exact half
+steps up or down by the parity of the count; it is also one expression in both
+engines (NumPy's ``round`` has no compiled equivalent with the same ties).
 """
 
 from __future__ import annotations
@@ -21,7 +32,34 @@ import numpy as np
 from .._core import validate as v
 from .._core.errors import ParameterError
 
-__all__ = ["PositionSensor", "ForceSensor", "SensorModel", "SensorStepper"]
+__all__ = ["PositionSensor", "ForceSensor", "SensorModel", "SensorStepper", "quantise",
+           "position_measure", "force_filter"]
+
+
+def quantise(value, resolution):
+    """``value`` rounded to a whole number of ``resolution`` steps, half up; unchanged at 0.
+
+    Scalars or arrays (see the module's rounding rule).
+    """
+    if resolution > 0.0:
+        return resolution * np.floor(value / resolution + 0.5)
+    return value
+
+
+def position_measure(q, noise, harmonics, resolution):
+    """The position sensor at one sample: ``Q(q + sum_k a_k sin(k q + b_k) + n)`` (rad).
+
+    ``harmonics`` is the (H, 3) array of (k, a_k, b_k) (:meth:`PositionSensor.harmonics_array`).
+    """
+    qm = q + noise
+    for i in range(harmonics.shape[0]):
+        qm += harmonics[i, 1] * math.sin(harmonics[i, 0] * q + harmonics[i, 2])
+    return quantise(qm, resolution)
+
+
+def force_filter(previous, force, noise, pole):
+    """One step of the force sensor's low-pass: ``a F_f[k-1] + (1 - a)(F[k] + n[k])`` (N)."""
+    return pole * previous + (1.0 - pole) * (force + noise)
 
 
 class SensorStepper(Protocol):
@@ -102,8 +140,8 @@ class PositionSensor:
 
     def start(self, Ts: float, n_samples: int) -> SensorStepper:
         """A stepper drawing this run's noise (``n_samples`` values)."""
-        noise = self.noise(n_samples)
-        return _Stepper(lambda q, k: float(self.measure(q, noise[k])))
+        noise, harmonics, res = self.noise(n_samples), self.harmonics_array(), self.resolution
+        return _Stepper(lambda q, k: float(position_measure(float(q), float(noise[k]), harmonics, res)))
 
     def measure(self, q, noise=0.0):
         """Apply the sensor to true motor angles (vectorised)."""
@@ -111,9 +149,7 @@ class PositionSensor:
         qm = q + noise
         for k, a, b in self.ripple:
             qm = qm + a * np.sin(k * q + b)
-        if self.resolution > 0:
-            qm = self.resolution * np.round(qm / self.resolution)
-        return qm
+        return quantise(qm, self.resolution)
 
 
 @dataclass(frozen=True)
@@ -161,8 +197,7 @@ class ForceSensor:
         filt = [math.nan]
 
         def measure(f: float, k: int) -> float:
-            prev = f if k == 0 else filt[0]
-            filt[0] = a * prev + (1.0 - a) * (f + noise[k])
-            return res * math.floor(filt[0] / res + 0.5) if res > 0 else filt[0]
+            filt[0] = force_filter(f if k == 0 else filt[0], f, float(noise[k]), a)
+            return float(quantise(filt[0], res))
 
         return _Stepper(measure)

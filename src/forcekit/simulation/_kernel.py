@@ -13,195 +13,31 @@ Layout of one run (all arrays float64):
 
 The guard of the contact is ``min(x3 - xc, x3 - xc + (c/k)(x4 - xc'))``: positive
 exactly when the one-sided spring-damper of eq. (5.1) pushes.
+
+Nothing of the hybrid semantics is written here: the plant's sample
+(:func:`._hybrid.advance_sample`: guards, modes, the root finder, the chatter
+limit), the contact force and the sensors (:mod:`forcekit.models.hybrid`) and
+the measurement builder (:mod:`forcekit.control`) are the plain functions the
+Python engine runs, compiled from the same source.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
-from ..control._kernels import controller_step
-from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
-from .._core.expm import expm_scaled
+from .._core.jit import twin
+from ..control import SignalLayout
+from ..control.kernels import controller_step, put_joint, put_time, put_true_state
+from ..models.kernels import contact_force, force_filter, position_measure, quantise
+from . import _hybrid
+from ._hybrid import CHATTER, CHATTER_LIMIT, DIVERGED, OK
 
-OK, DIVERGED, CHATTER = 0, 1, 2
-_MAX_SWITCHES_PER_STEP = 8
-_ROOT_ITER = 100
+__all__ = ["run_core", "run_batch", "OK", "DIVERGED", "CHATTER", "CHATTER_LIMIT"]
 
-
-@njit(cache=True, nogil=True, inline="always")
-def _at(a, i):
-    return a[i] if a.shape[0] > 1 else a[0]
-
-
-@njit(cache=True, nogil=True)
-def _guard(x, xc, xcd, c_over_k):
-    pen = x[2] - xc
-    return min(pen, pen + c_over_k * (x[3] - xcd))
-
-
-@njit(cache=True, nogil=True)
-def _guard_rate(Maug, x, w, xc, xcd, c_over_k):
-    """Time derivative of the guard along the solution in the current mode."""
-    pen = x[2] - xc
-    if pen <= pen + c_over_k * (x[3] - xcd):
-        return x[3]
-    n = x.shape[0]
-    acc = 0.0
-    for j in range(n):
-        acc += Maug[3, j] * x[j]
-    for j in range(w.shape[0]):
-        acc += Maug[3, n + j] * w[j]
-    return x[3] + c_over_k * acc
-
-
-@njit(cache=True, nogil=True)
-def _propagate_frac(Maug, x, w, tau, out):
-    """out = x(tau) from x under held inputs w, by the augmented exponential."""
-    n = x.shape[0]
-    T = expm_scaled(Maug, tau)
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += T[i, j] * x[j]
-        for j in range(w.shape[0]):
-            acc += T[i, n + j] * w[j]
-        out[i] = acc
-
-
-@njit(cache=True, nogil=True)
-def _step_full(Phi, Gam, x, w, out):
-    n = x.shape[0]
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += Phi[i, j] * x[j]
-        for j in range(w.shape[0]):
-            acc += Gam[i, j] * w[j]
-        out[i] = acc
-
-
-@njit(cache=True, nogil=True)
-def _hold(hold_row, x, u):
-    """The torque friction must supply to keep the motor still (Nm)."""
-    acc = 0.0
-    for j in range(x.shape[0]):
-        acc += hold_row[j] * x[j]
-    return -acc - u
-
-
-@njit(cache=True, nogil=True)
-def _fric_guard(fpar, hold_row, fstate, x, u):
-    """Positive while the motor mode holds: s w1 slipping, Fs - |hold| stuck."""
-    if fstate[1] != 0.0:
-        return fpar[2] - abs(_hold(hold_row, x, u))
-    return fstate[2] * x[1]
-
-
-@njit(cache=True, nogil=True)
-def _settle(fpar, hold_row, fstate, x, u):
-    """Motor mode at w1 = 0: stuck if friction can hold it, else slipping the net way."""
-    req = _hold(hold_row, x, u)
-    if abs(req) <= fpar[2]:
-        fstate[1] = 1.0
-    else:
-        fstate[1] = 0.0
-        fstate[2] = -1.0 if req > 0.0 else 1.0
-
-
-@njit(cache=True, nogil=True)
-def _switch_motor(fpar, hold_row, fstate, x, u):
-    """The motor's next mode where its guard reaches zero at x (w1 set to 0 if it stops)."""
-    if fstate[1] != 0.0:
-        fstate[1] = 0.0
-        fstate[2] = -1.0 if _hold(hold_row, x, u) > 0.0 else 1.0
-    else:
-        x[1] = 0.0
-        _settle(fpar, hold_row, fstate, x, u)
-
-
-@njit(cache=True, nogil=True)
-def _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c,
-                      c_over_k, locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev,
-                      w, xe, xm, xb):
-    """One sample of the plant with contact and stick-slip friction (state x updated in place).
-
-    The semantics of :class:`~forcekit.simulation._stepper.PlantStepper`:
-    slipping, Coulomb friction offsets the held torque (``u - Fc s``); stuck,
-    the motor's rows are held (the ``_s`` matrices).  A switch inside a step is
-    bracketed by bisection on the exact solution (the earliest of the contact
-    and motor guards), and the propagation restarts just past it.
-    ``w``, ``xe``, ``xm``, ``xb`` are the caller's scratch arrays.  Returns
-    (status, n_events, t).
-    """
-    if fstate[0] == 0.0:
-        fstate[0] = 1.0
-        if x[1] == 0.0:
-            _settle(fpar, hold_row, fstate, x, u)
-        else:
-            fstate[1] = 0.0
-            fstate[2] = 1.0 if x[1] > 0.0 else -1.0
-    for jj in range(n_sub):
-        j = j0 + jj
-        xc, xcd = _at(xc_a, j), _at(xcd_a, j)
-        w[2] = _at(fext_a, j)
-        tau_left = h
-        done = False
-        for _sw in range(64):
-            if _fric_guard(fpar, hold_row, fstate, x, u) < 0.0:
-                # the held torque breaks the motor away (or it no longer holds) at once
-                _switch_motor(fpar, hold_row, fstate, x, u)
-            mode = 1 if _guard(x, xc, xcd, c_over_k) > 0.0 else 0
-            stuck = fstate[1] != 0.0
-            w[0] = u if stuck else u - fpar[1] * fstate[2]
-            w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
-            M = Maug_s[mode] if stuck else Maug[mode]
-            if tau_left == h:
-                if stuck:
-                    _step_full(Phi_s[mode], Gam_s[mode], x, w, xe)
-                else:
-                    _step_full(Phi[mode], Gam[mode], x, w, xe)
-            else:
-                _propagate_frac(M, x, w, tau_left, xe)
-            c_ch = locate and (1 if _guard(xe, xc, xcd, c_over_k) > 0.0 else 0) != mode
-            m_ch = _fric_guard(fpar, hold_row, fstate, xe, u) < 0.0
-            if not c_ch and not m_ch:
-                x[:] = xe
-                done = True
-                break
-            # bracket the earliest switch: nothing changed at a, something at b
-            a, b = 0.0, tau_left
-            xb[:] = xe
-            for _ in range(_ROOT_ITER):
-                tm = 0.5 * (a + b)
-                _propagate_frac(M, x, w, tm, xm)
-                changed = (locate and (1 if _guard(xm, xc, xcd, c_over_k) > 0.0 else 0) != mode) \
-                    or _fric_guard(fpar, hold_row, fstate, xm, u) < 0.0
-                if changed:
-                    b = tm
-                    xb[:] = xm
-                else:
-                    a = tm
-                if b - a <= 4e-12 * h:
-                    break
-            t_ev = j * h + (h - tau_left) + b
-            if _fric_guard(fpar, hold_row, fstate, xb, u) < 0.0:
-                _switch_motor(fpar, hold_row, fstate, xb, u)
-            if locate and (1 if _guard(xb, xc, xcd, c_over_k) > 0.0 else 0) != mode:
-                if n_ev < events.shape[0]:
-                    events[n_ev, 0] = t_ev
-                    events[n_ev, 1] = 1.0 - mode
-                n_ev += 1
-            x[:] = xb
-            tau_left -= b
-            if tau_left <= 1e-14 * h:
-                done = True
-                break
-        if not done:
-            return CHATTER, n_ev, j * h
-    return OK, n_ev, (j0 + n_sub) * h
+_M_SIZE = SignalLayout(n_joints=1).size
+_at = twin(_hybrid.at)
+_advance_sample = twin(_hybrid.advance_sample)
 
 
 @njit(cache=True, nogil=True)
@@ -213,12 +49,13 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
 
     ``fpar = [on, Fc, Fs]`` switches on the motor's stick-slip friction, with
     ``hold_row`` (row 1 of A over B[1]) and the stuck-motor matrices
-    ``Phi_s, Gam_s, Maug_s`` (see :func:`_advance_friction`).
+    ``Phi_s, Gam_s, Maug_s`` (see :func:`._hybrid.advance_sample`).
     """
     n = x0.shape[0]
-    friction = fpar[0] != 0.0
     fstate = np.zeros(3)          # decided, stuck, sign
-    xm, xb = np.empty(n), np.empty(n)     # scratch of the friction branch
+    fevents = np.empty((0, 2))    # stick-slip switches are counted, not kept
+    n_fev = 0
+    xm, xb, xt = np.empty(n), np.empty(n), np.empty(n)
     k_c, c_c, g_c = cpar[0], cpar[1], cpar[2]
     c_over_k = c_c / k_c
     locate = g_c != 0.0
@@ -226,7 +63,7 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
     x = x0.copy()
     xe = np.empty(n)
     w = np.zeros(3)
-    m = np.empty(M_SIZE)
+    m = np.empty(_M_SIZE)
     n_ev = 0
     fmax = 0.0
     f_filt = 0.0
@@ -234,12 +71,8 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
     for kk in range(n_samples + 1):
         j0 = kk * n_sub
         t = kk * n_sub * h
-        xc, xcd = _at(xc_a, j0), _at(xcd_a, j0)
-        # --- true contact force and divergence check at the sample
-        pen = x[2] - xc
-        force = _at(fext_a, j0)  # the end effector feels the external force too
-        if pen > 0.0:
-            force += max(k_c * pen + c_c * (x[3] - xcd), 0.0)
+        # --- true force at the end effector (contact plus external) and divergence check
+        force = contact_force(x[2], x[3], _at(xc_a, j0), _at(xcd_a, j0), k_c, c_c) + _at(fext_a, j0)
         fmax = max(fmax, force)
         bad = False
         for i in range(n):
@@ -248,19 +81,9 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         if bad:
             return DIVERGED, n_ev, t, fmax
         # --- sensors
-        q = x[0]
-        qm = q + _at(q_noise, kk)
-        for hh in range(harm.shape[0]):
-            qm += harm[hh, 1] * math.sin(harm[hh, 0] * q + harm[hh, 2])
-        if q_res > 0.0:
-            qm = q_res * math.floor(qm / q_res + 0.5)
-        fn = force + _at(f_noise, kk)
-        if kk == 0:
-            f_filt = force
-        f_filt = f_pole * f_filt + (1.0 - f_pole) * fn
-        fm = f_filt
-        if f_res > 0.0:
-            fm = f_res * math.floor(fm / f_res + 0.5)
+        qm = position_measure(x[0], _at(q_noise, kk), harm, q_res)
+        f_filt = force_filter(force if kk == 0 else f_filt, force, _at(f_noise, kk), f_pole)
+        fm = quantise(f_filt, f_res)
         if record:
             for i in range(n):
                 rec_x[kk, i] = x[i]
@@ -270,87 +93,20 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         if kk == n_samples:
             break
         # --- controller
-        m[M_T] = t
-        m[M_Q] = qm
-        m[M_F] = fm
-        m[M_R] = _at(ref_a, kk)
-        for i in range(4):
-            m[M_X + i] = x[i] if allow_true else math.nan
+        put_time(m, t)
+        put_joint(m, 1, 0, qm, fm, _at(ref_a, kk))
+        put_true_state(m, 1, 0, x, allow_true)
         u = controller_step(kind, cp, cs, m)
         u = min(max(u, -umax), umax)
         if record:
             rec_u[kk] = u
-        w[0] = u
-        if friction:
-            st, n_ev, t_ev = _advance_friction(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h,
-                                               n_sub, k_c, c_c, c_over_k, locate, xc_a, xcd_a,
-                                               fext_a, fpar, hold_row, fstate, events, n_ev,
-                                               w, xe, xm, xb)
-            if st != OK:
-                return st, n_ev, t_ev, fmax
-            continue
-        # --- plant over the sample, internal step by internal step
-        for jj in range(n_sub):
-            j = j0 + jj
-            xc, xcd = _at(xc_a, j), _at(xcd_a, j)
-            w[2] = _at(fext_a, j)
-            tau_left = h
-            switches = 0
-            while True:
-                mode = 1 if _guard(x, xc, xcd, c_over_k) > 0.0 else 0
-                w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
-                if tau_left == h:
-                    _step_full(Phi[mode], Gam[mode], x, w, xe)
-                else:
-                    _propagate_frac(Maug[mode], x, w, tau_left, xe)
-                new_mode = 1 if _guard(xe, xc, xcd, c_over_k) > 0.0 else 0
-                if not locate or new_mode == mode:
-                    break
-                # locate the switch in (0, tau_left): Newton on the exact
-                # solution, safeguarded by the bracket [a, b] (old mode at a,
-                # new mode at b), bisection when a step leaves it
-                a, b = 0.0, tau_left
-                xb = xe.copy()
-                xm = np.empty(n)
-                g0 = _guard(x, xc, xcd, c_over_k)
-                d0 = _guard_rate(Maug[mode], x, w, xc, xcd, c_over_k)
-                tm = -g0 / d0 if d0 != 0.0 else 0.5 * b
-                if not (a < tm < b):
-                    tm = 0.5 * (a + b)
-                for _ in range(_ROOT_ITER):
-                    _propagate_frac(Maug[mode], x, w, tm, xm)
-                    gm = _guard(xm, xc, xcd, c_over_k)
-                    old_side = (gm > 0.0) == (mode == 1)
-                    if old_side:
-                        a = tm
-                    else:
-                        b = tm
-                        xb[:] = xm
-                    if b - a <= 4e-12 * h:
-                        break
-                    dm = _guard_rate(Maug[mode], xm, w, xc, xcd, c_over_k)
-                    tn = tm - gm / dm if dm != 0.0 else -1.0
-                    if abs(tn - tm) <= 1e-12 * h:
-                        # converged: step just across the root to close the bracket
-                        tn = tn + 1e-12 * h if old_side else tn - 1e-12 * h
-                    if not (a < tn < b):
-                        tn = 0.5 * (a + b)
-                    tm = tn
-                # continue just past the switch, in the new mode
-                x[:] = xb
-                t_ev = j * h + (h - tau_left) + b
-                if n_ev < events.shape[0]:
-                    events[n_ev, 0] = t_ev
-                    events[n_ev, 1] = 1.0 - mode
-                n_ev += 1
-                tau_left -= b
-                switches += 1
-                if switches > _MAX_SWITCHES_PER_STEP:
-                    return CHATTER, n_ev, t_ev, fmax
-                if tau_left <= 1e-14 * h:
-                    xe[:] = x
-                    break
-            x[:] = xe
+        # --- plant over the sample
+        st, n_ev, n_fev, t_end = _advance_sample(
+            Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c, c_over_k, locate,
+            xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents, n_fev,
+            w, xe, xm, xb, xt)
+        if st != OK:
+            return st, n_ev, t_end, fmax
     x0[:] = x  # hand the final state back
     return OK, n_ev, n_samples * n_sub * h, fmax
 
@@ -394,8 +150,9 @@ def run_batch(Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a,
         t_end[i] = te
         fmax[i] = fm
         xf = x0[i]
-        pen = xf[2] - _at(xc_a[i], xc_a.shape[1] - 1)
+        xc_end = _at(xc_a[i], xc_a.shape[1] - 1)
         f_end = _at(fext_a, fext_a.shape[0] - 1)
-        if pen > 0.0:
-            f_end = max(cpar[i, 0] * pen + cpar[i, 1] * (xf[3] - _at(xcd_a[i], xcd_a.shape[1] - 1)), 0.0)
+        if xf[2] - xc_end > 0.0:   # in contact: the contact force (without F_ext, as before)
+            f_end = contact_force(xf[2], xf[3], xc_end, _at(xcd_a[i], xcd_a.shape[1] - 1),
+                                  cpar[i, 0], cpar[i, 1])
         force_end[i] = f_end

@@ -24,7 +24,7 @@ import numpy as np
 from .._core import validate as v
 from .._core.errors import DivergenceError, ParameterError
 from ..control._controller import Controller
-from ..control._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
+from ..control import SignalLayout, put_joint, put_time, put_true_state
 from ..models._contact import ContactSpring
 from ..models._friction import JointFriction
 from ..models._lti_plant import PlantConversion, as_plant
@@ -299,7 +299,7 @@ def _raise_status(status: int, t_fail: float, run: _Run) -> None:
     if status == _kernel.CHATTER:
         raise DivergenceError(
             f"contact or stick-slip chattering at t = {t_fail:.6g} s: more than "
-            f"{_kernel._MAX_SWITCHES_PER_STEP} switches in one internal step",
+            f"{_kernel.CHATTER_LIMIT} switches in one internal step",
             time=t_fail,
         )
 
@@ -343,7 +343,7 @@ def _run_python(run: _Run, controller, max_events: int) -> dict[str, np.ndarray]
     X, U, F, QM, FM = np.empty((N + 1, n)), np.empty(N), np.empty(N + 1), np.empty(N + 1), np.empty(N + 1)
     x = run.x0.copy()
     state = controller.initial_state(float(x[0]), float(run.ref[0]))
-    m = np.empty(M_SIZE)
+    m = np.empty(SignalLayout(n_joints=1).size)
     q_sensor = run.position_sensor.start(g.Ts, N + 1)
     f_sensor = run.force_sensor.start(g.Ts, N + 1)
     for kk in range(N + 1):
@@ -356,8 +356,9 @@ def _run_python(run: _Run, controller, max_events: int) -> dict[str, np.ndarray]
         X[kk], F[kk], QM[kk], FM[kk] = x, force, qm, fm
         if kk == N:
             break
-        m[M_T], m[M_Q], m[M_F], m[M_R] = t, qm, fm, run.ref[kk] if run.ref.size > 1 else run.ref[0]
-        m[M_X:M_X + 4] = x[:4] if run.allow_true_state else math.nan
+        put_time(m, t)
+        put_joint(m, 1, 0, qm, fm, run.ref[kk] if run.ref.size > 1 else run.ref[0])
+        put_true_state(m, 1, 0, x, run.allow_true_state)
         u = float(np.clip(controller.step(state, m), -run.torque_limit, run.torque_limit))
         U[kk] = u
         x = plant.advance(x, u, kk)

@@ -1,0 +1,261 @@
+"""One sample of the hybrid plant, written once for both engines: modes, guards, events.
+
+The plant between events is linear with held inputs ``w = [u_eff, -(k xc + c xc'),
+F_ext]`` (see :mod:`._plan`); its modes are the contact's (free, pushing) and,
+with :class:`~forcekit.models.JointFriction`, the motor's (slipping with a sign,
+or stuck).  Each internal step is propagated exactly in the current mode; when a
+guard (a witness function of :mod:`forcekit.models.hybrid`, declared once with
+its direction) is triggered at the end, the earliest switch is located by
+:func:`locate_switch` on the exact solution, the mode switches there, and the
+propagation goes on from just past the root.
+
+Every function here is plain numeric code (scalars and arrays in, no Python
+objects): the Python engine (:class:`._stepper.PlantStepper`) calls it as it
+is, the compiled engine (:mod:`._kernel`) calls its twin compiled from this
+source (:func:`forcekit._core.jit.twin`), so both engines share one semantics:
+one chatter limit (:data:`CHATTER_LIMIT`), one root finder, one rounding rule
+(the sensors', :func:`forcekit.models.hybrid.quantise`).
+
+References
+----------
+Drake, ``systems::WitnessFunction`` (guards with a direction, isolated by root
+finding); D. Karnopp, ASME J. Dyn. Syst. Meas. Control 107(1), 1985 (stick-slip);
+M. Dowell, P. Jarratt, "A modified regula falsi method for computing the root of
+an equation", BIT 11, 1971 (the Illinois method).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._core.expm import expm_scaled
+from ..models.hybrid import (
+    CONTACT_GUARD_DIRECTION,
+    CROSSES_ZERO,
+    MOTOR_GUARD_DIRECTION,
+    contact_guard,
+    initial_motor_mode,
+    motor_guard,
+    switch_motor,
+)
+
+__all__ = ["CHATTER_LIMIT", "OK", "DIVERGED", "CHATTER", "advance_sample", "locate_switch"]
+
+#: Run status codes (both engines).
+OK, DIVERGED, CHATTER = 0, 1, 2
+#: Most mode switches (contact and stick-slip together) in one internal step; more is chattering.
+CHATTER_LIMIT = 64
+#: Width (a fraction of the internal step) to which a switch is bracketed.
+ROOT_TOLERANCE = 4e-12
+#: Most iterations of the root finder.
+ROOT_ITERATIONS = 100
+#: The guards :func:`witness` evaluates.
+CONTACT, MOTOR = 0, 1
+
+
+def at(a, i):
+    """Sample ``i`` of a sampled signal; a length-1 array is a constant."""
+    return a[i] if a.shape[0] > 1 else a[0]
+
+
+def step_full(Phi, Gam, x, w, out):
+    """out = Phi x + Gam w: one whole internal step with the precomputed matrices."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Phi[i, j] * x[j]
+        for j in range(w.shape[0]):
+            acc += Gam[i, j] * w[j]
+        out[i] = acc
+
+
+def propagate(Maug, x, w, tau, out):
+    """out = x(tau) from x under the held inputs w, by the augmented exponential (Van Loan)."""
+    n = x.shape[0]
+    T = expm_scaled(Maug, tau)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += T[i, j] * x[j]
+        for j in range(w.shape[0]):
+            acc += T[i, n + j] * w[j]
+        out[i] = acc
+
+
+def oriented(direction, mode, g):
+    """A guard value as ``(value, triggered)``: value > 0 on the side of the current mode.
+
+    CROSSES_ZERO guards define the mode (``g > 0`` is mode 1): any change is an
+    event.  POSITIVE_THEN_NEGATIVE guards end the mode where ``g < 0``.
+    """
+    if direction == CROSSES_ZERO:
+        if mode == 1:
+            return g, not (g > 0.0)
+        return -g, g > 0.0
+    return g, g < 0.0
+
+
+def witness(kind, mode, x, xc, xcd, c_over_k, fstate, fpar, hold_row, u):
+    """The contact's (``kind`` CONTACT) or the motor's (MOTOR) guard at x, as :func:`oriented`."""
+    if kind == CONTACT:
+        return oriented(CONTACT_GUARD_DIRECTION, mode, contact_guard(x[2], x[3], xc, xcd, c_over_k))
+    return oriented(MOTOR_GUARD_DIRECTION, mode,
+                    motor_guard(fstate[1], fstate[2], fpar[2], hold_row, x, u))
+
+
+def locate_switch(kind, mode, M, x, w, tau_end, xe, tol, xc, xcd, c_over_k, fstate, fpar,
+                  hold_row, u, xb, xm):
+    """The first time in (0, tau_end] where guard ``kind`` triggers, bracketed to ``tol``.
+
+    The guard holds at ``x`` (time 0) and is triggered at ``xe`` (``tau_end``).
+    Illinois regula falsi on the exact solution (secant points kept ``tol/2``
+    inside the bracket, so it closes from both sides; a bisection when three
+    points leave it over half as wide).  Returns the bracket's right end ``b``
+    (the guard triggered there) and writes ``x(b)`` into ``xb``; ``xm`` is
+    scratch.  One root finder for every guard of both engines.
+    """
+    a, b = 0.0, tau_end
+    va, _ = witness(kind, mode, x, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
+    vb, _ = witness(kind, mode, xe, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
+    for i in range(x.shape[0]):
+        xb[i] = xe[i]
+    side = 0
+    slow = 0
+    for _ in range(ROOT_ITERATIONS):
+        width = b - a
+        if width <= tol:
+            break
+        if slow >= 3 or not (va > vb):
+            t = 0.5 * (a + b)
+            slow = 0
+        else:
+            t = a + width * (va / (va - vb))
+        t = min(max(t, a + 0.5 * tol), b - 0.5 * tol)
+        propagate(M, x, w, t, xm)
+        v, triggered = witness(kind, mode, xm, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
+        if triggered:
+            b, vb = t, v
+            for i in range(x.shape[0]):
+                xb[i] = xm[i]
+            if side == 1:
+                va *= 0.5          # Illinois: the stale end's value halved
+            side = 1
+        else:
+            a, va = t, v
+            if side == -1:
+                vb *= 0.5
+            side = -1
+        slow = slow + 1 if b - a > 0.5 * width else 0
+    return b
+
+
+def record(events, n, t, value):
+    """Keep event ``n`` (time, value) if there is room; the count goes on regardless."""
+    if n < events.shape[0]:
+        events[n, 0] = t
+        events[n, 1] = value
+    return n + 1
+
+
+def motor_mode(fstate):
+    """The motor mode as one number: 0 stuck, +1/-1 slipping."""
+    return 0.0 if fstate[1] != 0.0 else fstate[2]
+
+
+def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c, c_over_k,
+                   locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
+                   n_fev, w, xe, xm, xb, xt):
+    """Advance ``x`` (in place) over the ``n_sub`` internal steps of one sample under torque ``u``.
+
+    Parameters: the free/contact step matrices ``Phi, Gam`` and generators
+    ``Maug`` (2 modes), their stuck-motor versions ``Phi_s, Gam_s, Maug_s``;
+    the first internal step ``j0``, its length ``h``; the contact ``k_c, c_c``
+    and whether its switches act on the plant (``locate``: lever arm != 0);
+    the sampled surface ``xc_a, xcd_a`` and external force ``fext_a``;
+    friction ``fpar = [on, Fc, Fs]`` with ``hold_row`` and the motor mode
+    ``fstate = [decided, stuck, sign]`` (updated); the event tables
+    ``events`` (time, new contact mode) and ``fevents`` (time, new motor mode)
+    with their counts; scratch arrays ``w`` (3) and ``xe, xm, xb, xt`` (n).
+
+    Returns ``(status, n_ev, n_fev, t)``: OK and the sample's end, or CHATTER
+    and the internal step where more than :data:`CHATTER_LIMIT` switches piled up.
+    """
+    friction = fpar[0] != 0.0
+    if friction and fstate[0] == 0.0:
+        stuck0, sign0 = initial_motor_mode(fpar[2], hold_row, x, u)
+        fstate[0], fstate[1], fstate[2] = 1.0, stuck0, sign0
+    tol = ROOT_TOLERANCE * h
+    n = x.shape[0]
+    for jj in range(n_sub):
+        j = j0 + jj
+        xc, xcd = at(xc_a, j), at(xcd_a, j)
+        w[2] = at(fext_a, j)
+        tau_left = h
+        done = False
+        for _sw in range(CHATTER_LIMIT):
+            t_now = j * h + (h - tau_left)
+            if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, x, u) < 0.0:
+                # the held torque breaks the motor away (or it no longer holds) at once
+                stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, x, u)
+                fstate[1], fstate[2] = stuck1, sign1
+                n_fev = record(fevents, n_fev, t_now, motor_mode(fstate))
+            mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
+            stuck = friction and fstate[1] != 0.0
+            if friction and not stuck:
+                w[0] = u - fpar[1] * fstate[2]       # Coulomb friction offsets the torque
+            else:
+                w[0] = u
+            w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+            if tau_left == h:                        # a whole step: the precomputed matrices
+                if stuck:
+                    step_full(Phi_s[mode], Gam_s[mode], x, w, xe)
+                else:
+                    step_full(Phi[mode], Gam[mode], x, w, xe)
+            elif stuck:
+                propagate(Maug_s[mode], x, w, tau_left, xe)
+            else:
+                propagate(Maug[mode], x, w, tau_left, xe)
+            contact_hit = False
+            if locate:
+                _, contact_hit = witness(CONTACT, mode, xe, xc, xcd, c_over_k, fstate, fpar,
+                                         hold_row, u)
+            motor_hit = False
+            if friction:
+                _, motor_hit = witness(MOTOR, mode, xe, xc, xcd, c_over_k, fstate, fpar,
+                                       hold_row, u)
+            if not contact_hit and not motor_hit:
+                for i in range(n):
+                    x[i] = xe[i]
+                done = True
+                break
+            M = Maug_s[mode] if stuck else Maug[mode]
+            t_c = math.inf
+            t_m = math.inf
+            if contact_hit:
+                t_c = locate_switch(CONTACT, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
+                                    fstate, fpar, hold_row, u, xb, xm)
+            if motor_hit:
+                t_m = locate_switch(MOTOR, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
+                                    fstate, fpar, hold_row, u, xt, xm)
+            tau = t_c
+            if t_m <= t_c:                           # the motor's switch comes first
+                tau = t_m
+                for i in range(n):
+                    xb[i] = xt[i]
+            # every guard triggered at the switch changes its mode there
+            if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xb, u) < 0.0:
+                stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, xb, u)
+                fstate[1], fstate[2] = stuck1, sign1
+                n_fev = record(fevents, n_fev, t_now + tau, motor_mode(fstate))
+            if locate and (1 if contact_guard(xb[2], xb[3], xc, xcd, c_over_k) > 0.0 else 0) != mode:
+                n_ev = record(events, n_ev, t_now + tau, 1.0 - mode)
+            for i in range(n):
+                x[i] = xb[i]
+            tau_left -= tau
+            if tau_left <= 1e-14 * h:
+                done = True
+                break
+        if not done:
+            return CHATTER, n_ev, n_fev, j * h
+    return OK, n_ev, n_fev, (j0 + n_sub) * h
