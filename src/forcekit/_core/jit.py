@@ -65,11 +65,21 @@ purge_stale_cache()
 _TWINS: dict = {}
 
 
+def inline(fn):
+    """Mark a plain function to be inlined where its compiled twin is called (a small one in a hot loop).
+
+    The function itself is returned unchanged: Python callers see no difference.
+    """
+    fn.__forcekit_inline__ = True
+    return fn
+
+
 def twin(fn):
     """The compiled twin of the plain function ``fn`` (``numba.njit``, cached, no GIL), made once.
 
     Globals of ``fn`` that are plain forcekit functions are replaced by their own
-    twins (recursively); compiled functions, modules and constants are kept.
+    twins (recursively); compiled functions, modules and constants are kept.  A
+    function marked with :func:`inline` is inlined into its compiled callers.
     """
     found = _TWINS.get(fn)
     if found is not None:
@@ -85,6 +95,7 @@ def twin(fn):
             env[name] = twin(g)
     copy = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
     copy.__qualname__, copy.__module__, copy.__doc__ = fn.__qualname__, fn.__module__, fn.__doc__
-    compiled = njit(cache=True, nogil=True)(copy)
+    options = {"inline": "always"} if getattr(fn, "__forcekit_inline__", False) else {}
+    compiled = njit(cache=True, nogil=True, **options)(copy)
     _TWINS[fn] = compiled
     return compiled

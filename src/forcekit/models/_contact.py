@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._core import validate as v
+from .._core.jit import inline
 from .._core.deprecation import renamed_keyword
 
 __all__ = ["ContactSpring", "IRB2000_LEVER_ARM", "contact_guard", "contact_force",
@@ -48,6 +49,7 @@ CROSSES_ZERO, POSITIVE_THEN_NEGATIVE = 0, 1
 CONTACT_GUARD_DIRECTION = CROSSES_ZERO
 
 
+@inline
 def contact_guard(x3, x4, xc, xcd, c_over_k):
     """Witness of the contact: positive exactly when the spring-damper of (5.1) pushes.
 
@@ -59,6 +61,7 @@ def contact_guard(x3, x4, xc, xcd, c_over_k):
     return min(pen, pen + c_over_k * (x4 - xcd))
 
 
+@inline
 def contact_force(x3, x4, xc, xcd, k, damping):
     """Contact force (N) of (5.1) at one instant (scalars)."""
     pen = x3 - xc

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import math
 
 from .._core import validate as v
+from .._core.jit import inline
 from .._core.errors import ParameterError
 from ._contact import POSITIVE_THEN_NEGATIVE
 
@@ -50,6 +51,7 @@ __all__ = ["JointFriction", "holding_torque", "motor_guard", "settle", "switch_m
 MOTOR_GUARD_DIRECTION = POSITIVE_THEN_NEGATIVE
 
 
+@inline
 def holding_torque(hold_row, x, u):
     """The torque (Nm) friction must supply to keep the motor still at ``x`` under ``u``.
 
@@ -62,6 +64,7 @@ def holding_torque(hold_row, x, u):
     return -acc - u
 
 
+@inline
 def motor_guard(stuck, sign, static, hold_row, x, u):
     """Witness of the motor mode: ``Fs - |hold|`` while stuck, ``sign * w1`` while slipping.
 
@@ -72,6 +75,7 @@ def motor_guard(stuck, sign, static, hold_row, x, u):
     return sign * x[1]
 
 
+@inline
 def settle(static, hold_row, x, u):
     """The motor mode at w1 = 0: ``(stuck, sign)``, stuck if friction can hold it.
 
@@ -83,6 +87,7 @@ def settle(static, hold_row, x, u):
     return 0.0, -1.0 if req > 0.0 else 1.0
 
 
+@inline
 def switch_motor(stuck, sign, static, hold_row, x, u):
     """The next motor mode ``(stuck, sign)`` where its guard reaches zero at ``x``.
 
@@ -95,6 +100,7 @@ def switch_motor(stuck, sign, static, hold_row, x, u):
     return settle(static, hold_row, x, u)
 
 
+@inline
 def initial_motor_mode(static, hold_row, x, u):
     """The motor mode at the first step: settled when ``w1 = 0``, else slipping its way."""
     if x[1] == 0.0:

@@ -30,12 +30,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .._core import validate as v
+from .._core.jit import inline
 from .._core.errors import ParameterError
 
 __all__ = ["PositionSensor", "ForceSensor", "SensorModel", "SensorStepper", "quantise",
            "position_measure", "force_filter"]
 
 
+@inline
 def quantise(value, resolution):
     """``value`` rounded to a whole number of ``resolution`` steps, half up; unchanged at 0.
 
@@ -46,6 +48,7 @@ def quantise(value, resolution):
     return value
 
 
+@inline
 def position_measure(q, noise, harmonics, resolution):
     """The position sensor at one sample: ``Q(q + sum_k a_k sin(k q + b_k) + n)`` (rad).
 
@@ -57,6 +60,7 @@ def position_measure(q, noise, harmonics, resolution):
     return quantise(qm, resolution)
 
 
+@inline
 def force_filter(previous, force, noise, pole):
     """One step of the force sensor's low-pass: ``a F_f[k-1] + (1 - a)(F[k] + n[k])`` (N)."""
     return pole * previous + (1.0 - pole) * (force + noise)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 from .._core.expm import expm_scaled
+from .._core.jit import inline
 from ..models.hybrid import (
     CONTACT_GUARD_DIRECTION,
     CROSSES_ZERO,
@@ -53,6 +54,7 @@ ROOT_ITERATIONS = 100
 CONTACT, MOTOR = 0, 1
 
 
+@inline
 def at(a, i):
     """Sample ``i`` of a sampled signal; a length-1 array is a constant."""
     return a[i] if a.shape[0] > 1 else a[0]
@@ -83,6 +85,7 @@ def propagate(Maug, x, w, tau, out):
         out[i] = acc
 
 
+@inline
 def oriented(direction, mode, g):
     """A guard value as ``(value, triggered)``: value > 0 on the side of the current mode.
 
@@ -96,6 +99,7 @@ def oriented(direction, mode, g):
     return g, g < 0.0
 
 
+@inline
 def witness(kind, mode, x, xc, xcd, c_over_k, fstate, fpar, hold_row, u):
     """The contact's (``kind`` CONTACT) or the motor's (MOTOR) guard at x, as :func:`oriented`."""
     if kind == CONTACT:
@@ -150,6 +154,7 @@ def locate_switch(kind, mode, M, x, w, tau_end, xe, tol, xc, xcd, c_over_k, fsta
     return b
 
 
+@inline
 def record(events, n, t, value):
     """Keep event ``n`` (time, value) if there is room; the count goes on regardless."""
     if n < events.shape[0]:
@@ -158,11 +163,13 @@ def record(events, n, t, value):
     return n + 1
 
 
+@inline
 def motor_mode(fstate):
     """The motor mode as one number: 0 stuck, +1/-1 slipping."""
     return 0.0 if fstate[1] != 0.0 else fstate[2]
 
 
+@inline
 def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c, c_over_k,
                    locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
                    n_fev, w, xe, xm, xb, xt):
@@ -216,14 +223,11 @@ def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c
                 propagate(Maug_s[mode], x, w, tau_left, xe)
             else:
                 propagate(Maug[mode], x, w, tau_left, xe)
-            contact_hit = False
-            if locate:
-                _, contact_hit = witness(CONTACT, mode, xe, xc, xcd, c_over_k, fstate, fpar,
-                                         hold_row, u)
-            motor_hit = False
-            if friction:
-                _, motor_hit = witness(MOTOR, mode, xe, xc, xcd, c_over_k, fstate, fpar,
-                                       hold_row, u)
+            # the guards at the end of the step (directions: the contact's mode changed,
+            # the motor's guard below zero)
+            contact_hit = locate and (1 if contact_guard(xe[2], xe[3], xc, xcd, c_over_k) > 0.0
+                                      else 0) != mode
+            motor_hit = friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xe, u) < 0.0
             if not contact_hit and not motor_hit:
                 for i in range(n):
                     x[i] = xe[i]
