@@ -19,6 +19,7 @@ reproduce: $(STAMP)
 	$(BIN)/forcekit reproduce --out $(OUT) --overwrite
 
 test: $(STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -m "not slow" -q -n auto
 
 test-slow: $(STAMP)

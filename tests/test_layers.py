@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -19,10 +20,6 @@ import forcekit
 ROOT = Path(__file__).resolve().parents[1]
 SRC = str(Path(forcekit.__file__).resolve().parents[1])
 LINT = Path(sys.executable).with_name("lint-imports")
-UPPER = ("studies", "report", "cli", "analysis")
-# Read by slot number until the controllers expose named views of their state
-# (the controller contract, issue 10 item 2): the only private imports left above.
-AWAITING_STATE_VIEWS = {("report._figures", "control._layout"), ("studies._metrics", "control._layout")}
 
 pytestmark = pytest.mark.skipif(not LINT.exists() or not (ROOT / "pyproject.toml").is_file(),
                                 reason="import-linter (the test extra) and the source tree are needed")
@@ -42,17 +39,27 @@ def _private_imports(output: str) -> set[tuple[str, str]]:
     return set(re.findall(r"^- forcekit\.(\S+) -> forcekit\.(\S+)", section, re.M))
 
 
-@pytest.mark.xfail(strict=False, reason="the lower stages (simulation, runtime, multibody, "
-                   "identification, models) still import private modules; remove once they do not")
 def test_lint_imports_passes(lint):
     assert lint.returncode == 0, lint.stdout + lint.stderr
+    for contract in ("Stages import only the stages below them",
+                     "No stage imports another stage's private modules",
+                     "No import cycles between stages"):
+        assert f"{contract} KEPT" in lint.stdout, lint.stdout
 
 
-def test_the_layers_are_kept(lint):
-    assert "Stages import only the stages below them KEPT" in lint.stdout, lint.stdout
-
-
-def test_the_upper_stages_import_no_private_module(lint):
-    assert "Analyzed" in lint.stdout, lint.stdout + lint.stderr
-    broken = {(a, b) for a, b in _private_imports(lint.stdout) if a.split(".")[0] in UPPER}
-    assert broken <= AWAITING_STATE_VIEWS, sorted(broken - AWAITING_STATE_VIEWS)
+def test_the_contracts_catch_an_upward_and_a_private_import(tmp_path):
+    """The same contracts over a copy of the source with two bad imports added: both are named."""
+    shutil.copytree(Path(SRC) / "forcekit", tmp_path / "src" / "forcekit",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    (tmp_path / "src" / "forcekit" / "models" / "_upward.py").write_text(
+        "from ..report import draw_figure  # noqa: F401\n"
+        "from ..simulation._hybrid import advance_sample  # noqa: F401\n")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "src"))
+    done = subprocess.run([str(LINT), "--no-cache", "--no-logo"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode != 0
+    assert "Stages import only the stages below them BROKEN" in done.stdout, done.stdout
+    assert "forcekit.models._upward -> forcekit.report" in done.stdout
+    assert ("forcekit.models._upward", "forcekit.simulation._hybrid") in {
+        ("forcekit." + a, "forcekit." + b) for a, b in _private_imports(done.stdout)}
