@@ -39,6 +39,10 @@ from ._signals import SignalLayout, put_joint, put_time, put_true_state, put_wre
 M_T, M_Q, M_F, M_R, M_X = 0, 1, 2, 3, 4
 M_SIZE = 8
 
+_ONE_JOINT = SignalLayout(1)
+_ONE_JOINT_SIZE = _ONE_JOINT.size
+_NO_STATE = (math.nan,) * 4
+
 __all__ = ["Measurement", "Command", "Wrench", "WrenchFrame", "M_T", "M_Q", "M_F", "M_R", "M_X",
            "M_SIZE"]
 
@@ -233,6 +237,17 @@ class Measurement:
     # --- as a vector ------------------------------------------------------------
     def to_array(self, out: np.ndarray | None = None) -> np.ndarray:
         """Write the measurement vector of :attr:`layout` into ``out`` (allocated if None)."""
+        if self.wrench is None and type(self.position) is float:
+            # one joint given as numbers (every sample of a one-joint loop): the builder alone
+            if out is None:
+                out = np.empty(_ONE_JOINT_SIZE)
+            elif len(out) != _ONE_JOINT_SIZE:
+                _ONE_JOINT.check(out)
+            put_time(out, self.t)
+            put_joint(out, 1, 0, self.position, self.force, self.reference)
+            x = self.true_state
+            put_true_state(out, 1, 0, _NO_STATE if x is None else x, x is not None)
+            return out
         layout = self.layout
         if out is None:
             out = np.empty(layout.size)
