@@ -158,5 +158,11 @@ def test_the_kernel_runs_the_shared_semantics():
     from forcekit.simulation import _hybrid, _kernel, _stepper
 
     assert _kernel.CHATTER_LIMIT is _hybrid.CHATTER_LIMIT is _stepper.CHATTER_LIMIT
-    assert _kernel._advance_sample.py_func.__code__ is _hybrid.advance_sample.__code__
+    for name in ("start_sample", "whole_step", "resolve_step"):
+        plain = getattr(_hybrid, name)
+        assert isinstance(plain, types.FunctionType)
+        assert getattr(_kernel, "_" + name).py_func.__code__ is plain.__code__
+        # the Python engine's sample and the compiled loop make the same calls
+        assert name in _hybrid.advance_sample.__code__.co_names
+        assert "_" + name in _kernel.run_core.py_func.__code__.co_names
     assert isinstance(_hybrid.advance_sample, types.FunctionType)

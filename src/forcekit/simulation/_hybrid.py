@@ -40,7 +40,8 @@ from ..models.hybrid import (
     switch_motor,
 )
 
-__all__ = ["CHATTER_LIMIT", "OK", "DIVERGED", "CHATTER", "advance_sample", "locate_switch"]
+__all__ = ["CHATTER_LIMIT", "OK", "DIVERGED", "CHATTER", "advance_sample", "start_sample",
+           "whole_step", "resolve_step", "locate_switch"]
 
 #: Run status codes (both engines).
 OK, DIVERGED, CHATTER = 0, 1, 2
@@ -60,15 +61,15 @@ def at(a, i):
     return a[i] if a.shape[0] > 1 else a[0]
 
 
-def step_full(Phi, Gam, x, w, out):
-    """out = Phi x + Gam w: one whole internal step with the precomputed matrices."""
+def step_full(Phi, Gam, mode, x, w, out):
+    """out = Phi[mode] x + Gam[mode] w: one whole internal step with the precomputed matrices."""
     n = x.shape[0]
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += Phi[i, j] * x[j]
+            acc += Phi[mode, i, j] * x[j]
         for j in range(w.shape[0]):
-            acc += Gam[i, j] * w[j]
+            acc += Gam[mode, i, j] * w[j]
         out[i] = acc
 
 
@@ -170,6 +171,134 @@ def motor_mode(fstate):
 
 
 @inline
+def start_sample(fpar, hold_row, fstate, x, u):
+    """Whether friction is on; the motor mode decided at the first step (``fstate`` updated)."""
+    friction = fpar[0] != 0.0
+    if friction and fstate[0] == 0.0:
+        stuck0, sign0 = initial_motor_mode(fpar[2], hold_row, x, u)
+        fstate[0], fstate[1], fstate[2] = 1.0, stuck0, sign0
+    return friction
+
+
+@inline
+def whole_step(Phi, Gam, Phi_s, Gam_s, x, u, j, h, k_c, c_c, c_over_k, locate, friction, xc_a,
+               xcd_a, fext_a, fpar, hold_row, fstate, w, xe):
+    """Internal step ``j`` as one whole step without an event, if it is one: returns whether not.
+
+    The hot path of both engines: the mode from the guards at the start, the
+    inputs ``w``, :func:`step_full` with the mode's precomputed matrices (3-D,
+    indexed here by the mode: no view per step) into ``xe``, and the guards at
+    the end.  When no guard triggers, ``x`` takes ``xe`` and the answer is
+    False; otherwise (also when the motor's guard is already below zero at the
+    start) ``x`` and ``fstate`` are left as they were and the answer is True:
+    :func:`resolve_step` then takes the step from its start.
+    """
+    if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, x, u) < 0.0:
+        return True
+    xc, xcd = at(xc_a, j), at(xcd_a, j)
+    w[2] = at(fext_a, j)
+    mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
+    stuck = friction and fstate[1] != 0.0
+    if friction and not stuck:
+        w[0] = u - fpar[1] * fstate[2]               # Coulomb friction offsets the torque
+    else:
+        w[0] = u
+    w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+    if stuck:
+        step_full(Phi_s, Gam_s, mode, x, w, xe)
+    else:
+        step_full(Phi, Gam, mode, x, w, xe)
+    # the guards at the end of the step (directions: the contact's mode changed, the
+    # motor's guard below zero)
+    if locate and (1 if contact_guard(xe[2], xe[3], xc, xcd, c_over_k) > 0.0 else 0) != mode:
+        return True
+    if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xe, u) < 0.0:
+        return True
+    for i in range(x.shape[0]):
+        x[i] = xe[i]
+    return False
+
+
+def resolve_step(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j, h, k_c, c_c, c_over_k, locate,
+                 friction, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
+                 n_fev, w, xe, xm, xb, xt):
+    """Internal step ``j`` from its start, with its events: switches, root finding, chatter.
+
+    Called where :func:`whole_step` found an event (rarely: its call's cost
+    does not matter).  Each pass propagates the rest of the step in the current
+    mode; where guards trigger, the earliest switch is located
+    (:func:`locate_switch`), every guard triggered there changes its mode, and
+    the next pass goes on from the switch.  Arguments as :func:`advance_sample`.
+
+    Returns ``(done, n_ev, n_fev)``: ``done`` False when more than
+    :data:`CHATTER_LIMIT` switches piled up in the step.
+    """
+    tol = ROOT_TOLERANCE * h
+    n = x.shape[0]
+    xc, xcd = at(xc_a, j), at(xcd_a, j)
+    w[2] = at(fext_a, j)
+    tau_left = h
+    for _sw in range(CHATTER_LIMIT):
+        t_now = j * h + (h - tau_left)
+        if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, x, u) < 0.0:
+            # the held torque breaks the motor away (or it no longer holds) at once
+            stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, x, u)
+            fstate[1], fstate[2] = stuck1, sign1
+            n_fev = record(fevents, n_fev, t_now, motor_mode(fstate))
+        mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
+        stuck = friction and fstate[1] != 0.0
+        if friction and not stuck:
+            w[0] = u - fpar[1] * fstate[2]       # Coulomb friction offsets the torque
+        else:
+            w[0] = u
+        w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+        if tau_left == h:                        # a whole step: the precomputed matrices
+            if stuck:
+                step_full(Phi_s, Gam_s, mode, x, w, xe)
+            else:
+                step_full(Phi, Gam, mode, x, w, xe)
+        elif stuck:
+            propagate(Maug_s[mode], x, w, tau_left, xe)
+        else:
+            propagate(Maug[mode], x, w, tau_left, xe)
+        # the guards at the end of the step, as in whole_step
+        contact_hit = locate and (1 if contact_guard(xe[2], xe[3], xc, xcd, c_over_k) > 0.0
+                                  else 0) != mode
+        motor_hit = friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xe, u) < 0.0
+        if not contact_hit and not motor_hit:
+            for i in range(n):
+                x[i] = xe[i]
+            return True, n_ev, n_fev
+        M = Maug_s[mode] if stuck else Maug[mode]
+        t_c = math.inf
+        t_m = math.inf
+        if contact_hit:
+            t_c = locate_switch(CONTACT, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
+                                fstate, fpar, hold_row, u, xb, xm)
+        if motor_hit:
+            t_m = locate_switch(MOTOR, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
+                                fstate, fpar, hold_row, u, xt, xm)
+        tau = t_c
+        if t_m <= t_c:                           # the motor's switch comes first
+            tau = t_m
+            for i in range(n):
+                xb[i] = xt[i]
+        # every guard triggered at the switch changes its mode there
+        if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xb, u) < 0.0:
+            stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, xb, u)
+            fstate[1], fstate[2] = stuck1, sign1
+            n_fev = record(fevents, n_fev, t_now + tau, motor_mode(fstate))
+        if locate and (1 if contact_guard(xb[2], xb[3], xc, xcd, c_over_k) > 0.0 else 0) != mode:
+            n_ev = record(events, n_ev, t_now + tau, 1.0 - mode)
+        for i in range(n):
+            x[i] = xb[i]
+        tau_left -= tau
+        if tau_left <= 1e-14 * h:
+            return True, n_ev, n_fev
+    return False, n_ev, n_fev
+
+
+@inline
 def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c, c_over_k,
                    locate, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
                    n_fev, w, xe, xm, xb, xt):
@@ -185,81 +314,23 @@ def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c
     ``events`` (time, new contact mode) and ``fevents`` (time, new motor mode)
     with their counts; scratch arrays ``w`` (3) and ``xe, xm, xb, xt`` (n).
 
+    :func:`start_sample`, then each internal step is :func:`whole_step`, or,
+    where it finds an event, :func:`resolve_step`.  The compiled loop
+    (:mod:`._kernel`) makes the same calls in the same order itself: inlining
+    this function's ~30 arguments there costs a reference count each per sample.
+
     Returns ``(status, n_ev, n_fev, t)``: OK and the sample's end, or CHATTER
     and the internal step where more than :data:`CHATTER_LIMIT` switches piled up.
     """
-    friction = fpar[0] != 0.0
-    if friction and fstate[0] == 0.0:
-        stuck0, sign0 = initial_motor_mode(fpar[2], hold_row, x, u)
-        fstate[0], fstate[1], fstate[2] = 1.0, stuck0, sign0
-    tol = ROOT_TOLERANCE * h
-    n = x.shape[0]
+    friction = start_sample(fpar, hold_row, fstate, x, u)
     for jj in range(n_sub):
         j = j0 + jj
-        xc, xcd = at(xc_a, j), at(xcd_a, j)
-        w[2] = at(fext_a, j)
-        tau_left = h
-        done = False
-        for _sw in range(CHATTER_LIMIT):
-            t_now = j * h + (h - tau_left)
-            if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, x, u) < 0.0:
-                # the held torque breaks the motor away (or it no longer holds) at once
-                stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, x, u)
-                fstate[1], fstate[2] = stuck1, sign1
-                n_fev = record(fevents, n_fev, t_now, motor_mode(fstate))
-            mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
-            stuck = friction and fstate[1] != 0.0
-            if friction and not stuck:
-                w[0] = u - fpar[1] * fstate[2]       # Coulomb friction offsets the torque
-            else:
-                w[0] = u
-            w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
-            if tau_left == h:                        # a whole step: the precomputed matrices
-                if stuck:
-                    step_full(Phi_s[mode], Gam_s[mode], x, w, xe)
-                else:
-                    step_full(Phi[mode], Gam[mode], x, w, xe)
-            elif stuck:
-                propagate(Maug_s[mode], x, w, tau_left, xe)
-            else:
-                propagate(Maug[mode], x, w, tau_left, xe)
-            # the guards at the end of the step (directions: the contact's mode changed,
-            # the motor's guard below zero)
-            contact_hit = locate and (1 if contact_guard(xe[2], xe[3], xc, xcd, c_over_k) > 0.0
-                                      else 0) != mode
-            motor_hit = friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xe, u) < 0.0
-            if not contact_hit and not motor_hit:
-                for i in range(n):
-                    x[i] = xe[i]
-                done = True
-                break
-            M = Maug_s[mode] if stuck else Maug[mode]
-            t_c = math.inf
-            t_m = math.inf
-            if contact_hit:
-                t_c = locate_switch(CONTACT, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
-                                    fstate, fpar, hold_row, u, xb, xm)
-            if motor_hit:
-                t_m = locate_switch(MOTOR, mode, M, x, w, tau_left, xe, tol, xc, xcd, c_over_k,
-                                    fstate, fpar, hold_row, u, xt, xm)
-            tau = t_c
-            if t_m <= t_c:                           # the motor's switch comes first
-                tau = t_m
-                for i in range(n):
-                    xb[i] = xt[i]
-            # every guard triggered at the switch changes its mode there
-            if friction and motor_guard(fstate[1], fstate[2], fpar[2], hold_row, xb, u) < 0.0:
-                stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, xb, u)
-                fstate[1], fstate[2] = stuck1, sign1
-                n_fev = record(fevents, n_fev, t_now + tau, motor_mode(fstate))
-            if locate and (1 if contact_guard(xb[2], xb[3], xc, xcd, c_over_k) > 0.0 else 0) != mode:
-                n_ev = record(events, n_ev, t_now + tau, 1.0 - mode)
-            for i in range(n):
-                x[i] = xb[i]
-            tau_left -= tau
-            if tau_left <= 1e-14 * h:
-                done = True
-                break
-        if not done:
-            return CHATTER, n_ev, n_fev, j * h
+        if whole_step(Phi, Gam, Phi_s, Gam_s, x, u, j, h, k_c, c_c, c_over_k, locate, friction,
+                      xc_a, xcd_a, fext_a, fpar, hold_row, fstate, w, xe):
+            done, n_ev, n_fev = resolve_step(
+                Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j, h, k_c, c_c, c_over_k, locate,
+                friction, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
+                n_fev, w, xe, xm, xb, xt)
+            if not done:
+                return CHATTER, n_ev, n_fev, j * h
     return OK, n_ev, n_fev, (j0 + n_sub) * h
