@@ -1,6 +1,6 @@
 """Controller design: the discrete force-control laws and their contract."""
 
-from ._controller import Controller, ControllerSession
+from ._controller import Controller, ControllerSession, check_limits
 from ._registry import USER_KIND, KernelEntry, kernel_entry, register_kernel, registered_laws
 from ._state_view import StateField, StateView
 from ._laws import ComplianceController, DirectForceController, ImpedanceController
@@ -26,6 +26,7 @@ from ._observer_laws import (
 __all__ = [
     "Controller",
     "ControllerSession",
+    "check_limits",
     "register_kernel",
     "registered_laws",
     "kernel_entry",

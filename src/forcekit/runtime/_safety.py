@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._core import validate as v
+from ..control import check_limits
 from .._core.errors import ParameterError
 
 __all__ = ["SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES"]
@@ -79,13 +80,8 @@ def _per_joint(name: str, value, check):
 
 
 def _window(name: str, value) -> tuple[float, float]:
-    try:
-        lo, hi = (v.real(name, x, allow_inf=True) for x in value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: expected (low, high) in rad") from None
-    if not lo < hi:
-        raise ParameterError(f"{name} = {(lo, hi)}: expected low < high")
-    return lo, hi
+    """A position window (low, high) in rad: the laws' own limits check."""
+    return check_limits(name, value)
 
 
 def _joint_value(name: str, value, j: int, n: int):
