@@ -99,3 +99,77 @@ def twin(fn):
     compiled = njit(cache=True, nogil=True, **options)(copy)
     _TWINS[fn] = compiled
     return compiled
+
+
+def _alias_free_pipeline():
+    """A Numba compiler whose typed IR has no array aliases ``a = b`` left by inlining.
+
+    Numba's IR inliner (``inline="always"``) binds each parameter of an inlined
+    function to the caller's argument by an assignment; every array so bound is
+    reference-counted (an atomic increment and decrement) each time the inlined
+    code runs, and the compiler keeps most of these pairs.  In a loop calling a
+    small inlined function with many array arguments that is most of the cost.
+    This pass renames such an alias to its source where both names are bound
+    once (so they hold one array throughout): the same code, without the counts.
+    """
+    from numba.core import ir, types
+    from numba.core.compiler import CompilerBase, DefaultPassBuilder
+    from numba.core.compiler_machinery import FunctionPass, register_pass
+    from numba.core.ir_utils import replace_var_names
+    from numba.core.typed_passes import NopythonTypeInference
+
+    @register_pass(mutates_CFG=False, analysis_only=False)
+    class DropArrayAliases(FunctionPass):
+        _name = "forcekit_drop_array_aliases"
+
+        def __init__(self):
+            FunctionPass.__init__(self)
+
+        def run_pass(self, state):
+            blocks = state.func_ir.blocks
+            bound: dict[str, int] = {}
+            for block in blocks.values():
+                for stmt in block.body:
+                    if isinstance(stmt, ir.Assign):
+                        bound[stmt.target.name] = bound.get(stmt.target.name, 0) + 1
+            args = set(state.func_ir.arg_names)
+            rename: dict[str, str] = {}
+            for block in blocks.values():
+                for stmt in block.body:
+                    if (isinstance(stmt, ir.Assign) and isinstance(stmt.value, ir.Var)
+                            and isinstance(state.typemap.get(stmt.target.name), types.Array)
+                            and bound[stmt.target.name] == 1 and stmt.target.name not in args
+                            and (bound.get(stmt.value.name, 0) == 1
+                                 or (stmt.value.name in args and stmt.value.name not in bound))
+                            and state.typemap.get(stmt.value.name) == state.typemap[stmt.target.name]):
+                        rename[stmt.target.name] = stmt.value.name
+            if not rename:
+                return False
+            for name in list(rename):      # chains a = b, b = c: rename to the first source
+                src = rename[name]
+                while src in rename:
+                    src = rename[src]
+                rename[name] = src
+            replace_var_names(blocks, rename)
+            for block in blocks.values():
+                block.body = [s for s in block.body
+                              if not (isinstance(s, ir.Assign) and isinstance(s.value, ir.Var)
+                                      and s.value.name == s.target.name)]
+            return True
+
+    class AliasFreeCompiler(CompilerBase):
+        def define_pipelines(self):
+            pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+            pm.add_pass_after(DropArrayAliases, NopythonTypeInference)
+            pm.finalize()
+            return [pm]
+
+    return AliasFreeCompiler
+
+
+def alias_free_pipeline():
+    """The compiler class of :func:`_alias_free_pipeline` (for ``njit(pipeline_class=...)``), made once."""
+    found = _TWINS.get(alias_free_pipeline)
+    if found is None:
+        found = _TWINS[alias_free_pipeline] = _alias_free_pipeline()
+    return found

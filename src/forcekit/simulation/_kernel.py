@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .._core.jit import twin
+from .._core.jit import alias_free_pipeline, twin
 from ..control import SignalLayout
 from ..control.kernels import controller_step, put_joint, put_time, put_true_state
 from ..models.kernels import contact_force, force_filter, position_measure, quantise
@@ -45,7 +45,7 @@ _whole_step = twin(_hybrid.whole_step)          # inlined: the hot path, every i
 _resolve_step = twin(_hybrid.resolve_step)      # called: only where an event is found
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, pipeline_class=alias_free_pipeline())
 def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
              kind, cp, cs, harm, q_res, q_noise, f_pole, f_res, f_noise, ref_a,
              allow_true, umax, div_limit, rec_x, rec_u, rec_f, rec_qm, rec_fm, events,
