@@ -61,8 +61,13 @@ def at(a, i):
     return a[i] if a.shape[0] > 1 else a[0]
 
 
+@inline
 def step_full(Phi, Gam, mode, x, w, out):
-    """out = Phi[mode] x + Gam[mode] w: one whole internal step with the precomputed matrices."""
+    """out = Phi[mode] x + Gam[mode] w: one whole internal step with the precomputed matrices.
+
+    Inlined in the compiled loop (its array arguments cost no reference counts
+    there: see :func:`forcekit._core.jit.alias_free_pipeline`).
+    """
     n = x.shape[0]
     for i in range(n):
         acc = 0.0
