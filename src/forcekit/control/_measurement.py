@@ -41,7 +41,9 @@ M_SIZE = 8
 
 _ONE_JOINT = SignalLayout(1)
 _ONE_JOINT_SIZE = _ONE_JOINT.size
-_NO_STATE = (math.nan,) * 4
+_T, _Q, _F, _R = (_ONE_JOINT.time, _ONE_JOINT.position.start, _ONE_JOINT.force.start,
+                  _ONE_JOINT.reference.start)
+_X = _ONE_JOINT.true_state
 
 __all__ = ["Measurement", "Command", "Wrench", "WrenchFrame", "M_T", "M_Q", "M_F", "M_R", "M_X",
            "M_SIZE"]
@@ -243,10 +245,14 @@ class Measurement:
                 out = np.empty(_ONE_JOINT_SIZE)
             elif len(out) != _ONE_JOINT_SIZE:
                 _ONE_JOINT.check(out)
-            put_time(out, self.t)
-            put_joint(out, 1, 0, self.position, self.force, self.reference)
+            # the builder's slots for n = 1, written here without its calls (a session's
+            # step of a Measurement pays every nanosecond of this)
+            out[_T], out[_Q], out[_F], out[_R] = self.t, self.position, self.force, self.reference
             x = self.true_state
-            put_true_state(out, 1, 0, _NO_STATE if x is None else x, x is not None)
+            if x is None:
+                out[_X] = math.nan
+            else:
+                out[_X] = x
             return out
         layout = self.layout
         if out is None:

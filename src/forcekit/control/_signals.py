@@ -144,8 +144,11 @@ def put_joint(m, n, j, q, f, r):
 def put_true_state(m, n, j, x, allowed):
     """Write joint ``j``'s true state ``x[0:4]``, or NaN when the law may not read it."""
     base = 1 + 3 * n + 4 * j
-    for i in range(4):
-        m[base + i] = x[i] if allowed else math.nan
+    if allowed:
+        for i in range(4):
+            m[base + i] = x[i]
+    else:
+        m[base:base + 4] = math.nan
 
 
 def put_wrench(m, n, w):

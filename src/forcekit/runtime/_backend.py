@@ -134,7 +134,7 @@ class SimulatedJoint(RobotBackend):
         self._run = prepare(self.world, Ts, duration=n_cycles * Ts,
                             divergence_limit=self.divergence_limit,
                             allow_true_state=self.provides_true_state)
-        self._plant = PlantStepper(self._run)
+        self._plant = PlantStepper(self._run, compiled=True)
         n = self._run.grid.n_samples + 1
         self._q_sensor = self._run.position_sensor.start(Ts, n)
         self._f_sensor = self._run.force_sensor.start(Ts, n)
@@ -165,9 +165,10 @@ class SimulatedJoint(RobotBackend):
         return True
 
     def warm_up(self) -> None:
-        """Load the compiled exponential of the contact path, moving nothing."""
+        """Load the compiled plant step and the exponential of the contact path, moving nothing."""
         run = self._started()
         expm_scaled(run.Maug[-1], 0.5 * run.grid.h)
+        PlantStepper(run, compiled=True).advance(np.array(self._x, dtype=float), 0.0, 0)
 
     def write(self, torque: float) -> None:
         run = self._started()

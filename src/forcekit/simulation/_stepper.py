@@ -22,7 +22,14 @@ from ..models.hybrid import contact_force, contact_guard, holding_torque
 from . import _hybrid
 from ._hybrid import CHATTER, CHATTER_LIMIT
 
-__all__ = ["PlantStepper"]
+__all__ = ["PlantStepper", "compiled_advance_sample"]
+
+
+def compiled_advance_sample():
+    """The compiled twin of :func:`._hybrid.advance_sample` (Numba loads on the first call)."""
+    from .._core.jit import twin
+
+    return twin(_hybrid.advance_sample)
 
 
 class PlantStepper:
@@ -38,6 +45,9 @@ class PlantStepper:
     ----------
     run : _Run
         The validated plant, contact, friction, signals and grid.
+    compiled : bool
+        Step with the compiled twin of the same source (what a backend stepped
+        once a cycle wants); the Python engine, the reference, steps the plain one.
 
     Attributes
     ----------
@@ -48,10 +58,13 @@ class PlantStepper:
     """
 
     __slots__ = ("run", "events", "friction_events", "_c_over_k", "_args", "_fstate", "_ev",
-                 "_fev", "_scratch")
+                 "_fev", "_scratch", "_advance_sample")
 
-    def __init__(self, run) -> None:
+    def __init__(self, run, *, compiled: bool = False) -> None:
         self.run = run
+        # the plain source, or its compiled twin (the same source, for a backend stepped once
+        # a cycle by a real-time loop: about 5 us a cycle instead of 60)
+        self._advance_sample = compiled_advance_sample() if compiled else _hybrid.advance_sample
         self.events: list[tuple[float, float]] = []
         self.friction_events: list[tuple[float, int]] = []
         c, fr, n = run.contact, run.friction, run.x0.size
@@ -97,7 +110,7 @@ class PlantStepper:
         Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, fpar, hold_row = self._args
         x = np.array(x, dtype=float)
         w, xe, xm, xb, xt = self._scratch
-        status, n_ev, n_fev, t = _hybrid.advance_sample(
+        status, n_ev, n_fev, t = self._advance_sample(
             Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, float(u), kk * g.n_sub, g.h, g.n_sub, c.k,
             c.damping, self._c_over_k, c.lever_arm != 0.0, run.xc, run.xcd, run.fext, fpar,
             hold_row, self._fstate, self._ev, 0, self._fev, 0, w, xe, xm, xb, xt)
