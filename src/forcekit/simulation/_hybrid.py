@@ -186,6 +186,25 @@ def start_sample(fpar, hold_row, fstate, x, u):
 
 
 @inline
+def modes_and_inputs(x, u, xc, xcd, k_c, c_c, c_over_k, friction, fstate, fpar, w):
+    """The contact mode and whether the motor is stuck at ``x``, and the held inputs ``w[0:2]``.
+
+    ``w[0]`` is the torque (less the Coulomb friction while slipping), ``w[1]``
+    the spring's surface term ``-(k xc + c xc')`` in contact (0 when free).
+    Returns ``(mode, stuck)``.
+    """
+    mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
+    stuck = friction and fstate[1] != 0.0
+    if friction and not stuck:
+        w[0] = u - fpar[1] * fstate[2]       # Coulomb friction offsets the torque
+    else:
+        w[0] = u
+    w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+    return mode, stuck
+
+
+
+@inline
 def whole_step(Phi, Gam, Phi_s, Gam_s, x, u, j, h, k_c, c_c, c_over_k, locate, friction, xc_a,
                xcd_a, fext_a, fpar, hold_row, fstate, w, xe):
     """Internal step ``j`` as one whole step without an event, if it is one: returns whether not.
@@ -202,13 +221,7 @@ def whole_step(Phi, Gam, Phi_s, Gam_s, x, u, j, h, k_c, c_c, c_over_k, locate, f
         return True
     xc, xcd = at(xc_a, j), at(xcd_a, j)
     w[2] = at(fext_a, j)
-    mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
-    stuck = friction and fstate[1] != 0.0
-    if friction and not stuck:
-        w[0] = u - fpar[1] * fstate[2]               # Coulomb friction offsets the torque
-    else:
-        w[0] = u
-    w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+    mode, stuck = modes_and_inputs(x, u, xc, xcd, k_c, c_c, c_over_k, friction, fstate, fpar, w)
     if stuck:
         step_full(Phi_s, Gam_s, mode, x, w, xe)
     else:
@@ -250,13 +263,7 @@ def resolve_step(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j, h, k_c, c_c, c_o
             stuck1, sign1 = switch_motor(fstate[1], fstate[2], fpar[2], hold_row, x, u)
             fstate[1], fstate[2] = stuck1, sign1
             n_fev = record(fevents, n_fev, t_now, motor_mode(fstate))
-        mode = 1 if contact_guard(x[2], x[3], xc, xcd, c_over_k) > 0.0 else 0
-        stuck = friction and fstate[1] != 0.0
-        if friction and not stuck:
-            w[0] = u - fpar[1] * fstate[2]       # Coulomb friction offsets the torque
-        else:
-            w[0] = u
-        w[1] = -(k_c * xc + c_c * xcd) if mode == 1 else 0.0
+        mode, stuck = modes_and_inputs(x, u, xc, xcd, k_c, c_c, c_over_k, friction, fstate, fpar, w)
         if tau_left == h:                        # a whole step: the precomputed matrices
             if stuck:
                 step_full(Phi_s, Gam_s, mode, x, w, xe)
