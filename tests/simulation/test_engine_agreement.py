@@ -159,10 +159,9 @@ def test_the_kernel_runs_the_shared_semantics():
 
     assert _kernel.CHATTER_LIMIT is _hybrid.CHATTER_LIMIT is _stepper.CHATTER_LIMIT
     for name in ("start_sample", "whole_step", "resolve_step"):
-        plain = getattr(_hybrid, name)
-        assert isinstance(plain, types.FunctionType)
-        assert getattr(_kernel, "_" + name).py_func.__code__ is plain.__code__
-        # the Python engine's sample and the compiled loop make the same calls
+        assert isinstance(getattr(_hybrid, name), types.FunctionType)
         assert name in _hybrid.advance_sample.__code__.co_names
-        assert "_" + name in _kernel.run_core.py_func.__code__.co_names
+    # the compiled loop runs the twin of the very sample the Python engine runs
+    assert _kernel._advance_sample.py_func.__code__ is _hybrid.advance_sample.__code__
+    assert "_advance_sample" in _kernel.run_core.py_func.__code__.co_names
     assert isinstance(_hybrid.advance_sample, types.FunctionType)

@@ -328,8 +328,8 @@ def advance_sample(Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c
 
     :func:`start_sample`, then each internal step is :func:`whole_step`, or,
     where it finds an event, :func:`resolve_step`.  The compiled loop
-    (:mod:`._kernel`) makes the same calls in the same order itself: inlining
-    this function's ~30 arguments there costs a reference count each per sample.
+    (:mod:`._kernel`) inlines its twin (its pipeline drops the copies of the
+    array arguments that inlining would otherwise reference-count each sample).
 
     Returns ``(status, n_ev, n_fev, t)``: OK and the sample's end, or CHATTER
     and the internal step where more than :data:`CHATTER_LIMIT` switches piled up.

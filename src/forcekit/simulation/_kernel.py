@@ -38,11 +38,8 @@ __all__ = ["run_core", "run_batch", "OK", "DIVERGED", "CHATTER", "CHATTER_LIMIT"
 
 _M_SIZE = SignalLayout(n_joints=1).size
 _at = twin(_hybrid.at)
-# the sample's plant: _hybrid.advance_sample's calls, written out in run_core (inlining
-# that function would pass its ~30 arguments, each reference-counted, every sample)
-_start_sample = twin(_hybrid.start_sample)
-_whole_step = twin(_hybrid.whole_step)          # inlined: the hot path, every internal step
-_resolve_step = twin(_hybrid.resolve_step)      # called: only where an event is found
+# the sample's plant, inlined (run_core's pipeline drops the copies of its array arguments)
+_advance_sample = twin(_hybrid.advance_sample)
 
 
 @njit(cache=True, nogil=True, pipeline_class=alias_free_pipeline())
@@ -110,18 +107,12 @@ def run_core(Phi, Gam, Maug, x0, h, n_sub, n_samples, cpar, xc_a, xcd_a, fext_a,
         if record:
             rec_u[kk] = u
         # --- plant over the sample
-        # --- plant over the sample: the calls of _hybrid.advance_sample, in its order
-        friction = _start_sample(fpar, hold_row, fstate, x, u)
-        for jj in range(n_sub):
-            j = j0 + jj
-            if _whole_step(Phi, Gam, Phi_s, Gam_s, x, u, j, h, k_c, c_c, c_over_k, locate,
-                           friction, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, w, xe):
-                done, n_ev, n_fev = _resolve_step(
-                    Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j, h, k_c, c_c, c_over_k, locate,
-                    friction, xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents,
-                    n_fev, w, xe, xm, xb, xt)
-                if not done:
-                    return CHATTER, n_ev, j * h, fmax
+        st, n_ev, n_fev, t_end = _advance_sample(
+            Phi, Gam, Maug, Phi_s, Gam_s, Maug_s, x, u, j0, h, n_sub, k_c, c_c, c_over_k, locate,
+            xc_a, xcd_a, fext_a, fpar, hold_row, fstate, events, n_ev, fevents, n_fev,
+            w, xe, xm, xb, xt)
+        if st != OK:
+            return st, n_ev, t_end, fmax
     x0[:] = x  # hand the final state back
     return OK, n_ev, n_samples * n_sub * h, fmax
 
