@@ -1,6 +1,7 @@
 """Analysis of the closed loops: stationary points and certificates."""
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
+from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
@@ -13,7 +14,8 @@ from ._verify import Verification
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificate",
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
-           "DecayRate", "max_decay_rate"]
+           "DecayRate", "max_decay_rate",
+           "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
