@@ -87,7 +87,7 @@ def test_the_registry_holds_every_built_in_law():
 
     built_in = {c for c in vars(control).values() if isinstance(c, type) and issubclass(c, Controller)
                 and c is not Controller}
-    assert built_in == set(registered_laws(builtin=True)) and len(built_in) == 6
+    assert built_in == set(registered_laws(builtin=True)) and len(built_in) == 7
     assert ClippedPD in registered_laws(builtin=False)
 
 

@@ -23,7 +23,9 @@ from forcekit.control import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,
+    ObserverIntegralImpedanceController,
     butterworth_observer,
+    load_observer,
     lqr_design,
 )
 from forcekit.control import SignalLayout, put_joint, put_time, put_true_state
@@ -48,6 +50,9 @@ LAWS = {
                                   ObserverImpedanceController(FEEDBACK, OBSERVER_LOAD)],
     ObserverComplianceController: [ObserverComplianceController(FEEDBACK, OBSERVER)],
     ObserverDirectForceController: [ObserverDirectForceController(FEEDBACK, OBSERVER_LOAD)],
+    ObserverIntegralImpedanceController: [
+        ObserverIntegralImpedanceController(FEEDBACK, load_observer(JOINT, 110)),
+        ObserverIntegralImpedanceController(FEEDBACK, load_observer(JOINT, 110, lever_arm=0.006))],
 }
 CASES = [law for laws in LAWS.values() for law in laws]
 

@@ -20,8 +20,11 @@ from ._observer_laws import (
     ObserverComplianceController,
     ObserverDirectForceController,
     ObserverImpedanceController,
+    ObserverIntegralImpedanceController,
     StationaryForm,
+    load_compensation,
 )
+from ._load_observer import LoadObserverDesign, load_observer
 
 __all__ = [
     "Controller",
@@ -59,6 +62,10 @@ __all__ = [
     "ObserverImpedanceController",
     "ObserverComplianceController",
     "ObserverDirectForceController",
+    "ObserverIntegralImpedanceController",
+    "LoadObserverDesign",
+    "load_observer",
+    "load_compensation",
 ]
 
 from ._tuning import TuningResult, dominant_damping_ratio, tune_weights  # noqa: E402

@@ -188,6 +188,37 @@ def observer_step(p, s, m):
     return u
 
 
+# --- observer with a load-torque state: impedance control with integral action --
+
+
+@njit(cache=True, nogil=True)
+def observer_load_step(p, s, m):
+    F = m[M_F]
+    # observer on the exactly sampled plant augmented with a constant load torque
+    # on the arm, current-estimator form as observer_step
+    if s[OL_S_STARTED] > 0.0:
+        x0, x1, x2, x3, x4 = s[0], s[1], s[2], s[3], s[4]
+        for i in range(5):
+            row = OL_PHI + 5 * i
+            s[OL_S_XH + i] = (p[row] * x0 + p[row + 1] * x1 + p[row + 2] * x2 + p[row + 3] * x3
+                              + p[row + 4] * x4 + p[OL_GU + i] * s[OL_S_UP] + p[OL_GF + i] * s[OL_S_FP])
+    s[OL_S_STARTED] = 1.0
+    innovation = m[M_Q] - s[OL_S_XH]
+    for i in range(5):
+        s[OL_S_XH + i] += p[OL_KC + i] * innovation
+    lx = 0.0
+    for i in range(4):
+        lx += p[OL_L + i] * s[OL_S_XH + i]
+    # (6.8) plus the torque that holds the estimated load without deflecting the impedance
+    v = -lx + (p[OL_L] + p[OL_L + 2]) * m[M_R] - p[OL_C] * F + p[OL_NLOAD] * s[OL_S_LOAD]
+    umax = p[OL_UMAX]
+    u = min(max(v, -umax), umax)
+    # the observer is fed the applied (limited) torque: the load estimate does not wind up
+    s[OL_S_UP] = u
+    s[OL_S_FP] = F
+    return u
+
+
 @njit(cache=True, nogil=True)
 def controller_step(kind, p, s, m):
     """Step built-in kernel number ``kind`` (its slot in ``_layout.BUILTIN_KERNELS``)."""
@@ -197,12 +228,14 @@ def controller_step(kind, p, s, m):
         return pd_step(p, s, m)
     elif kind == 2:
         return direct_force_step(p, s, m)
-    else:
+    elif kind == 3:
         return observer_step(p, s, m)
+    else:
+        return observer_load_step(p, s, m)
 
 
 # the dispatch above and the registry's table must list the kernels in one order
-_DISPATCHED = (impedance_step, pd_step, direct_force_step, observer_step)
+_DISPATCHED = (impedance_step, pd_step, direct_force_step, observer_step, observer_load_step)
 if tuple(f.__name__ for f in _DISPATCHED) != BUILTIN_KERNELS:  # noqa: F405
     raise ImportError("controller_step dispatches the kernels in another order than "
                       f"_layout.BUILTIN_KERNELS = {BUILTIN_KERNELS}")  # noqa: F405

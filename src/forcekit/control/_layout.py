@@ -3,7 +3,7 @@
 Each law packs its parameters into a vector ``p`` and keeps its state in a vector
 ``s``; these constants name the slots (``IMP_`` impedance control (5.2)-(5.4),
 ``PD_`` compliance control, ``DF_`` direct force control, ``OB_`` the observer
-laws (6.8)-(6.10)).  They live apart from :mod:`forcekit.control._kernels` so
+laws (6.8)-(6.10), ``OL_`` observer impedance control with a load-torque state).  They live apart from :mod:`forcekit.control._kernels` so
 that building a law does not import Numba: the kernels load on the first step.
 """
 
@@ -11,7 +11,8 @@ from __future__ import annotations
 
 #: The compiled dispatch table of :func:`forcekit.control.kernels.controller_step`:
 #: a built-in kernel's ``kind`` is its position here (read by the registry only).
-BUILTIN_KERNELS = ("impedance_step", "pd_step", "direct_force_step", "observer_step")
+BUILTIN_KERNELS = ("impedance_step", "pd_step", "direct_force_step", "observer_step",
+                   "observer_load_step")
 
 # --- impedance control, eqs. (5.2)-(5.4) ---
 IMP_KC, IMP_INV_TI, IMP_AW, IMP_K, IMP_D, IMP_UMAX = 0, 1, 2, 3, 4, 5
@@ -43,3 +44,10 @@ OB_LAW_IMPEDANCE, OB_LAW_COMPLIANCE, OB_LAW_FORCE = 0.0, 1.0, 2.0
 OB_S_XH, OB_S_INT, OB_S_BUMP, OB_S_R0, OB_S_RPOS, OB_S_ON = 0, 4, 5, 6, 7, 8
 OB_S_UP, OB_S_FP, OB_S_STARTED = 9, 10, 11
 OB_NS = 12
+
+# --- observer impedance control with a load-torque state (integral action) ---
+OL_C, OL_UMAX, OL_NLOAD = 0, 1, 2
+OL_L, OL_PHI, OL_GU, OL_GF, OL_KC = 3, 7, 32, 37, 42   # L (4), Phi (5 x 5), Gu, Gf, Kc (5 each)
+OL_NP = 47
+OL_S_XH, OL_S_LOAD, OL_S_UP, OL_S_FP, OL_S_STARTED = 0, 4, 5, 6, 7   # xhat (4), load estimate
+OL_NS = 8

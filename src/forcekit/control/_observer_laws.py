@@ -8,6 +8,10 @@ an LQR state feedback (6.1)-(6.2),
 * direct force control (6.10): u = -L xhat + lr r, with r from an outer PI force
   loop with anti-windup (Fig C.4),
 
+and, with a kernel of its own, impedance control with integral action,
+``u = -L (xhat - x_ref) - c F + N dhat``, its observer augmented with a constant
+load torque on the arm (:class:`ObserverIntegralImpedanceController`),
+
 with ``x_ref = [xr, 0, xr, 0]``.  The impedance law can start as compliance
 control and switch the force term on at ``switch_time`` (the manual switch of
 Figs C.3/C.7); the switch is bumpless: the jump c F is taken up by an offset
@@ -29,13 +33,15 @@ from .._core import validate as v
 from .._core.errors import ParameterError
 from . import _layout as k
 from ._controller import Controller, check_limits
+from ._load_observer import LoadObserverDesign
 from ._lqr import StateFeedbackDesign
 from ._observer import ObserverDesign
 from ._registry import register_kernel
 from ._state_view import StateField
 
 __all__ = ["ObserverImpedanceController", "ObserverComplianceController",
-           "ObserverDirectForceController", "StationaryForm"]
+           "ObserverDirectForceController", "ObserverIntegralImpedanceController", "StationaryForm",
+           "load_compensation"]
 
 _INF = math.inf
 
@@ -359,3 +365,197 @@ class ObserverDirectForceController(_ObserverLaw):
         p[k.OB_AW] = 0.0 if math.isinf(tt) else self.Ts / tt
         p[k.OB_RMIN], p[k.OB_RMAX] = self.position_limits
         return p
+
+
+def load_compensation(feedback: StateFeedbackDesign, load_column) -> float:
+    """The gain N (Nm/Nm) of ``u = ... + N dhat`` that holds a constant arm load at the designed rest.
+
+    A constant load torque ``d`` on the arm deflects the gearbox at rest:
+    ``A x + B u + B_load d = 0`` with the arm at ``x3`` gives the static
+    deflection ``x_d d`` (the state at rest with ``x3 = 0``) and the torque
+    ``u_d d`` that holds it.  The law ``u = -L (xhat - x_ref) - c F + N dhat``
+    with the exact estimate ``xhat = x3 [1, 0, 1, 0] + x_d d``, ``dhat = d`` at
+    rest then reads ``(l1 + l3)(xr - x3) - c F = (u_d + L x_d - N) d``, so
+    ``N = u_d + L x_d`` leaves the designed impedance relation
+    ``F = ((l1 + l3)/c)(xr - x3)`` (5.6) exact under any constant load.
+    """
+    A, B = np.asarray(feedback.A, float), np.asarray(feedback.B, float).reshape(-1)
+    Bl = np.asarray(load_column, float).reshape(-1)
+    # unknowns [x1, x2, x4, u] with x3 = 0:  A x + B u = -B_load
+    M = np.column_stack([A[:, 0], A[:, 1], A[:, 3], B])
+    try:
+        x1, x2, x4, u = np.linalg.solve(M, -Bl)
+    except np.linalg.LinAlgError:
+        raise ParameterError("the joint has no unique rest deflection under a load torque on the arm "
+                             "(singular static equations): expected a joint with a gearbox stiffness") from None
+    return float(u + feedback.L @ np.array([x1, x2, 0.0, x4]))
+
+
+_LOAD_FIELDS = (
+    StateField("observer_state", "rad, rad/s, rad, rad/s", "The observer's estimate xhat = [phi1, w1, phi2, w2] "
+               "of the plant state, corrected with the last sample.", slot=slice(k.OL_S_XH, k.OL_S_XH + 4)),
+    StateField("velocity_estimate", "rad/s", "The observer's estimate of the motor velocity w1.",
+               slot=k.OL_S_XH + 1),
+    StateField("load_estimate", "Nm", "The observer's estimate of the constant load torque on the arm "
+               "(positive decelerating it): the integral action.", slot=k.OL_S_LOAD),
+    StateField("previous_torque", "Nm", "The torque command of the last sample (the observer's next "
+               "prediction input).", slot=k.OL_S_UP),
+    StateField("previous_force", "N", "The force measured at the last sample.", slot=k.OL_S_FP),
+    StateField("started", "1", "1 once the first sample was taken (the observer predicts from then on).",
+               slot=k.OL_S_STARTED),
+)
+
+
+@register_kernel("observer_load_step")
+@dataclass(frozen=True)
+class ObserverIntegralImpedanceController(Controller):
+    """Observer-based impedance control (6.8) with integral action through a load-torque state.
+
+    ``u = -L (xhat - x_ref) - c F + N dhat``, with ``[xhat, dhat]`` from the
+    observer of the joint augmented with a constant load torque ``d`` on the
+    arm (:func:`~forcekit.control.load_observer`) and ``N``
+    (:func:`load_compensation`) the torque that holds a unit load without
+    moving the arm off the impedance relation.
+
+    Why this form of integral action: the offset of sec. 6.3 comes from a
+    constant torque on the arm that the observer's model lacks (the contact
+    force through the lever arm, or any load).  Modelling that torque as a
+    constant state (Johnson 1971; Franklin, Powell & Workman 1998, sec. 8.5)
+    puts the integrator where the error enters: at rest the innovation is zero,
+    so the estimate is exact and the law ends at its designed equilibrium
+    (5.5)-(5.6), ``F = ((l1 + l3)/c)(xr - x3)``, for the arm, whatever the lever
+    arm.  An integrator on the impedance error of the *measured* (motor)
+    position would instead hold the relation for the motor angle, off by the
+    gearbox deflection under the load, and a new LQR would change the designed
+    L.  Here L, c and K keep their meaning (the feedback is the same
+    :func:`~forcekit.control.lqr_design`), the integral dynamics are the
+    observer's (its fifth pole), and the observer runs on the applied, limited
+    torque, so the load estimate does not wind up while the torque saturates
+    (Astrom & Wittenmark 1997, sec. 9.4).
+
+    Parameters
+    ----------
+    feedback : StateFeedbackDesign
+        L, and the default force scaling c = (l1 + l3)/K.
+    observer : LoadObserverDesign
+        The augmented observer and the sample period.
+    force_scaling : float, optional
+        c (Nm/N); default ``feedback.c``.
+    torque_limit : float
+        Saturation (Nm).
+
+    References
+    ----------
+    Henriksson 2000, eqs. (6.1)-(6.3), (6.8), (5.5)-(5.6), sec. 6.3.  C. D. Johnson,
+    IEEE TAC 16(6), 1971.  G. F. Franklin, J. D. Powell and M. L. Workman,
+    *Digital Control of Dynamic Systems*, 3rd ed., 1998, sec. 8.5.  K. J. Astrom and
+    B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., 1997, secs. 4.5, 9.4.
+    """
+
+    feedback: StateFeedbackDesign
+    observer: LoadObserverDesign
+    force_scaling: float | None = None
+    torque_limit: float = _INF
+
+    state_size = k.OL_NS
+    has_observer = True
+    state_fields = _LOAD_FIELDS
+    _reads = ("position[0]", "force[0]", "reference[0]")
+    _logic_states = {k.OL_S_STARTED: 1.0}
+    _state_names = ("phi1_hat", "w1_hat", "phi2_hat", "w2_hat", "load_hat", "previous_torque",
+                    "previous_force", "started")
+
+    def __post_init__(self) -> None:
+        n = type(self).__name__
+        if not isinstance(self.feedback, StateFeedbackDesign):
+            raise ParameterError(f"{n}.feedback = {self.feedback!r}: expected a StateFeedbackDesign")
+        if not isinstance(self.observer, LoadObserverDesign):
+            raise ParameterError(f"{n}.observer = {self.observer!r}: expected a LoadObserverDesign "
+                                 "(forcekit.control.load_observer)")
+        if self.feedback.L.shape != (4,) or self.observer.Ko.shape != (5,):
+            raise ParameterError(f"{n}: feedback and observer are not for the two-mass joint "
+                                 "(L of 4 and an augmented observer of 5 states expected)")
+        if self.force_scaling is not None:
+            object.__setattr__(self, "force_scaling", v.nonnegative(f"{n}.force_scaling", self.force_scaling))
+        elif not math.isfinite(self.feedback.c):
+            raise ParameterError(f"{n}: feedback.c is undefined (K = 0): expected force_scaling")
+        object.__setattr__(self, "torque_limit", v.positive(f"{n}.torque_limit", self.torque_limit,
+                                                            allow_inf=True))
+
+    @property
+    def Ts(self) -> float:
+        """Sample period (s): the observer's."""
+        return self.observer.Ts
+
+    @property
+    def c(self) -> float:
+        return self.feedback.c if self.force_scaling is None else self.force_scaling
+
+    @property
+    def load_gain(self) -> float:
+        """N (Nm/Nm), the gain on the load estimate (:func:`load_compensation`)."""
+        return load_compensation(self.feedback, self.observer.load_column)
+
+    @property
+    def stiffness(self) -> float:
+        """The designed impedance stiffness (l1 + l3)/c (N/rad) of (5.6); K for the default c."""
+        return self.feedback.servo_stiffness / self.c if self.c > 0 else _INF
+
+    def designed_gains(self) -> dict[str, float]:
+        """``{"c": c, "N": N}``: the force scaling (Nm/N) and the gain on the load estimate."""
+        return {"c": float(self.c), "N": self.load_gain}
+
+    def equilibrium(self, *, contact, reference: float, surface: float):
+        """``(x_inf, F_inf)`` of (5.5)-(5.6) with K = (l1 + l3)/c: with the integral action exact.
+
+        Holds for any lever arm of the contact, since the load state takes up
+        the torque the force puts on the arm.  The arm position (rad) and the
+        contact force (N).
+        """
+        from ._equilibrium import impedance_equilibrium
+
+        return impedance_equilibrium(self.stiffness, contact.k, reference, surface)
+
+    @classmethod
+    def conformance_examples(cls) -> tuple[ObserverIntegralImpedanceController, ...]:
+        """Representative values for the conformance suite: limited, and the observer told the lever arm."""
+        from ..models import irb2000_joint1
+        from ._load_observer import load_observer
+
+        fb, _, _ = _conformance_designs()
+        joint = irb2000_joint1()
+        return (cls(fb, load_observer(joint, 110), torque_limit=0.6),
+                cls(fb, load_observer(joint, 110, lever_arm=0.006), torque_limit=0.6))
+
+    def parameters(self) -> np.ndarray:
+        ob = self.observer.augmented
+        p = np.zeros(k.OL_NP)
+        p[k.OL_C], p[k.OL_UMAX], p[k.OL_NLOAD] = self.c, self.torque_limit, self.load_gain
+        p[k.OL_L:k.OL_L + 4] = self.feedback.L
+        p[k.OL_PHI:k.OL_PHI + 25] = ob.Phi.reshape(-1)
+        p[k.OL_GU:k.OL_GU + 5] = ob.Gu
+        p[k.OL_GF:k.OL_GF + 5] = ob.Gf
+        p[k.OL_KC:k.OL_KC + 5] = ob.Kc
+        return p
+
+    def initial_state(self, position0: float, reference0: float) -> np.ndarray:
+        """Observer at rest on the first measured position, no load (the robot starts at rest)."""
+        s = np.zeros(k.OL_NS)
+        s[k.OL_S_XH + 0] = s[k.OL_S_XH + 2] = position0
+        return s
+
+    @staticmethod
+    def estimate(state: np.ndarray) -> np.ndarray:
+        """The observer's estimate [phi1, w1, phi2, w2, d] held in a controller state."""
+        return state[k.OL_S_XH:k.OL_S_XH + 5]
+
+    def linear_state(self, state: np.ndarray) -> np.ndarray:
+        """As :meth:`Controller.linear_state`; before the first step the estimate is taken back
+        one period, so that the exported system's prediction lands on it."""
+        state = np.array(state, dtype=float)
+        if state[k.OL_S_STARTED] == 0.0:
+            ob = self.observer.augmented
+            z = state[k.OL_S_XH:k.OL_S_XH + 5]
+            rhs = z - ob.Gu * state[k.OL_S_UP] - ob.Gf * state[k.OL_S_FP]
+            state[k.OL_S_XH:k.OL_S_XH + 5] = np.linalg.solve(ob.Phi, rhs)
+        return super().linear_state(state)
