@@ -4,6 +4,7 @@ from ._impedance_pwa import contact_equilibrium, impedance_pwa
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
+from ._integral_pwa import IntegralContactLoop, integral_impedance_loop, observer_integral_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
 from ._separation import SeparationCertificate, separation_certificate
@@ -14,6 +15,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate"]
+__all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
