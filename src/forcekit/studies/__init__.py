@@ -95,6 +95,10 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
+    "integral-fig6.3": (
+        "._integral_study", "IntegralActionStudy",
+        "Fig 6.3 with integral action: a load-torque state in the observer",
+        "Henriksson 2000, sec. 6.3 ('no integral action'), Fig 6.3; eqs. (5.5)-(5.6), (6.8)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
