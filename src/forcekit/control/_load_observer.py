@@ -6,7 +6,7 @@ torque on it, is then a model error: the estimate is biased at rest and the
 impedance law (6.8) settles away from its designed equilibrium (sec. 6.3: "no
 integral action is used").  The classical remedy is to model the disturbance
 and estimate it (Johnson 1971; Franklin, Powell & Workman 1998, sec. 8.5;
-Astrom & Wittenmark 1997, sec. 4.5): the joint is augmented with a constant
+Astrom & Wittenmark 1997, ch. 4): the joint is augmented with a constant
 load torque ``d`` on the arm,
 
     x' = A x + B u + B_load d,   d' = 0,   y = C x,
@@ -30,9 +30,9 @@ References
 C. D. Johnson, "Accommodation of external disturbances in linear regulator
 and servomechanism problems", IEEE TAC 16(6), 1971.  G. F. Franklin,
 J. D. Powell and M. L. Workman, *Digital Control of Dynamic Systems*, 3rd ed.,
-Addison-Wesley 1998, sec. 8.2.2 (current estimator) and sec. 8.5 (disturbance
+Addison-Wesley 1998, sec. 8.2.2 (current estimator) and sec. 8.5 (integral control and disturbance
 estimation).  K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*,
-3rd ed., Prentice Hall 1997, sec. 4.5 (disturbance models, integral action by
+3rd ed., Prentice Hall 1997, ch. 4 (disturbance models, integral action by
 an observer).  Henriksson 2000, eq. (6.3), sec. 6.3, Appendix B.4
 (``polybutt(4, 110)``).
 """

@@ -431,7 +431,7 @@ class ObserverIntegralImpedanceController(Controller):
     :func:`~forcekit.control.lqr_design`), the integral dynamics are the
     observer's (its fifth pole), and the observer runs on the applied, limited
     torque, so the load estimate does not wind up while the torque saturates
-    (Astrom & Wittenmark 1997, sec. 9.4).
+    (Astrom & Wittenmark 1997, ch. 9, actuator saturation and windup).
 
     Parameters
     ----------
@@ -449,7 +449,7 @@ class ObserverIntegralImpedanceController(Controller):
     Henriksson 2000, eqs. (6.1)-(6.3), (6.8), (5.5)-(5.6), sec. 6.3.  C. D. Johnson,
     IEEE TAC 16(6), 1971.  G. F. Franklin, J. D. Powell and M. L. Workman,
     *Digital Control of Dynamic Systems*, 3rd ed., 1998, sec. 8.5.  K. J. Astrom and
-    B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., 1997, secs. 4.5, 9.4.
+    B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., 1997, chs. 4 and 9.
     """
 
     feedback: StateFeedbackDesign
