@@ -5,6 +5,7 @@ from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
+from ._integral_pwa import IntegralContactLoop, integral_impedance_loop, observer_integral_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
 from ._separation import SeparationCertificate, separation_certificate
@@ -16,6 +17,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate",
            "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
+__all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
