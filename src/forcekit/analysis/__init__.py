@@ -2,6 +2,7 @@
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
 from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
+from ._law_loops import contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
@@ -15,7 +16,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate",
-           "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
+           "ContactLoop", "impedance_contact_loop", "observer_contact_loop", "contact_loop"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
