@@ -156,6 +156,19 @@ def test_a_force_integrator_rests_in_contact_only_for_a_positive_force():
                 contact_loop(law, JOINT, surface=7.0, reference=ref).equilibrium(5.0)
 
 
+@pytest.mark.parametrize("law", BUILT_IN, ids=IDS)
+def test_every_laws_normalised_loop_has_the_fixed_partition_and_is_affine_in_k_and_c(law):
+    loop = contact_loop(law, JOINT, surface=7.0, reference=_reference(law), lever_arm=LEVER)
+    lo, hi, mid = loop.normalized(2.0, 0.1), loop.normalized(80.0, 0.5), loop.normalized(41.0, 0.3)
+    side = 1.0 if loop.rests_in_contact() else -1.0           # xi_p = -1 in contact, +1 in free space
+    for system in (lo, hi, mid):
+        np.testing.assert_allclose(system.hyperplanes[0, :-1], np.eye(loop.n)[2], atol=1e-12)
+        assert system.hyperplanes[0, -1] == pytest.approx(side, rel=1e-9)
+    for cl, ch, cm in zip(lo.cells, hi.cells, mid.cells):
+        np.testing.assert_allclose(cm.A, 0.5 * (cl.A + ch.A), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(cm.a, 0.5 * (cl.a + ch.a), rtol=1e-9, atol=1e-9)
+
+
 # --- the limit of the sampled implementation ------------------------------------------------
 
 def _at_period(law, Ts: float):
@@ -166,18 +179,18 @@ def _at_period(law, Ts: float):
     return dataclasses.replace(law, Ts=Ts)
 
 
-def _sampled_poles(law, k: float, lever: float, Ts: float) -> np.ndarray:
-    """Poles of the implemented loop against the contact: exact ZOH plant, the exported law."""
+def _sampled_poles(law, k: float, c: float, lever: float, Ts: float) -> np.ndarray:
+    """Poles of the implemented loop in contact: exact ZOH plant (contact included), the exported law."""
     ss = _at_period(law, Ts).to_statespace()
     Ad, Bd, Cd, Dd = (np.asarray(a, float) for a in (ss.A, ss.B, ss.C, ss.D))
-    e3 = np.array([0.0, 0.0, 1.0, 0.0])
-    A = np.asarray(JOINT.A) + lever * k * np.outer(JOINT.B_load, e3)     # the plant in contact
+    contact = np.array([0.0, 0.0, k, c])                                 # F = k x3 + c x4 (+ const)
+    A = np.asarray(JOINT.A) + lever * np.outer(JOINT.B_load, contact)     # the plant in contact
     aug = np.zeros((5, 5))
     aug[:4, :4], aug[:4, 4] = A, JOINT.B
     E = sl.expm(aug * Ts)
     Phi, Gu = E[:4, :4], E[:4, 4]
     # the law's inputs [position, force, reference (, motor velocity)] from the plant state
-    rows = [np.asarray(JOINT.C, float), k * e3, np.zeros(4)] + ([np.array([0.0, 1, 0, 0])] if law.uses_true_state
+    rows = [np.asarray(JOINT.C, float), contact, np.zeros(4)] + ([np.array([0.0, 1, 0, 0])] if law.uses_true_state
                                                                  else [])
     Cv = np.array(rows)
     loop_inputs = [0, 1] + ([3] if law.uses_true_state else [])
@@ -190,38 +203,38 @@ def _sampled_poles(law, k: float, lever: float, Ts: float) -> np.ndarray:
     return np.linalg.eigvals(M)
 
 
-def _continuous_poles(law, k, lever):
+def _continuous_poles(law, k, c, lever):
     loop = contact_loop(law, JOINT, surface=7.0, reference=_reference(law), lever_arm=lever)
-    return np.linalg.eigvals(loop.contact_matrix(k))
+    return np.linalg.eigvals(loop.contact_matrix(k, c))
 
 
-def _pole_errors(law, k, lever, Ts, poles):
+def _pole_errors(law, k, c, lever, Ts, poles):
     """Distance of each continuous pole to the nearest sampled one, mapped by log(z)/Ts."""
-    equivalent = np.log(_sampled_poles(law, k, lever, Ts).astype(complex)) / Ts
+    equivalent = np.log(_sampled_poles(law, k, c, lever, Ts).astype(complex)) / Ts
     return np.array([np.min(np.abs(equivalent - p)) for p in poles]), equivalent
 
 
 @pytest.mark.parametrize("law", BUILT_IN, ids=IDS)
-@pytest.mark.parametrize("k, lever", [(5.0, 0.0), (50.0, LEVER)])
-def test_the_sampled_loops_poles_converge_to_the_continuous_ones(law, k, lever):
+@pytest.mark.parametrize("k, c, lever", [(5.0, 0.0, 0.0), (50.0, 0.5, LEVER)])
+def test_the_sampled_loops_poles_converge_to_the_continuous_ones(law, k, c, lever):
     """Tolerance: the sampled law holds its command over a period, a delay of about Ts/2, which turns
     a pole's phase by |lambda| Ts/2 and, through the loop, moves every pole by about
     |lambda| w Ts/2, w the fastest dominant mode (the joint's resonance, ~145 rad/s).  The error must
     stay below that first-order bound at Ts = 0.5 ms (3.6 % of |lambda|; the errors found are 0.1 % to
     1 %) and fall as Ts does (first order: 4 x smaller Ts, about 4 x smaller error; allowed 0.35)."""
     Ts = 0.0005
-    lam = _continuous_poles(law, k, lever)
+    lam = _continuous_poles(law, k, c, lever)
     band = 0.2 / Ts        # |lambda| Ts <= 0.2: where z = exp(lambda Ts) resolves a mode well
     dominant = lam[np.abs(lam) < band]
     assert dominant.size == lam.size             # every pole of these loops is dominant at 0.5 ms
-    errors, equivalent = _pole_errors(law, k, lever, Ts, dominant)
+    errors, equivalent = _pole_errors(law, k, c, lever, Ts, dominant)
     # as many sampled poles in the band as continuous ones (the extra, delay-like states sit near z = 0)
     assert np.sum(np.abs(equivalent) < band) == dominant.size
     w = np.abs(dominant).max()
     assert np.all(errors <= np.abs(dominant) * w * Ts / 2), (dominant, errors)
     slow = lam[np.abs(lam) < band / 4]           # resolved at 4 Ts = 2 ms as well
-    coarse, _ = _pole_errors(law, k, lever, 4 * Ts, slow)
-    fine, _ = _pole_errors(law, k, lever, Ts, slow)
+    coarse, _ = _pole_errors(law, k, c, lever, 4 * Ts, slow)
+    fine, _ = _pole_errors(law, k, c, lever, Ts, slow)
     assert fine.max() <= 0.35 * coarse.max(), (slow, fine, coarse)
 
 

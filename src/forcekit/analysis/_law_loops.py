@@ -100,7 +100,10 @@ class _ForceHoldingLoop(ContactLoop):
 
 
 class _Law:
-    """A linear controller ``s' = S z_aff``, ``u = U z_aff`` over ``z_aff = [s, x (4), F, 1]``."""
+    """A linear controller ``s' = S a``, ``u = U a``, affine rows over ``a = [s, x (4), F, 1]``.
+
+    s are the law's states (named), x the plant state, F the measured force.
+    """
 
     def __init__(self, names: tuple[str, ...]):
         self.names = names
@@ -108,20 +111,38 @@ class _Law:
         self.S = np.zeros((self.nc, self.nc + 6))
         self.U = np.zeros(self.nc + 6)
 
-    # column indices of the affine row
-    def s(self, name: str) -> int:
-        return self.names.index(name)
+    def row(self, *, state: str | None = None, x: np.ndarray | None = None, force: float = 0.0,
+            constant: float = 0.0) -> np.ndarray:
+        """The affine row ``s[state] + x . a_x + force F + constant``."""
+        r = np.zeros(self.nc + 6)
+        if state is not None:
+            r[self.names.index(state)] = 1.0
+        if x is not None:
+            r[self.nc:self.nc + 4] = x
+        r[self.nc + 4], r[self.nc + 5] = force, constant
+        return r
 
-    def x(self, i: int) -> int:
-        return self.nc + i
+    def rate(self, name: str) -> np.ndarray:
+        """The row of ``s[name]'`` (a view: assign or add to it)."""
+        return self.S[self.names.index(name)]
 
-    @property
-    def F(self) -> int:
-        return self.nc + 4
+    def filtered_derivative(self, law: Any, signal: np.ndarray) -> np.ndarray:
+        """The filtered derivative s/(Tf s + 1) of an affine signal e, with its state xf.
 
-    @property
-    def one(self) -> int:
-        return self.nc + 5
+        ``xf' = (e - xf)/Tf`` and the output ``(e - xf)/Tf``, as the kernels'
+        filter (:mod:`forcekit.control.kernels`) in continuous time.
+        """
+        out = (signal - self.row(state="derivative_filter")) / law.derivative_time_constant
+        self.rate("derivative_filter")[:] = out
+        return out
+
+    def motor_velocity(self, law: Any, C: np.ndarray) -> np.ndarray:
+        """w1 (``velocity='true'``) or the filtered derivative of the measured position y = C x."""
+        if law.velocity == "true":
+            return self.row(x=np.array([0.0, 1.0, 0.0, 0.0]))
+        if "derivative_filter" not in self.names:      # a filter with no gain is left out
+            return self.row()
+        return self.filtered_derivative(law, self.row(x=C))
 
 
 def _joint(model: Any) -> tuple[np.ndarray, ...]:
@@ -138,140 +159,98 @@ def _joint(model: Any) -> tuple[np.ndarray, ...]:
     return A, B, C, Bl
 
 
-def _velocity(ctl: _Law, law: Any, C: np.ndarray, gain_row: np.ndarray, gain: float, sign_error: bool) -> None:
-    """Add ``gain * w`` to ``gain_row``: w the true motor velocity, or the filtered derivative.
-
-    The filtered derivative ``s/(Tf s + 1)`` of a signal e (``e = -y`` up to a
-    constant when ``sign_error``, else ``e = y``) has the state xf,
-    ``xf' = (e - xf)/Tf``, and output ``(e - xf)/Tf``.
-    """
-    if law.velocity == "true":
-        gain_row[ctl.x(1)] += gain
-        return
-    j, tf = ctl.s("derivative_filter"), law.derivative_time_constant
-    e = np.zeros(ctl.nc + 6)
-    e[ctl.nc:ctl.nc + 4] = C
-    if sign_error:
-        e = -e
-    rate = e.copy()
-    rate[j] -= 1.0
-    rate /= tf
-    ctl.S[j] += rate
-    gain_row += gain * rate
-
-
 def _filter_names(law: Any, gain: float) -> tuple[str, ...]:
     # a filter whose output has no gain influences nothing: left out, as the exported law leaves it
     return ("derivative_filter",) if law.velocity == "derivative" and gain != 0 else ()
 
 
-def _impedance(law: ImpedanceController, C, reference: float, **_: Any) -> tuple[_Law, str]:
-    names = (("x5",) if law.is_pi else ()) + _filter_names(law, law.D)
-    ctl = _Law(names)
-    yi = np.zeros(ctl.nc + 6)
-    yi[ctl.nc:ctl.nc + 4] -= law.K * C
-    yi[ctl.F] = -1.0
-    yi[ctl.one] = law.K * reference
+def _velocity_text(law: Any) -> str:
     if law.velocity == "true":
-        yi[ctl.x(1)] -= law.D
+        return "true velocity"
+    return f"filtered derivative (Tf = {law.derivative_time_constant:g})"
+
+
+def _impedance(law: ImpedanceController, C, reference: float, **_: Any) -> tuple[_Law, str]:
+    ctl = _Law((("x5",) if law.is_pi else ()) + _filter_names(law, law.D))
+    error = ctl.row(x=-C, constant=reference)                       # xr - y
+    if law.velocity == "true":
+        de = ctl.row(x=np.array([0.0, -1.0, 0.0, 0.0]))             # -w1, as (5.8)-(5.9)
     elif law.D != 0:
-        # de is the filtered derivative of xr - y; the constant xr enters its state's rate
-        j = ctl.s("derivative_filter")
-        _velocity(ctl, law, C, yi, law.D, sign_error=True)
-        tf = law.derivative_time_constant
-        ctl.S[j, ctl.one] += reference / tf
-        yi[ctl.one] += law.D * reference / tf
+        de = ctl.filtered_derivative(law, error)
+    else:
+        de = ctl.row()
+    yi = law.K * error + law.D * de + ctl.row(force=-1.0)            # (5.2)
     ctl.U[:] = law.Kc * yi
     if law.is_pi:
-        ctl.S[ctl.s("x5")] = yi
-        ctl.U[ctl.s("x5")] += law.Kc / law.Ti
-    form = "PI (5.4)" if law.is_pi else "P (5.3)"
-    vel = "true velocity" if law.velocity == "true" else \
-        f"filtered derivative (Tf = {law.derivative_time_constant:g})"
-    ti = f", Ti = {law.Ti:g}" if law.is_pi else ""
-    return ctl, (f"ImpedanceController, {form}, Kc = {law.Kc:g}, K = {law.K:g}, D = {law.D:g}{ti}, {vel}, "
-                 f"xr = {reference:g} rad")
+        ctl.rate("x5")[:] = yi                                      # x5' = yi, u += Kc x5 / Ti  (5.4)
+        ctl.U += (law.Kc / law.Ti) * ctl.row(state="x5")
+    form = f"PI (5.4), Ti = {law.Ti:g}" if law.is_pi else "P (5.3)"
+    return ctl, (f"ImpedanceController, {form}, Kc = {law.Kc:g}, K = {law.K:g}, D = {law.D:g}, "
+                 f"{_velocity_text(law)}, xr = {reference:g} rad")
 
 
 def _compliance(law: ComplianceController, C, reference: float, **_: Any) -> tuple[_Law, str]:
     ctl = _Law(_filter_names(law, law.D))
-    ctl.U[ctl.nc:ctl.nc + 4] -= law.K * C
-    ctl.U[ctl.one] = law.K * reference
-    if law.velocity == "true" or law.D != 0:
-        _velocity(ctl, law, C, ctl.U, -law.D, sign_error=False)
-    vel = "true velocity" if law.velocity == "true" else \
-        f"filtered derivative (Tf = {law.derivative_time_constant:g})"
-    return ctl, (f"ComplianceController (sec. 2.1), K = {law.K:g}, D = {law.D:g}, {vel}, "
+    ctl.U[:] = law.K * ctl.row(x=-C, constant=reference) - law.D * ctl.motor_velocity(law, C)
+    return ctl, (f"ComplianceController (sec. 2.1), K = {law.K:g}, D = {law.D:g}, {_velocity_text(law)}, "
                  f"xr = {reference:g} rad")
+
+
+def _force_loop(ctl: _Law, law: Any, reference: float, start_position: float) -> np.ndarray:
+    """The outer PI force loop's position reference ``q0 + Kf (Fr - F) + I``, ``I' = (Kf/Tif)(Fr - F)``."""
+    force_error = ctl.row(force=-1.0, constant=reference)
+    qref = law.force_gain * force_error + ctl.row(constant=start_position)
+    if "force_integral" in ctl.names:
+        ctl.rate("force_integral")[:] = (law.force_gain / law.force_integral_time) * force_error
+        qref += ctl.row(state="force_integral")
+    return qref
+
+
+def _integral_names(law: Any) -> tuple[str, ...]:
+    return ("force_integral",) if math.isfinite(law.force_integral_time) else ()
 
 
 def _direct_force(law: DirectForceController, C, reference: float, start_position: float,
                   **_: Any) -> tuple[_Law, str]:
-    integral = math.isfinite(law.force_integral_time)
-    ctl = _Law((("force_integral",) if integral else ()) + _filter_names(law, law.velocity_gain))
-    kf, kp = law.force_gain, law.position_gain
-    # q_ref = q0 + Kf (Fr - F) + I
-    qref = np.zeros(ctl.nc + 6)
-    qref[ctl.one] = start_position + kf * reference
-    qref[ctl.F] = -kf
-    if integral:
-        j = ctl.s("force_integral")
-        qref[j] = 1.0
-        ctl.S[j, ctl.one] = kf / law.force_integral_time * reference
-        ctl.S[j, ctl.F] = -kf / law.force_integral_time
-    ctl.U[:] = kp * qref
-    ctl.U[ctl.nc:ctl.nc + 4] -= kp * C
-    if law.velocity == "true" or law.velocity_gain != 0:
-        _velocity(ctl, law, C, ctl.U, -law.velocity_gain, sign_error=False)
-    vel = "true velocity" if law.velocity == "true" else \
-        f"filtered derivative (Tf = {law.derivative_time_constant:g})"
-    tif = f"{law.force_integral_time:g}"
-    return ctl, (f"DirectForceController (sec. 2.3), Kf = {kf:g}, Tif = {tif}, Kp = {kp:g}, "
-                 f"Kd = {law.velocity_gain:g}, {vel}, Fr = {reference:g} N, q0 = {start_position:g} rad")
+    ctl = _Law(_integral_names(law) + _filter_names(law, law.velocity_gain))
+    qref = _force_loop(ctl, law, reference, start_position)
+    ctl.U[:] = law.position_gain * (qref - ctl.row(x=C)) - law.velocity_gain * ctl.motor_velocity(law, C)
+    return ctl, (f"DirectForceController (sec. 2.3), Kf = {law.force_gain:g}, Tif = "
+                 f"{law.force_integral_time:g}, Kp = {law.position_gain:g}, Kd = {law.velocity_gain:g}, "
+                 f"{_velocity_text(law)}, Fr = {reference:g} N, q0 = {start_position:g} rad")
 
 
 def _observer(law: Any, A, B, C, Bl, reference: float, start_position: float,
               **_: Any) -> tuple[_Law, str]:
     force = isinstance(law, ObserverDirectForceController)
-    integral = force and math.isfinite(law.force_integral_time)
-    names = ("xhat1", "xhat2", "xhat3", "xhat4") + (("force_integral",) if integral else ())
-    ctl = _Law(names)
+    ctl = _Law(("xhat1", "xhat2", "xhat3", "xhat4") + (_integral_names(law) if force else ()))
     L = np.asarray(law.feedback.L, float).reshape(-1)
     Ko = np.asarray(law.observer.Ko, float).reshape(-1)
-    ctl.U[:4] = -L
-    if force:
-        # u = -L xhat + lr (r0 + Kf (Fr - F) + I)
-        lr, kf = law.reference_gain_value, law.force_gain
-        ctl.U[ctl.one] = lr * (start_position + kf * reference)
-        ctl.U[ctl.F] = -lr * kf
-        if integral:
-            j = ctl.s("force_integral")
-            ctl.U[j] = lr
-            ctl.S[j, ctl.one] = kf / law.force_integral_time * reference
-            ctl.S[j, ctl.F] = -kf / law.force_integral_time
-        c = 0.0
-    else:
-        # u = -L (xhat - [xr, 0, xr, 0]) - c F; c = 0 for compliance control (6.9)
-        c = law.c if isinstance(law, ObserverImpedanceController) else 0.0
-        ctl.U[ctl.one] = (L[0] + L[2]) * reference
-        ctl.U[ctl.F] = -c
-    # xhat' = (A - Ko C) xhat + B u + Ko y + g_o B_load F
-    ctl.S[:4, :4] = A - np.outer(Ko, C)
-    ctl.S[:4] += np.outer(B, ctl.U)
-    ctl.S[:4, ctl.nc:ctl.nc + 4] += np.outer(Ko, C)
-    ctl.S[:4, ctl.F] += law.observer.lever_arm * Bl
+    lxhat = np.zeros(ctl.nc + 6)
+    lxhat[:4] = L                                                   # L xhat
     fb = law.feedback
     if force:
-        tif = f"{law.force_integral_time:g}"
+        # u = -L xhat + lr r, r = r0 + Kf (Fr - F) + I   (6.10)
+        lr = law.reference_gain_value
+        ctl.U[:] = -lxhat + lr * _force_loop(ctl, law, reference, start_position)
         desc = (f"ObserverDirectForceController (6.10), K = {fb.K:g}, D = {fb.D:g}, R = {fb.R:g}, "
-                f"lr = {law.reference_gain_value:g}, Kf = {law.force_gain:g}, Tif = {tif}, "
+                f"lr = {lr:g}, Kf = {law.force_gain:g}, Tif = {law.force_integral_time:g}, "
                 f"Fr = {reference:g} N, r0 = {start_position:g} rad")
     else:
+        # u = -L (xhat - [xr, 0, xr, 0]) - c F   (6.8); c = 0: compliance control (6.9)
+        c = law.c if isinstance(law, ObserverImpedanceController) else 0.0
+        ctl.U[:] = -lxhat + ctl.row(force=-c, constant=(L[0] + L[2]) * reference)
         eq = "(6.8)" if isinstance(law, ObserverImpedanceController) else "(6.9)"
         desc = (f"{type(law).__name__} {eq}, K = {fb.K:g}, D = {fb.D:g}, R = {fb.R:g}, c = {c:g}, "
                 f"xr = {reference:g} rad")
-    return ctl, desc + f", observer (6.3) poles {_poles_text(law.observer.poles)} (lever arm " \
-                       f"{law.observer.lever_arm:g})"
+    # xhat' = A xhat + B u + Ko (y - C xhat) + g_o B_load F   (6.3)
+    xhat_rate = ctl.S[:4]
+    xhat_rate[:, :4] = A - np.outer(Ko, C)
+    xhat_rate += np.outer(B, ctl.U)
+    xhat_rate += np.outer(Ko, ctl.row(x=C))
+    xhat_rate += np.outer(law.observer.lever_arm * Bl, ctl.row(force=1.0))
+    return ctl, (f"{desc}, observer (6.3) with poles {_poles_text(law.observer.poles)} and lever arm "
+                 f"{law.observer.lever_arm:g}")
 
 
 def _poles_text(poles: np.ndarray) -> str:
@@ -344,6 +323,17 @@ def contact_loop(law: Any, model: Any, *, surface: float, reference: float, leve
     References
     ----------
     Henriksson 2000, eqs. (5.1)-(5.9), (6.3), (6.8)-(6.10), Fig 2.1.
+
+    Examples
+    --------
+    >>> from forcekit.control import ImpedanceController
+    >>> from forcekit.models import irb2000_joint1
+    >>> law = ImpedanceController(K=5.0, D=1.0, Ti=2.0)          # PI, filtered derivative
+    >>> loop = contact_loop(law, irb2000_joint1(), surface=7.0, reference=10.0)
+    >>> loop.state_names
+    ('x1', 'x2', 'x3', 'x4', 'x5', 'derivative_filter')
+    >>> round(float(loop.equilibrium(5.0)[2]), 9)               # (5.6): (K xr + k xc)/(K + k)
+    8.5
     """
     builder = _BUILDERS.get(type(law))
     if builder is None:
@@ -368,8 +358,8 @@ def contact_loop(law: Any, model: Any, *, surface: float, reference: float, leve
     M[:4, 4:] = np.outer(B, us)
     M[4:, :4] = sx
     M[4:, 4:] = ss
-    m = np.concatenate([B * ctl.U[ctl.one], ctl.S[:, ctl.one]])
-    f = np.concatenate([B * ctl.U[ctl.F] + g * Bl, ctl.S[:, ctl.F]])
+    m = np.concatenate([B * ctl.U[nc + 5], ctl.S[:, nc + 5]])
+    f = np.concatenate([B * ctl.U[nc + 4] + g * Bl, ctl.S[:, nc + 4]])
     names = ("x1", "x2", "x3", "x4") + ctl.names
     description = (f"{desc}; continuous loop, contact at xc = {xc:g} rad, lever arm {g:g} ({_NOT_LINEAR})")
     holds_force = (isinstance(law, (DirectForceController, ObserverDirectForceController))
