@@ -14,6 +14,7 @@ import scipy.linalg as sl
 from forcekit import ParameterError
 from forcekit.analysis import (ContactLoop, contact_loop, impedance_contact_loop, impedance_pwa,
                                observer_contact_loop, observer_loop_equilibrium)
+from forcekit.control import _registry  # the fixture restores the shared registry
 from forcekit.control import (ComplianceController, Controller, DirectForceController, ImpedanceController,
                               Independent, ObserverComplianceController, ObserverDirectForceController,
                               ObserverImpedanceController, butterworth_observer, lqr_design, place_observer,
@@ -270,7 +271,6 @@ def _user_step(p, s, m):
     return p[0] * (m[3] - m[1])
 
 
-@register_kernel(_user_step)
 @dataclass(frozen=True)
 class _UserP(Controller):
     """A law with a user's kernel: no continuous model to read."""
@@ -286,27 +286,37 @@ class _UserP(Controller):
         return np.zeros(1)
 
 
-def test_a_law_without_a_continuous_model_is_refused_by_name():
+@pytest.fixture
+def user_law():
+    """_UserP registered with its kernel for one test (the registry is shared by the whole run)."""
+    saved = dict(_registry._ENTRIES)
+    register_kernel(_user_step)(_UserP)
+    yield _UserP()
+    _registry._ENTRIES.clear()
+    _registry._ENTRIES.update(saved)
+
+
+def test_a_law_without_a_continuous_model_is_refused_by_name(user_law):
     with pytest.raises(ParameterError, match=r"_UserP.*user's step.*supports ImpedanceController"):
-        contact_loop(_UserP(), JOINT, surface=7.0, reference=1.0)
+        contact_loop(user_law, JOINT, surface=7.0, reference=1.0)
     for law in (object(), Independent([ImpedanceController(K=5.0, D=1.0)])):
         with pytest.raises(ParameterError, match=rf"law = {type(law).__name__}: no continuous model.*"
                                                  "ObserverDirectForceController"):
             contact_loop(law, JOINT, surface=7.0, reference=1.0)
 
 
-def test_every_registered_law_has_a_loop_or_a_clear_refusal():
+def test_every_registered_law_has_a_loop_or_a_clear_refusal(user_law):
+    assert _UserP in registered_laws(builtin=False)
     for cls in registered_laws():
-        examples = cls.conformance_examples() if hasattr(cls, "conformance_examples") else (cls(),)
-        for law in examples:
-            if cls in registered_laws(builtin=True):
-                loop = contact_loop(law, JOINT, surface=7.0, reference=_reference(law))
-                assert isinstance(loop, ContactLoop) and loop.n >= 4
-                assert "saturation" in loop.description and "prefilter" in loop.description
-                assert "switch" in loop.description and type(law).__name__ in loop.description
-            else:
-                with pytest.raises(ParameterError, match="no continuous model"):
-                    contact_loop(law, JOINT, surface=7.0, reference=1.0)
+        if cls not in registered_laws(builtin=True):
+            with pytest.raises(ParameterError, match=f"law = {cls.__name__}: no continuous model"):
+                contact_loop(cls(), JOINT, surface=7.0, reference=1.0)
+            continue
+        for law in cls.conformance_examples():
+            loop = contact_loop(law, JOINT, surface=7.0, reference=_reference(law))
+            assert isinstance(loop, ContactLoop) and loop.n >= 4
+            assert "saturation" in loop.description and "prefilter" in loop.description
+            assert "switch" in loop.description and type(law).__name__ in loop.description
 
 
 def test_bad_numbers_and_models_are_refused():
