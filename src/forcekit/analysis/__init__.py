@@ -2,6 +2,7 @@
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
 from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
+from ._law_loops import contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
@@ -17,6 +18,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate",
            "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
+__all__ += ["contact_loop"]
 __all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
 
 from ._lure import (  # noqa: E402
