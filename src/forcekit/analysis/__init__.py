@@ -31,3 +31,7 @@ from ._popov import ContactPopov, PopovAnalysis, impedance_popov, plot_popov, po
 __all__ += ["LureSystem", "PopovMargin", "CircleMargin", "PopovAnalysis", "ContactPopov",
             "popov_sweep", "popov_lmi", "popov_criterion", "circle_criterion", "hurwitz_limit",
             "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov", "check_solver"]
+from ._passivity import (PassiveEnvironment, PassivityResult, PassivityWitness, coupled_matrix,  # noqa: E402
+                         driving_point_admittance, passivity, simulate_coupled)
+__all__ += ["passivity", "PassivityResult", "PassivityWitness", "PassiveEnvironment",
+            "driving_point_admittance", "coupled_matrix", "simulate_coupled"]
