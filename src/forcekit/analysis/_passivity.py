@@ -457,7 +457,11 @@ def _sweep(Y: LureSystem, frequencies) -> tuple[float, float, float, int]:
 # --- the LMIs ----------------------------------------------------------------------------------
 
 def _normalised(Y: LureSystem) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray]:
-    """(A~, B~, C~, w0, alpha, T): Y(s) = alpha Y~(s / w0), x = T x~ (balanced)."""
+    """(A~, B~, C~, w0, alpha, back): Y(s) = alpha Y~(s / w0) in balanced states.
+
+    ``back`` maps a storage of Y~ to one of Y: ``P = back P~ back`` (P B = C^T
+    whenever P~ B~ = C~^T).
+    """
     A, B, C = Y.A, Y.B, Y.C
     w0 = float(np.abs(Y.poles).max()) or 1.0
     wgrid = _grid(Y, n=400, per_resonance=21)
@@ -467,7 +471,9 @@ def _normalised(Y: LureSystem) -> tuple[np.ndarray, np.ndarray, np.ndarray, floa
     At = At * s[None, :] / s[:, None]
     Bt, Ct = Bt / s, Ct * s
     beta = math.sqrt(np.linalg.norm(Ct) / np.linalg.norm(Bt)) if np.linalg.norm(Bt) > 0 else 1.0
-    return At, Bt * beta, Ct / beta, w0, alpha, np.diag(s) * beta
+    # B~ = beta D^-1 B / (w0 alpha), C~ = C D / beta (D = diag(s)): P = beta^2/(w0 alpha) D^-1 P~ D^-1
+    back = np.diag(1.0 / s) * (beta / math.sqrt(w0 * alpha))
+    return At, Bt * beta, Ct / beta, w0, alpha, back
 
 
 #: Tighter than Clarabel's defaults: the margin's bound is recomputed from P, whose LMI
@@ -720,7 +726,7 @@ def passivity(loop: ContactLoop, *, frequencies=None, solver: str = "CLARABEL", 
                                solve_seconds=time.perf_counter() - t0)
     margin, w_min, peak, count = _sweep(Y, frequencies)
     sweep_passive = margin >= -SWEEP_TOLERANCE * peak
-    A, B, C, w0, alpha, T = _normalised(Y)
+    A, B, C, w0, alpha, back = _normalised(Y)
     lmi_margin_n, margin_info = _margin_lmi(A, B, C, name)
     lmi_margin = lmi_margin_n * alpha
     solver_info: dict[str, Any] = {"name": name, "margin": margin_info}
@@ -733,8 +739,7 @@ def passivity(loop: ContactLoop, *, frequencies=None, solver: str = "CLARABEL", 
             wv = _grid(Y, n=200, per_resonance=11) / w0
             verification = verify_certificate(A, B, C, P_n, wv)
             if verification["passed"]:
-                Ti = np.linalg.inv(T)
-                certificate = v.frozen(Ti.T @ P_n @ Ti / (w0 * alpha))
+                certificate = v.frozen(back @ P_n @ back)
     lmi_passive = certificate is not None
     if sweep_passive:
         agree = lmi_passive
