@@ -94,7 +94,7 @@ def test_one_flag_one_quantity_across_commands():
             if flag in meaning:
                 seen[flag].append(name)
                 assert all(w in (param.help or "") for w in meaning[flag]), (name, flag, param.help)
-    assert set(seen["--stiffness"]) == {"certify pwq", "map"}
+    assert set(seen["--stiffness"]) == {"certify pwq", "certify passivity", "map"}
     assert {"design impedance", "certify popov", "certify separation", "map"} <= set(seen["--weight-K"])
     assert {"certify pwq", "certify popov", "map"} <= set(seen["--wall-stiffness"])
 

@@ -332,6 +332,130 @@ def certify_separation_command(
     raise typer.Exit(code=0 if verified else 1)
 
 
+# the passivity table: what each number is, with its unit (the JSON keeps the bare keys)
+_PASSIVITY_LABELS = {
+    "margin": "min Re Y(jw), sweep (rad/(N s))",
+    "frequency": "at w (rad/s)",
+    "lmi_margin": "lower bound on min Re Y, KYP LMI (rad/(N s))",
+    "agree": "sweep and LMI agree",
+    "hurwitz": "loop Hurwitz in free space",
+    "passive": "passive (stable against every passive environment)",
+}
+
+
+@certify_app.command("passivity")
+def certify_passivity_command(
+    controller: Annotated[Optional[str], typer.Option(
+        "--controller", metavar="{p,pi,observer}",
+        help="P (5.3)/(5.8) or PI (5.4)/(5.9) impedance control, or observer-based impedance "
+             "control (6.8).")] = None,
+    Kc: Annotated[Optional[float], typer.Option("--Kc", help="Regulator gain (Nm/N), p and pi.")] = None,
+    Ti: Annotated[Optional[float], typer.Option("--Ti", help="Integral time (s), pi only.")] = None,
+    K: Annotated[Optional[float], typer.Option(
+        "--stiffness", help="Desired stiffness K of the impedance law (N/rad), eq. (5.2); p and pi.")] = None,
+    D: Annotated[Optional[float], typer.Option(
+        "--damping", help="Desired damping D of the impedance law (N s/rad), eq. (5.2); p and pi.")] = None,
+    weight_K: Annotated[Optional[float], typer.Option(
+        "--weight-K", help="LQR weight on the motor position (the thesis' K), observer only.")] = None,
+    weight_D: Annotated[Optional[float], typer.Option(
+        "--weight-D", help="LQR weight on the motor velocity (the thesis' D), observer only.")] = None,
+    weight_R: Annotated[float, typer.Option("--weight-R", help="LQR weight on the torque.")] = 1000.0,
+    q3: Annotated[float, typer.Option("--weight-q3", help="LQR weight on the arm position.")] = 0.01,
+    q4: Annotated[float, typer.Option("--weight-q4", help="LQR weight on the arm velocity.")] = 0.01,
+    observer: Annotated[str, typer.Option(
+        "--observer", metavar="SPEC", help=f"{_OBSERVER_SYNTAX}, observer only (Appendix B.4: butterworth:110).")
+    ] = "butterworth:110",
+    Ts: Annotated[float, typer.Option("--Ts", help="Sample period of the observer (s).")] = 0.005,
+    xc: Annotated[float, typer.Option("--xc", help="Surface position (rad); Y does not depend on it.")] = 7.0,
+    xr: Annotated[float, typer.Option("--xr", help="Position reference (rad); Y does not depend on it.")] = 10.0,
+    lever_arm: Annotated[float, typer.Option(
+        "--lever-arm", metavar="M",
+        help="Lever arm through which the contact force loads the arm (m); 0: the thesis' analysis "
+             "model, the force reaches the controller only.")] = 0.0,
+    solver: _SolverOption = "CLARABEL",
+    model: _ModelOption = None,
+    as_json: _JsonOption = False,
+) -> None:
+    """Passivity of the loop's driving-point admittance: stable against every passive environment?
+
+    A frequency sweep and the positive-real (KYP) LMI, which must agree (Colgate and
+    Hogan 1988); when not passive, a destabilising mass-spring-damper, confirmed by
+    simulation. Exit status 0: passive, 1: not passive (or not certified), 2: bad input.
+    """
+    from .. import analysis
+
+    flags = {**_LOOP_FLAGS, "lever_arm": "--lever-arm", "R": "--weight-R", "q3": "--weight-q3",
+             "q4": "--weight-q4", "Ts": "--Ts"}
+    with _errors_exit_2(), flags_named(flags):
+        solver = analysis.check_solver(solver)
+        impedance = {"--Kc": Kc, "--Ti": Ti, "--stiffness": K, "--damping": D}
+        weights = {"--weight-K": weight_K, "--weight-D": weight_D}
+        m = _model(model)
+        if controller in ("p", "pi"):
+            stray = [name for name, value in weights.items() if value is not None]
+            if stray:
+                raise ParameterError(f"{', '.join(stray)}: LQR weights are for --controller observer, "
+                                     f"not {controller}")
+            missing = [name for name in ("--Kc", "--stiffness", "--damping") if impedance[name] is None]
+            if controller == "pi" and Ti is None:
+                missing.append("--Ti")
+            if missing:
+                raise ParameterError(f"missing {', '.join(missing)} for --controller {controller}")
+            if controller == "p" and Ti is not None:
+                raise ParameterError(f"--Ti = {Ti}: P control has no integral time (use --controller pi)")
+            loop = analysis.impedance_contact_loop(m, controller=controller, Kc=Kc, K=K, D=D, xc=xc, xr=xr,
+                                                   Ti=Ti, lever_arm=lever_arm)
+        elif controller == "observer":
+            import numpy as np
+
+            from .._core import validate as _validate
+            from .. import control as design
+
+            stray = [name for name, value in impedance.items() if value is not None]
+            if stray:
+                raise ParameterError(f"{', '.join(stray)}: chapter-5 gains are for --controller p or pi; "
+                                     "the observer law takes --weight-K, --weight-D")
+            missing = [name for name, value in weights.items() if value is None]
+            if missing:
+                raise ParameterError(f"missing {', '.join(missing)} for --controller observer")
+            if not weight_K > 0:
+                raise ParameterError(f"--weight-K = {weight_K!r}: expected a number > 0")
+            Ts = _validate.positive("--Ts", Ts)
+            obs = parse_observer(observer)
+            feedback = design.lqr_design(m, weight_K, weight_D, weight_R, q3, q4)
+            try:
+                if obs["method"] == "butterworth":
+                    est = design.butterworth_observer(m, obs["radius"], Ts=Ts)
+                else:
+                    est = design.kalman_observer(m, obs["process_noise"], obs["measurement_noise"], Ts=Ts)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise ParameterError(f"--observer = {observer!r}: {exc}") from None
+            loop = analysis.observer_contact_loop(m, feedback, est, xc=xc, xr=xr, lever_arm=lever_arm,
+                                                  observer_lever_arm=lever_arm)
+        else:
+            raise ParameterError(f"--controller = {controller!r}: expected p, pi or observer")
+        result = analysis.passivity(loop, solver=solver)
+        doc = {"controller": controller, "lever_arm": lever_arm, **result.to_dict()}
+    if as_json:
+        typer.echo(json.dumps(doc, allow_nan=False))
+    else:
+        table = Table("quantity (unit)", "value", title=escape(
+            f"passivity of the driving-point admittance, {controller}: {doc['status']}"))
+        for name, label in _PASSIVITY_LABELS.items():
+            value = doc.get(name)
+            table.add_row(escape(label), escape(str(value) if isinstance(value, bool) else _fmt(value)))
+        console = _console()
+        console.print(table)
+        witness = doc.get("witness")
+        if witness:
+            console.print(escape(
+                f"witness: {witness['describe']}; growth rate {_fmt(witness['growth_rate'])} 1/s, simulated "
+                f"{_fmt(witness['simulated_rate'])} 1/s over {_fmt(witness['duration'])} s "
+                f"({'confirmed' if witness['confirmed'] else 'NOT confirmed'})"))
+        console.print(escape(doc["reason"]))
+    raise typer.Exit(code=0 if result.passive else 1)
+
+
 # --- map: certified regions beside simulated outcomes -------------------------------------
 
 _AXIS_HELP = "a number, a list a,b,c, START:STOP:NUM or START:STOP:NUM:log"
