@@ -108,6 +108,8 @@ from ._lure import LureSystem
 __all__ = ["PassiveEnvironment", "PassivityWitness", "PassivityResult", "passivity",
            "driving_point_admittance", "coupled_matrix", "simulate_coupled", "margin_bound", "verify_certificate"]
 
+#: Eigenvalues of M with |Re| below this (times the largest magnitude) lie on the imaginary axis.
+MARGINAL_TOLERANCE = 1e-10
 #: Re Y >= -SWEEP_TOLERANCE * peak |Y| counts as >= 0 (rounding of the frequency response).
 SWEEP_TOLERANCE = 1e-12
 #: The certificate's Lyapunov block must clear -CERTIFICATE_MARGIN * its norm.
@@ -678,6 +680,27 @@ def _unstable_witness(loop: ContactLoop, seed: int) -> PassivityWitness:
                             confirmed)
 
 
+def _without_axis_modes(Y: LureSystem, scale: float) -> LureSystem | None:
+    """Y's realisation without the modes of A on the imaginary axis, when Y does not see them.
+
+    An ordered Schur form puts them first (``[[T_a, T_12], [0, T_s]]``: unobservable
+    when ``C Z`` vanishes on them) or last (uncontrollable when ``Z^T B`` does);
+    None when Y sees them.
+    """
+    tol = MARGINAL_TOLERANCE * scale
+    on_axis = lambda x: x.real >= -tol                          # noqa: E731
+    stable = lambda x: x.real < -tol                            # noqa: E731
+    for first, unobservable in ((on_axis, True), (stable, False)):
+        T, Z, k = linalg.schur(Y.A, output="real", sort=first)
+        Bz, Cz = Z.T @ Y.B, Y.C @ Z
+        if unobservable:
+            if np.linalg.norm(Cz[:k]) <= 1e-9 * np.linalg.norm(Cz):
+                return LureSystem(T[k:, k:], Bz[k:], Cz[k:], name=Y.name)
+        elif np.linalg.norm(Bz[k:]) <= 1e-9 * np.linalg.norm(Bz):
+            return LureSystem(T[:k, :k], Bz[:k], Cz[:k], name=Y.name)
+    return None
+
+
 # --- the decision ------------------------------------------------------------------------------
 
 def passivity(loop: ContactLoop, *, frequencies=None, solver: str = "CLARABEL", seed: int = 0) -> PassivityResult:
@@ -716,14 +739,32 @@ def passivity(loop: ContactLoop, *, frequencies=None, solver: str = "CLARABEL", 
     name = check_solver(solver)
     t0 = time.perf_counter()
     Y = driving_point_admittance(loop)
-    hurwitz = Y.is_hurwitz()
     desc = loop.description
-    if not hurwitz:
+    eig = np.linalg.eigvals(loop.M)
+    scale = max(1.0, float(np.abs(eig).max()))
+    top = float(eig.real.max())
+    hurwitz = top < -MARGINAL_TOLERANCE * scale
+    if top > MARGINAL_TOLERANCE * scale:
         witness = _unstable_witness(loop, seed)
         return PassivityResult(False, True, False, math.nan, math.nan, math.nan, None, {}, witness,
                                f"the loop in free space is unstable (max Re eig(M) = {witness.growth_rate:.4g} "
                                "1/s): no environment at all keeps it stable", desc,
                                solve_seconds=time.perf_counter() - t0)
+    if not np.any(loop.force_input):
+        return PassivityResult(hurwitz, True, hurwitz, 0.0, 0.0, 0.0, None, {"trivial": "f = 0, Y = 0"}, None,
+                               "the contact force enters nothing (f = 0): Y = 0, the environment cannot act on "
+                               "the loop" + ("" if hurwitz else ", but M has eigenvalues on the imaginary axis"),
+                               desc, solve_seconds=time.perf_counter() - t0)
+    note = ""
+    if not hurwitz:
+        Y = _without_axis_modes(Y, scale)
+        if Y is None:
+            return PassivityResult(False, False, False, math.nan, math.nan, math.nan, None, {}, None,
+                                   "M has eigenvalues on the imaginary axis that Y sees (a pole of Y on the "
+                                   "axis): not certified (the sweep and the LMI need a Hurwitz realisation)",
+                                   desc, solve_seconds=time.perf_counter() - t0)
+        note = ("; M has eigenvalues on the imaginary axis (max Re eig(M) = "
+                f"{top:.3g}), unseen by Y (removed): the loop drifts in free space, so it is not passive")
     margin, w_min, peak, count = _sweep(Y, frequencies)
     sweep_passive = margin >= -SWEEP_TOLERANCE * peak
     A, B, C, w0, alpha, back = _normalised(Y)
@@ -768,6 +809,7 @@ def passivity(loop: ContactLoop, *, frequencies=None, solver: str = "CLARABEL", 
                        f"{', confirmed by simulation' if witness.confirmed else ', NOT confirmed by simulation'})")
         if not agree:
             reason += "; the sweep and the LMI disagree on the margin"
+    reason += note
     return PassivityResult(passive, bool(agree), hurwitz, margin, w_min, lmi_margin, certificate,
                            verification, witness, reason, desc, count, solver_info,
                            time.perf_counter() - t0)

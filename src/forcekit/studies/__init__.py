@@ -95,6 +95,10 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
+    "passivity": (
+        "._passivity_study", "PassivityStudy",
+        "Passivity of every built-in law: stable against every passive environment?",
+        "Colgate and Hogan 1988; Khalil 2002, Lemmas 6.2-6.3; Henriksson 2000, eqs. (5.8)-(5.9), (6.8)-(6.10)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
