@@ -39,10 +39,17 @@ def thesis_results(preset):
     return {name: passivity(loop) for name, loop in _thesis_loops(preset).items()}
 
 
-@pytest.fixture(scope="module")
-def passive_loop(preset):
-    # P impedance at the thesis' gains, the contact force reaching the arm through 0.1 m
-    return impedance_contact_loop(preset, controller="p", lever_arm=0.1, **THESIS)
+@pytest.fixture(scope="module", params=["P impedance, lever arm 0.1 m", "compliance, lever arm 0.006 m"])
+def passive_loop(preset, request):
+    if request.param.startswith("P"):
+        # P impedance at the thesis' gains, the contact force reaching the arm through 0.1 m
+        return impedance_contact_loop(preset, controller="p", lever_arm=0.1, **THESIS)
+    # low-gain PD, no force feedback, the force on the arm through the IRB2000 lever arm
+    from forcekit.analysis import contact_loop
+    from forcekit.control import ComplianceController
+
+    return contact_loop(ComplianceController(K=0.1, D=0.02, velocity="true"), preset, surface=7.0,
+                        reference=10.0, lever_arm=0.006)
 
 
 # --- the sweep and the LMI agree ----------------------------------------------------------------
@@ -79,6 +86,49 @@ def test_result_to_dict_is_json(thesis_results):
     back = json.loads(text)
     assert back["status"] == "not passive" and back["witness"]["confirmed"] is True
     assert back["margin"] < 0 and back["frequency"] > 0
+
+
+@pytest.mark.parametrize("g", [0.0, pytest.param(0.006, marks=pytest.mark.slow)])
+def test_sweep_and_lmi_agree_on_every_built_in_law(preset, g):
+    """Every law of forcekit.control through analysis.contact_loop (the study's list)."""
+    from forcekit.analysis import contact_loop
+    from forcekit.studies._passivity_study import thesis_laws
+
+    seen = set()
+    for _ in (g,):
+        for label, (law, xc, ref) in thesis_laws(preset).items():
+            loop = contact_loop(law, preset, surface=xc, reference=ref, lever_arm=g)
+            res = passivity(loop)
+            assert res.agree, (label, g, res.reason)
+            seen.add(type(law).__name__)
+            if res.passive:
+                # only a law whose force enters nothing, at lever arm 0
+                assert g == 0.0 and not np.any(loop.force_input), label
+            else:
+                assert res.witness is not None and res.witness.confirmed, (label, g)
+    assert len(seen) == 5
+
+
+def test_a_loop_the_force_does_not_reach_is_trivially_passive(preset):
+    from forcekit.analysis import contact_loop
+    from forcekit.control import ComplianceController
+
+    loop = contact_loop(ComplianceController(K=0.1, D=0.02), preset, surface=7.0, reference=10.0)
+    res = passivity(loop)
+    assert res.passive and res.agree and "enters nothing" in res.reason
+
+
+def test_a_loop_that_drifts_in_free_space_is_never_passive(preset):
+    """Direct force control integrates the force error: M has an eigenvalue 0 that Y does not see."""
+    from forcekit.analysis import contact_loop
+    from forcekit.control import DirectForceController
+
+    law = DirectForceController(force_gain=0.2, force_integral_time=0.1, position_gain=1.0, velocity_gain=0.05)
+    loop = contact_loop(law, preset, surface=7.0, reference=6.0)
+    assert abs(np.linalg.eigvals(loop.M).real.max()) < 1e-9
+    res = passivity(loop)
+    assert not res.passive and not res.hurwitz and res.agree and "drifts" in res.reason
+    assert res.witness is not None and res.witness.confirmed
 
 
 # --- a non-passive design: the witness destabilises it ---------------------------------------------
@@ -239,3 +289,13 @@ def test_bad_input_is_refused(passive_loop):
         PassiveEnvironment(maxwell=((1.0, 0.0),))
     with pytest.raises(ParameterError, match="duration"):
         simulate_coupled(passive_loop, PassiveEnvironment(), 0.0)
+
+
+@pytest.mark.slow
+def test_the_passivity_study_passes_and_draws():
+    from forcekit.report import draw_figure
+    from forcekit.studies import load_scenario
+
+    outcome = load_scenario("passivity").run()
+    assert outcome.passed and len(outcome.checks) >= 16
+    assert draw_figure(outcome.figures[0]) is not None
