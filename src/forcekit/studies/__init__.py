@@ -99,6 +99,10 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._integral_study", "IntegralActionStudy",
         "Fig 6.3 with integral action: a load-torque state in the observer",
         "Henriksson 2000, sec. 6.3 ('no integral action'), Fig 6.3; eqs. (5.5)-(5.6), (6.8)"),
+    "passivity": (
+        "._passivity_study", "PassivityStudy",
+        "Passivity of every built-in law: stable against every passive environment?",
+        "Colgate and Hogan 1988; Khalil 2002, Lemmas 6.2-6.3; Henriksson 2000, eqs. (5.8)-(5.9), (6.8)-(6.10)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
