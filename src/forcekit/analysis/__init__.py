@@ -4,6 +4,8 @@ from ._impedance_pwa import contact_equilibrium, impedance_pwa
 from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
+from ._robust import (KSearch, RobustCertificate, RobustVerification, certify_robust,
+                      contact_hurwitz_limit, max_certified_k)
 from ._observer_pwa import observer_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
@@ -15,7 +17,9 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
            "DecayRate", "max_decay_rate",
-           "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
+           "ContactLoop", "impedance_contact_loop", "observer_contact_loop",
+           "RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
+           "contact_hurwitz_limit"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,

@@ -136,16 +136,18 @@ def arrangement(system: PiecewiseAffineSystem) -> tuple[np.ndarray, np.ndarray]:
     return H, S
 
 
-def state_scaling(system: PiecewiseAffineSystem, H: np.ndarray) -> np.ndarray:
+def state_scaling(system: PiecewiseAffineSystem, H: np.ndarray,
+                  others: tuple[PiecewiseAffineSystem, ...] = ()) -> np.ndarray:
     """Diagonal scaling d (n+1,) of ``x_bar = diag(d) z_bar``, powers of two.
 
     States: LAPACK balancing (``gebal`` via :func:`scipy.linalg.matrix_balance`)
-    of ``sum_i |A_i|``.  Augmented coordinate: the geometric mean of
+    of ``sum_i |A_i|`` (over the cells of ``system`` and of the ``others`` on
+    the same partition, the corners of a robust problem).  Augmented coordinate: the geometric mean of
     ``|h_k D| / |h0_k|`` over the hyperplanes not through the origin, so that
     in scaled coordinates they lie at distance ~1 (1 if there are none).
     """
     n = system.n
-    M = sum(np.abs(c.A) for c in system.cells)
+    M = sum(np.abs(c.A) for s in (system, *others) for c in s.cells)
     M = M + 1e-300  # keep gebal away from exactly zero rows/columns
     _, (d, _) = linalg.matrix_balance(M, permute=False, separate=True)
     d = np.exp2(np.round(np.log2(d)))

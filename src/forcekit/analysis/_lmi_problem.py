@@ -115,6 +115,7 @@ class LMIProblem:
     n: int
     origin: tuple = field(default=())
     decay_rate: float = 0.0
+    corner_u_slices: tuple = ()        # per further corner, per cell: slice of z holding its U's
 
 
 def _c1_rows(struct: LMIStructure, full: list, d: np.ndarray) -> list:
@@ -137,11 +138,17 @@ def _c1_rows(struct: LMIStructure, full: list, d: np.ndarray) -> list:
 
 
 def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
-                  decay_rate: float = 0.0) -> LMIProblem:
+                  decay_rate: float = 0.0, corners: tuple = ()) -> LMIProblem:
     """Assemble the LMIs of ``method`` ('quadratic' or 'piecewise') for the scaled system.
 
     ``decay_rate`` alpha >= 0 adds ``alpha P_i`` to every decrease LMI; the
     diagonal scaling is a congruence, so the term scales like P itself.
+
+    ``corners``: the augmented cell matrices (``LMIStructure.Abar``) of further
+    systems on the same partition (the corners of a polytope of systems).  The
+    Lyapunov function (T, and W) is shared; each further corner adds its own
+    decrease LMI per cell with its own multipliers U, placed after all of the
+    first system's variables (so a problem without corners is unchanged).
     """
     n = d.size - 1
     dn = d[:n]
@@ -197,6 +204,13 @@ def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
         wn = B.shape[1] if method == "piecewise" else 0
         w_sl.append(slice(pos, pos + wn))
         pos += wn
+    corner_u = []
+    for _ in corners:
+        sl = []
+        for i in cells:
+            sl.append(slice(pos, pos + Bs[i].shape[1]))
+            pos += Bs[i].shape[1]
+        corner_u.append(tuple(sl))
     nz = pos + 1
     it = nz - 1
     lmis = []
@@ -227,11 +241,19 @@ def build_problem(struct: LMIStructure, method: str, d: np.ndarray,
             lmis.append((f"cell {i}: P <= t I", N, C, c))
         C, c = block(N, -L @ Y[i], u=(u_sl[i], -Bs[i]), const=-1.0)
         lmis.append((f"cell {i}: dV/dt < 0", N, C, c))
+    for v_, Abar in enumerate(corners, start=1):
+        for i in cells:
+            s = dn if struct.origin[i] else d
+            Asv = Abar[i] * (s[None, :] / s[:, None])
+            N = Asv.shape[0]
+            L = _lyap_op(Asv) + decay_rate * np.eye(N * N)
+            C, c = block(N, -L @ Y[i], u=(corner_u[v_ - 1][i], -Bs[i]), const=-1.0)
+            lmis.append((f"corner {v_}, cell {i}: dV/dt < 0", N, C, c))
     nonneg = slice(ny, it)
     return LMIProblem(method=method, d=d, lmis=tuple(lmis), nz=nz, nonneg=nonneg, ny=ny,
                       Y=tuple(Y), u_slices=tuple(u_sl), w_slices=tuple(w_sl), E_scaled=tuple(Es),
                       rE=tuple(rE), T_map=T_map, rF=rF, n=n, origin=tuple(struct.origin),
-                      decay_rate=float(decay_rate))
+                      decay_rate=float(decay_rate), corner_u_slices=tuple(corner_u))
 
 
 @dataclass(frozen=True)
@@ -343,8 +365,8 @@ def decode(problem: LMIProblem, z: np.ndarray) -> dict:
     """Matrices in the original coordinates from a solution z of the scaled problem.
 
     Returns P (per cell: n x n for origin cells, (n+1) x (n+1) otherwise), U and
-    W (per cell, for the returned E: ``U = diag(rE) U_s diag(rE)``), T (piecewise)
-    and t.
+    W (per cell, for the returned E: ``U = diag(rE) U_s diag(rE)``), T (piecewise),
+    t, and ``U_corners`` (per further corner of :func:`build_problem`, U per cell).
     """
     n, d = problem.n, problem.d
     y = z[:problem.ny]
@@ -363,9 +385,21 @@ def decode(problem: LMIProblem, z: np.ndarray) -> dict:
                 a, b = np.triu_indices(m, 1)
                 M[a, b] = M[b, a] = vals
             store.append(M * np.outer(r, r) if m else M)
+    U_corners = []
+    for slices in problem.corner_u_slices:
+        Uc = []
+        for i, sl in enumerate(slices):
+            m = problem.E_scaled[i].shape[0]
+            M = np.zeros((m, m))
+            vals = z[sl]
+            if vals.size:
+                a, b = np.triu_indices(m, 1)
+                M[a, b] = M[b, a] = vals
+            Uc.append(M * np.outer(problem.rE[i], problem.rE[i]) if m else M)
+        U_corners.append(Uc)
     T = None
     if problem.T_map is not None:
         q = problem.rF.size
         T = _unvec(problem.T_map @ y, q) * np.outer(problem.rF, problem.rF)
     return {"P": P, "U": U, "W": W if problem.method == "piecewise" else [None] * len(P),
-            "T": T, "t": float(z[-1])}
+            "T": T, "t": float(z[-1]), "U_corners": U_corners}
