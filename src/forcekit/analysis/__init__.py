@@ -4,8 +4,8 @@ from ._impedance_pwa import contact_equilibrium, impedance_pwa
 from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
-from ._robust import (KSearch, RobustCertificate, RobustVerification, certify_robust,
-                      contact_hurwitz_limit, max_certified_k)
+from ._robust import (KSearch, RobustCertificate, RobustVerification, SwitchingWitness, certify_robust,
+                      contact_hurwitz_limit, max_certified_k, switching_witness)
 from ._observer_pwa import observer_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
@@ -19,7 +19,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "DecayRate", "max_decay_rate",
            "ContactLoop", "impedance_contact_loop", "observer_contact_loop",
            "RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
-           "contact_hurwitz_limit"]
+           "contact_hurwitz_limit", "SwitchingWitness", "switching_witness"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,

@@ -59,8 +59,8 @@ from ._lyapunov import (FALLBACK_SOLVER, METHODS, Certificate, _check_coverage, 
 from ._pwa import PiecewiseAffineSystem
 from ._verify import Verification, verify
 
-__all__ = ["RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
-           "contact_hurwitz_limit"]
+__all__ = ["RobustCertificate", "RobustVerification", "SwitchingWitness", "certify_robust", "KSearch",
+           "max_certified_k", "contact_hurwitz_limit", "switching_witness"]
 
 #: Random (k, c) inside the box at which the verification checks the interpolated LMIs.
 INTERIOR_POINTS = 6
@@ -147,6 +147,13 @@ class RobustCertificate:
         Smallest relative LMI margin over the corners' verifications.
     solver : dict
         ``name``, ``status``, ``iterations``, ``objective``, ``attempts``.
+    witness : SwitchingWitness or None
+        A destabilising switching between the corners' contact cells: the proof
+        that no single Lyapunov function exists for the box.
+    pieces : tuple of RobustCertificate
+        For a cover (``max_pieces > 1``, the box not certified by one function):
+        the sub-boxes in order of k, each with its own function; the matrices
+        above are then empty.
     """
 
     status: str
@@ -169,10 +176,12 @@ class RobustCertificate:
     refinements: int = 0
     margin: float = math.nan
     solver: dict = field(default_factory=dict)
+    witness: SwitchingWitness | None = None
+    pieces: tuple = ()
 
     @property
     def certified(self) -> bool:
-        """True if a verified robust Lyapunov function was found."""
+        """True if a verified robust Lyapunov function was found (one per piece for a cover)."""
         return self.status == "certified"
 
     def corner(self, index: int = -1) -> Certificate:
@@ -205,7 +214,9 @@ class RobustCertificate:
                 "scaling": None if self.scaling is None else self.scaling.tolist(),
                 "verification": None if self.verification is None else self.verification.to_dict(),
                 "reason": self.reason, "notes": list(self.notes), "solve_seconds": self.solve_seconds,
-                "refinements": self.refinements, "margin": self.margin, "solver": self.solver}
+                "refinements": self.refinements, "margin": self.margin, "solver": self.solver,
+                "witness": None if self.witness is None else self.witness.to_dict(),
+                "pieces": [p.to_dict() for p in self.pieces]}
 
 
 # --- checks -------------------------------------------------------------------------
@@ -271,6 +282,85 @@ def _split_all(system: PiecewiseAffineSystem, planes) -> PiecewiseAffineSystem:
     for h in planes:
         system = system.split(h)
     return system
+
+
+#: Dwell times (s) of the periodic switching searched for a destabilising witness.
+SWITCHING_DWELLS = np.geomspace(1e-3, 1.0, 48)
+
+
+@dataclass(frozen=True)
+class SwitchingWitness:
+    """Periodic switching between two corners' contact cells along which the state grows.
+
+    ``expm(A2 t2) expm(A1 t1)`` has spectral radius ``exp(rate (t1 + t2)) > 1``
+    (recomputed with :func:`scipy.linalg.expm`): the contact cells of the box,
+    switched every t1, t2 seconds, diverge.  Near the rest point the
+    normalised loop is ``xi' = A(k, c) xi`` in the contact cell, and a
+    Lyapunov function common to the box decreases along any (k, c)(t) in it,
+    so no such function (of any form) exists for the box; a cover by smaller
+    boxes (one function each, ``max_pieces``) may still prove every constant
+    contact in it stable.
+    """
+
+    rate: float
+    first: tuple[float, float]
+    second: tuple[float, float]
+    dwell: tuple[float, float]
+
+    def describe(self) -> str:
+        (k1, c1), (k2, c2) = self.first, self.second
+        return (f"switching between the contact cells at (k, c) = ({k1:g}, {c1:g}) and ({k2:g}, {c2:g}) "
+                f"every {self.dwell[0]:.3g} s and {self.dwell[1]:.3g} s diverges at {self.rate:.3g} 1/s")
+
+    def to_dict(self) -> dict:
+        return {"rate": self.rate, "first": list(self.first), "second": list(self.second),
+                "dwell": list(self.dwell), "text": self.describe()}
+
+
+def _transitions(A: np.ndarray, ts: np.ndarray) -> list[np.ndarray]:
+    w, V = np.linalg.eig(A)
+    Vi = np.linalg.inv(V)
+    return [((V * np.exp(w * t)) @ Vi).real for t in ts]
+
+
+def switching_witness(loop: ContactLoop, vertices) -> SwitchingWitness | None:
+    """A destabilising periodic switching between two corners' contact cells, or None if none is found.
+
+    Searches dwell times on a log grid (``SWITCHING_DWELLS``) for every pair of
+    corners and confirms the best one with :func:`scipy.linalg.expm`.  None
+    proves nothing: the search is a sufficient test of instability only.
+
+    References
+    ----------
+    D. Liberzon, *Switching in Systems and Control*, Birkhauser 2003, sec. 2.1
+    (a common Lyapunov function implies stability under arbitrary switching).
+    """
+    from scipy.linalg import expm
+
+    ts = SWITCHING_DWELLS
+    best = None
+    vs = list(vertices)
+    for a in range(len(vs)):
+        for b in range(a + 1, len(vs)):
+            A1, A2 = loop.contact_matrix(*vs[a]), loop.contact_matrix(*vs[b])
+            try:
+                E1, E2 = _transitions(A1, ts), _transitions(A2, ts)
+            except np.linalg.LinAlgError:
+                continue
+            R = np.array([[np.max(np.abs(np.linalg.eigvals(e2 @ e1))) for e2 in E2] for e1 in E1])
+            with np.errstate(divide="ignore"):
+                rate = np.log(R) / (ts[:, None] + ts[None, :])
+            i, j = np.unravel_index(int(np.argmax(rate)), rate.shape)
+            if rate[i, j] > 0 and (best is None or rate[i, j] > best[0]):
+                best = (float(rate[i, j]), vs[a], vs[b], float(ts[i]), float(ts[j]))
+    if best is None:
+        return None
+    _, first, second, t1, t2 = best
+    rho = float(np.max(np.abs(np.linalg.eigvals(expm(loop.contact_matrix(*second) * t2)
+                                                 @ expm(loop.contact_matrix(*first) * t1)))))
+    if not rho > 1 + 1e-9:
+        return None
+    return SwitchingWitness(rate=math.log(rho) / (t1 + t2), first=first, second=second, dwell=(t1, t2))
 
 
 # --- the search -----------------------------------------------------------------------
@@ -346,7 +436,7 @@ def _verify_robust(loop, vertices, systems, planes, mats, struct, d, k_range, c_
 
 def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, method: str = "piecewise",
                    solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                   seed: int = 0) -> RobustCertificate:
+                   seed: int = 0, max_pieces: int = 1) -> RobustCertificate:
     """One (piecewise) quadratic Lyapunov function of the loop for every contact in a box.
 
     Parameters
@@ -369,11 +459,20 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         Sample points of each corner's verification.
     seed : int
         Seed of the verification's sampling and of the interior points.
+    max_pieces : int
+        1 (default): one Lyapunov function for the whole box.  More: when that
+        fails, the stiffness interval is halved (geometrically) until every
+        piece has its own verified function, with at most ``max_pieces``
+        pieces; the result (``pieces``) proves every *constant* contact in the
+        box stable, not stability under a stiffness that changes in time.
 
     Returns
     -------
     RobustCertificate
-        ``status`` 'certified' only if the independent verification passed.
+        ``status`` 'certified' only if the independent verification passed
+        (of every piece).  Without a certificate, ``witness`` may hold a
+        destabilising switching between the corners' contact cells, which
+        proves that no single Lyapunov function exists for the box.
 
     Raises
     ------
@@ -386,8 +485,19 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
     Johansson 1999, Thm 4.1; Boyd et al. 1994, sec. 5.1; Henriksson 2000, Appendix A.
     """
     name = _check(loop, method, solver, refine, verify_samples, seed)
+    if isinstance(max_pieces, bool) or not isinstance(max_pieces, (int, np.integer)) or max_pieces < 1:
+        raise ParameterError(f"max_pieces = {max_pieces!r}: expected an integer >= 1")
     k_range = _interval("k_range", k_range, positive=True)
     c_range = _interval("damping_range", damping_range, positive=False)
+    kw = dict(method=method, solver=name, refine=refine, verify_samples=verify_samples, seed=seed)
+    if max_pieces == 1:
+        return _one_function(loop, k_range, c_range, **kw)
+    return _cover(loop, k_range, c_range, int(max_pieces), kw)
+
+
+def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samples,
+                  seed) -> RobustCertificate:
+    name = solver
     vertices = tuple(loop.vertices(k_range, c_range))
     t0 = time.perf_counter()
     box = dict(k_range=k_range, damping_range=c_range, vertices=vertices, method=method)
@@ -403,6 +513,13 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
             why += ": the loop bounces off such a contact"
         return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved",
                                  notes=(why,), solve_seconds=time.perf_counter() - t0,
+                                 solver={"name": name, "status": "not solved", "attempts": []}, **box)
+    witness = switching_witness(loop, vertices) if len(vertices) > 1 else None
+    if witness is not None:
+        why = (f"no single Lyapunov function exists for the box: {witness.describe()} (near the rest "
+               "point the normalised loop is linear in the contact cell)")
+        return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved",
+                                 notes=(why,), witness=witness, solve_seconds=time.perf_counter() - t0,
                                  solver={"name": name, "status": "not solved", "attempts": []}, **box)
     systems = [loop.normalized(k, c) for k, c in vertices]
     for s in systems:
@@ -449,6 +566,57 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         reason=_reason(status, rounds, systems[0], vertices, ver, attempts, notes),
         notes=tuple(notes), solve_seconds=time.perf_counter() - t0, refinements=rounds,
         margin=float(margin), solver=report, **box)
+
+
+def _cover(loop, k_range, c_range, max_pieces: int, kw: dict) -> RobustCertificate:
+    """Pieces of the stiffness interval, halved geometrically until each is certified."""
+    t0 = time.perf_counter()
+    todo, done, failed = [k_range], [], None
+    while todo:
+        lo, hi = todo.pop(0)
+        # halving is cheaper than refining: refine only a piece that cannot be halved
+        cert = _one_function(loop, (lo, hi), c_range, **dict(kw, refine=0))
+        if cert.certified:
+            done.append(cert)
+            continue
+        # a non-Hurwitz contact cell in a piece is final; otherwise halve if the budget allows
+        hurwitz = not cert.reason.startswith("the contact cell is not Hurwitz")
+        if hurwitz and hi > lo * (1 + 1e-6) and len(done) + len(todo) + 2 <= max_pieces:
+            mid = math.sqrt(lo * hi)
+            todo[:0] = [(lo, mid), (mid, hi)]
+            continue
+        if hurwitz and kw["refine"] > 0 and cert.witness is None:
+            cert = _one_function(loop, (lo, hi), c_range, **kw)
+            if cert.certified:
+                done.append(cert)
+                continue
+        failed = cert
+        break
+    pieces = tuple(sorted(done, key=lambda c: c.k_range[0]))
+    box = dict(k_range=k_range, damping_range=c_range,
+               vertices=tuple(loop.vertices(k_range, c_range)), method=kw["method"])
+    if failed is None:
+        if len(pieces) == 1:
+            return dataclasses.replace(pieces[0], solve_seconds=time.perf_counter() - t0)
+        why = (f"{len(pieces)} pieces cover the box, each with its own Lyapunov function, verified "
+               f"(k: {', '.join(f'[{p.k_range[0]:.6g}, {p.k_range[1]:.6g}]' for p in pieces)}); every "
+               "constant contact in the box is stable")
+        vers = [p.verification for p in pieces]
+        ver = RobustVerification(passed=all(v.passed for v in vers),
+                                 corners=tuple(c for v in vers for c in v.corners),
+                                 interior=tuple(x for v in vers for x in v.interior),
+                                 hurwitz_max_real=max(v.hurwitz_max_real for v in vers),
+                                 hurwitz_grid=sum(v.hurwitz_grid for v in vers),
+                                 notes=tuple(n for v in vers for n in v.notes),
+                                 seconds=sum(v.seconds for v in vers))
+        return RobustCertificate(status="certified" if ver.passed else "numerical trouble",
+                                 pieces=pieces, reason=why, notes=(why,),
+                                 solve_seconds=time.perf_counter() - t0, verification=ver,
+                                 margin=min(p.margin for p in pieces), **box)
+    why = (f"the piece k in [{failed.k_range[0]:.6g}, {failed.k_range[1]:.6g}] is not certified "
+           f"({failed.reason}) and the budget of {max_pieces} pieces is spent or the piece cannot be split")
+    return RobustCertificate(status=failed.status, pieces=pieces + (failed,), reason=why, notes=(why,),
+                             witness=failed.witness, solve_seconds=time.perf_counter() - t0, **box)
 
 
 def _reason(status, rounds, system, vertices, ver, attempts, notes) -> str:
@@ -541,7 +709,7 @@ def contact_hurwitz_limit(loop: ContactLoop, k_min: float, damping_range=(0.0, 0
 def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0),
                     k_upper: float | None = None, rel_tol: float = 0.01, method: str = "piecewise",
                     solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                    seed: int = 0) -> KSearch:
+                    seed: int = 0, max_pieces: int = 1) -> KSearch:
     """Bisect for the largest kmax such that ``[k_min, kmax] x damping_range`` is certified.
 
     The search starts from the contact cell's Hurwitz limit (or ``k_upper`` if
@@ -552,7 +720,7 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
 
     Parameters
     ----------
-    loop, damping_range, method, solver, refine, verify_samples, seed
+    loop, damping_range, method, solver, refine, verify_samples, seed, max_pieces
         As :func:`certify_robust`.
     k_min : float
         Lower end of the stiffness interval (N/rad), > 0.
@@ -583,7 +751,8 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
     if not math.isfinite(top):
         raise ParameterError(f"k_upper = None: the contact cell is Hurwitz up to {1e6 * k_min:g} N/rad, "
                              "so give k_upper (the largest kmax to try)")
-    kw = dict(method=method, solver=solver, refine=refine, verify_samples=verify_samples, seed=seed)
+    kw = dict(method=method, solver=solver, refine=refine, verify_samples=verify_samples, seed=seed,
+              max_pieces=max_pieces)
     solves = 0
 
     def attempt(k: float) -> RobustCertificate:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Optional
@@ -119,12 +120,32 @@ def certify_pwq_command(
         help="Require dV/dt <= -ALPHA V (1/s): V decays at least like exp(-ALPHA t).")] = 0.0,
     max_rate: Annotated[bool, typer.Option(
         "--max-decay-rate", help="Search for the largest ALPHA the LMIs certify (bisection).")] = False,
+    k_range: Annotated[Optional[tuple[float, float]], typer.Option(
+        "--k-range", metavar="KMIN KMAX",
+        help="Certify every contact stiffness in [KMIN, KMAX] (N/rad) with one Lyapunov function "
+             "(instead of --wall-stiffness).")] = None,
+    damping_range: Annotated[Optional[tuple[float, float]], typer.Option(
+        "--damping-range", metavar="CMIN CMAX",
+        help="With --k-range: contact damping in [CMIN, CMAX] (N s/rad); default 0 0.")] = None,
+    max_k: Annotated[bool, typer.Option(
+        "--max-k", help="With --k-range: bisect for the largest certified KMAX from KMIN "
+                        "(KMAX: the largest to try).")] = False,
+    max_pieces: Annotated[int, typer.Option(
+        "--max-pieces", metavar="N",
+        help="With --k-range: cover the range by up to N pieces, one Lyapunov function each "
+             "(proves every constant stiffness in it; default 1: one function).")] = 1,
     model: _ModelOption = None,
     as_json: _JsonOption = False,
 ) -> None:
     """A Lyapunov certificate of the impedance loop (5.8)/(5.9) or of SYSTEM.toml."""
     from ..analysis import check_solver
 
+    if k_range is not None or damping_range is not None or max_k or max_pieces != 1:
+        _certify_pwq_robust(controller=controller, Kc=Kc, Ti=Ti, K=K, D=D, k=k, xc=xc, xr=xr,
+                            system=system, method=method, solver=solver, refine=refine,
+                            decay_rate=decay_rate, max_rate=max_rate, k_range=k_range,
+                            damping_range=damping_range, max_k=max_k, max_pieces=max_pieces,
+                            model=model, as_json=as_json)
     with _errors_exit_2(), flags_named(_LOOP_FLAGS):
         if method not in ("quadratic", "piecewise"):
             raise ParameterError(f"--method = {method!r}: expected quadratic or piecewise")
@@ -172,6 +193,114 @@ def certify_pwq_command(
         typer.echo(json.dumps(doc, allow_nan=False))
     else:
         _print_pwq(doc)
+    raise typer.Exit(code=0 if ok else 1)
+
+
+_ROBUST_FLAGS = {**_LOOP_FLAGS, "k_range": "--k-range", "k_min": "--k-range", "k_upper": "--k-range",
+                 "damping_range": "--damping-range", "max_pieces": "--max-pieces"}
+
+
+def robust_document(cert, loop, search=None) -> dict[str, Any]:
+    """``forcekit certify pwq --k-range ... --json``: the pwq document plus the box."""
+    shown = cert
+    if not cert.systems and cert.pieces:
+        shown = cert.pieces[-1]
+    if shown.systems:
+        doc = pwq_document(shown.corner(-1))
+    else:
+        system = loop.normalized(*cert.vertices[-1])
+        doc = {"status": None, "method": cert.method,
+               "cells": [{"label": c.label, "A": _listed(c.A), "a": _listed(c.a)} for c in system.cells],
+               "verified": None, "sliding": [], "decay_rate": 0.0}
+    doc.update({
+        "status": cert.status, "reason": cert.reason, "refinements": cert.refinements,
+        "margin": _finite(cert.margin), "solve_seconds": _finite(cert.solve_seconds),
+        "solver": _plain(cert.solver),
+        "verified": None if cert.verification is None else _plain(cert.verification.to_dict()),
+        "k_range": list(cert.k_range), "damping_range": list(cert.damping_range),
+        "vertices": [list(v) for v in cert.vertices],
+        "witness": None if cert.witness is None else _plain(cert.witness.to_dict()),
+        "pieces": [{"k_range": list(p.k_range), "status": p.status, "reason": p.reason,
+                    "refinements": p.refinements, "margin": _finite(p.margin)} for p in cert.pieces],
+    })
+    if search is not None:
+        doc["k_search"] = {key: _finite(val) if isinstance(val, float) else _plain(val)
+                           for key, val in search.to_dict().items()}
+    return doc
+
+
+def _certify_pwq_robust(*, controller, Kc, Ti, K, D, k, xc, xr, system, method, solver, refine,
+                        decay_rate, max_rate, k_range, damping_range, max_k, max_pieces, model,
+                        as_json) -> None:
+    """``certify pwq --k-range``: one Lyapunov function for a range of contacts (exits)."""
+    from ..analysis import check_solver
+
+    with _errors_exit_2(), flags_named(_ROBUST_FLAGS):
+        if k_range is None:
+            given = [f for f, on in (("--damping-range", damping_range is not None), ("--max-k", max_k),
+                                     ("--max-pieces", max_pieces != 1)) if on]
+            raise ParameterError(f"{', '.join(given)} without --k-range: give --k-range KMIN KMAX")
+        if k is not None:
+            raise ParameterError(f"--wall-stiffness = {k} and --k-range = {k_range[0]} {k_range[1]}: "
+                                 "give one of them")
+        if system is not None:
+            raise ParameterError(f"--system and --k-range: a range of contacts needs the impedance loop's "
+                                 "parameters (--controller ...), not a system file")
+        if decay_rate != 0 or max_rate:
+            raise ParameterError("--decay-rate/--max-decay-rate and --k-range: a robust certificate "
+                                 "proves plain decrease (give one of them)")
+        if method not in ("quadratic", "piecewise"):
+            raise ParameterError(f"--method = {method!r}: expected quadratic or piecewise")
+        solver = check_solver(solver)
+        if refine < 0:
+            raise ParameterError(f"--refine = {refine}: expected an integer >= 0")
+        if max_pieces < 1:
+            raise ParameterError(f"--max-pieces = {max_pieces}: expected an integer >= 1")
+        if controller not in ("p", "pi"):
+            raise ParameterError(f"--controller = {controller!r}: expected p or pi")
+        loop_args = {"--Kc": Kc, "--stiffness": K, "--damping": D, "--xc": xc, "--xr": xr}
+        missing = [name for name, value in loop_args.items() if value is None]
+        if controller == "pi" and Ti is None:
+            missing.append("--Ti")
+        if missing:
+            raise ParameterError(f"missing {', '.join(missing)} for --controller {controller}")
+        if controller == "p" and Ti is not None:
+            raise ParameterError(f"--Ti = {Ti}: P control has no integral time (use --controller pi)")
+        from .. import analysis
+
+        loop = analysis.impedance_contact_loop(_model(model), controller=controller, Kc=Kc, K=K, D=D,
+                                               xc=xc, xr=xr, Ti=Ti)
+        c_range = (0.0, 0.0) if damping_range is None else tuple(damping_range)
+        kw = dict(method=method, solver=solver, refine=refine, max_pieces=max_pieces)
+        search = None
+        if max_k:
+            search = analysis.max_certified_k(loop, k_range[0], damping_range=c_range,
+                                              k_upper=k_range[1], **kw)
+            cert = search.certificate
+        else:
+            cert = analysis.certify_robust(loop, k_range, c_range, **kw)
+        doc = robust_document(cert, loop, search)
+    ok = bool(cert.certified) if search is None else math.isfinite(search.k_max)
+    if as_json:
+        typer.echo(json.dumps(doc, allow_nan=False))
+    else:
+        _print_pwq(doc)
+        console = _console()
+        console.print(escape(f"k in [{_fmt(doc['k_range'][0])}, {_fmt(doc['k_range'][1])}] N/rad, "
+                             f"c in [{_fmt(doc['damping_range'][0])}, {_fmt(doc['damping_range'][1])}] "
+                             f"N s/rad: {doc['status']}"))
+        ver = doc.get("verified") or {}
+        if ver:
+            console.print(escape(f"verification {'passed' if ver.get('passed') else 'FAILED'}: "
+                                 f"{len(ver.get('corners', []))} corners, "
+                                 f"{len(ver.get('interior', []))} points inside, contact cell Hurwitz "
+                                 f"on {ver.get('hurwitz_grid')} grid points (max real part "
+                                 f"{_fmt(ver.get('hurwitz_max_real'))})"))
+        if search is not None:
+            ks = doc["k_search"]
+            console.print(escape(f"largest certified KMAX {_fmt(ks['k_max'])} N/rad (not certified at "
+                                 f"{_fmt(ks['k_failed'])}; Hurwitz limit of the contact cell "
+                                 f"{_fmt(ks['hurwitz_limit'])}; {ks['solves']} searches)"))
     raise typer.Exit(code=0 if ok else 1)
 
 
