@@ -273,3 +273,59 @@ def test_an_old_spelling_in_a_file_is_warned_about_on_stderr(tmp_path):
     assert "warning: " in r.stderr and "contact.load_gain is deprecated" in r.stderr
     assert "DeprecationWarning" not in r.stderr          # one line in the CLI's own style
     json.loads(r.stdout)                                  # stdout stays one JSON object
+
+
+# --- certify pwq --k-range: robust certificates -------------------------------------------
+
+_PI_5_9 = ["certify", "pwq", "--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--stiffness", "5",
+           "--damping", "1", "--xc", "7", "--xr", "10"]
+
+
+def test_certify_pwq_k_range_json_reports_the_box():
+    import json as _json
+
+    from typer.testing import CliRunner as _Runner
+
+    from forcekit.cli import app as _app
+
+    r = _Runner().invoke(_app, _PI_5_9 + ["--k-range", "1", "40", "--json"])
+    assert r.exit_code == 0, r.output
+    doc = _json.loads(r.stdout)
+    assert doc["status"] == "certified" and doc["k_range"] == [1.0, 40.0]
+    assert doc["verified"]["passed"] and len(doc["verified"]["corners"]) == 2
+    for key in ("method", "cells", "P", "reason", "solve_seconds", "vertices", "damping_range"):
+        assert key in doc
+
+
+def test_certify_pwq_k_range_1_500_old_spellings_and_no_single_function():
+    import json as _json
+
+    from typer.testing import CliRunner as _Runner
+
+    from forcekit.cli import app as _app
+
+    args = ["certify", "pwq", "--controller", "pi", "--Kc", "0.02", "--Ti", "2", "--K", "5", "--D", "1",
+            "--xc", "7", "--xr", "10", "--k-range", "1", "500", "--json"]
+    r = _Runner().invoke(_app, args)
+    assert r.exit_code == 1, r.output
+    doc = _json.loads(r.stdout)
+    assert doc["status"] == "not certified" and doc["k_range"] == [1.0, 500.0]
+    assert doc["witness"]["rate"] > 0 and "verified" in doc
+
+
+@pytest.mark.parametrize("extra, text", [
+    (["--k-range", "1", "40", "--wall-stiffness", "5"], "--wall-stiffness"),
+    (["--k-range", "1", "40", "--k", "5"], "--wall-stiffness"),
+    (["--k-range", "40", "1"], "--k-range"),
+    (["--k-range", "1", "40", "--damping-range", "-1", "0"], "--damping-range"),
+    (["--damping-range", "0", "1", "--wall-stiffness", "5"], "--k-range"),
+    (["--k-range", "1", "40", "--max-pieces", "0"], "--max-pieces"),
+])
+def test_certify_pwq_k_range_bad_input_exits_2(extra, text):
+    from typer.testing import CliRunner as _Runner
+
+    from forcekit.cli import app as _app
+
+    r = _Runner().invoke(_app, _PI_5_9 + extra)
+    assert r.exit_code == 2, r.output
+    assert text in r.output

@@ -746,7 +746,8 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
         raise ParameterError(f"rel_tol = {rel_tol!r}: expected a number in (0, 1)")
     if k_upper is not None:
         k_upper = _interval("k_upper", (k_min, k_upper), positive=True)[1]
-    limit = contact_hurwitz_limit(loop, k_min, c_range, k_upper=k_upper)
+    limit = contact_hurwitz_limit(loop, k_min, c_range,
+                                  k_upper=None if k_upper is None else max(k_upper, 1e6 * k_min))
     top = limit if k_upper is None else min(limit, k_upper)
     if not math.isfinite(top):
         raise ParameterError(f"k_upper = None: the contact cell is Hurwitz up to {1e6 * k_min:g} N/rad, "

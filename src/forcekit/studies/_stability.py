@@ -191,6 +191,7 @@ class PiecewiseQuadraticStudy:
                        "at x = 0, integrated by LSODA, as Fig 5.4's start)", unit="fraction",
                 status="consistency", reason="the certificate checked against the integrated flow"))
         rate = self._decay_rate_checks(system, contact, checks) if ok else None
+        robust = self._robust_checks(checks)
         if progress is not None:
             progress(1)
         notes = (f"Cells of (5.9): {len(rows)}; certificate {cert.status} by the {cert.method} method "
@@ -198,7 +199,8 @@ class PiecewiseQuadraticStudy:
                  + (f", {cert.refinements} refinement(s)" if getattr(cert, "refinements", None) else "")
                  + ". The thesis' P1, P2 are one feasible point of the LMIs and are not compared."
                  + (f" Largest certified decay rate: dV/dt <= -{rate:.4g} V (V halves every "
-                    f"{np.log(2) / rate:.3g} s); the thesis gives no rate." if rate else ""))
+                    f"{np.log(2) / rate:.3g} s); the thesis gives no rate." if rate else "")
+                 + f" {robust}")
         return StabilityOutcome(
             name=self.name, title=self.title, source=self.source, runs=(), checks=tuple(checks),
             figures=(FigureSpec(self.name, "pwa-cells", {
@@ -208,6 +210,48 @@ class PiecewiseQuadraticStudy:
                 "names": system.state_names}),),
             notes=notes, rows=rows, details=cert)
 
+
+    #: The stiffness range of the robust check (N/rad) and the search's tolerance.
+    robust_k_range: tuple[float, float] = (1.0, 500.0)
+
+    def _robust_checks(self, checks: list) -> str:
+        """One Lyapunov function for k in [1, 500], and the largest certified kmax from k = 1."""
+        from ..analysis import certify_robust, impedance_contact_loop, max_certified_k
+
+        loop = impedance_contact_loop(self.model, controller="pi", Kc=self.Kc, K=self.K, D=self.D,
+                                      xc=self.xc, xr=self.xr, Ti=self.Ti)
+        kmin, kmax = self.robust_k_range
+        cert = certify_robust(loop, (kmin, kmax), method=self.method, solver=self.solver)
+        src = ("Johansson 1999, Thm 4.1 at the corners of the stiffness interval (Boyd et al. 1994, "
+               "sec. 5.1); the loop (5.9) normalised by its distance to the surface")
+        checks.append(CheckResult(
+            id=f"robust certificate for k in [{kmin:g}, {kmax:g}]", scenario=self.name,
+            quantity=f"one Lyapunov function for every k in [{kmin:g}, {kmax:g}] N/rad, verified (1 = yes)",
+            value=1.0 if cert.certified else 0.0, thesis=None, tolerance={"atol": 0.0},
+            passed=bool(cert.certified), source=src,
+            status="consistency" if cert.certified else "not-reproduced",
+            reason=cert.reason))
+        # refine=0 keeps the bisection to a few seconds; refinements move kmax little here
+        search = max_certified_k(loop, kmin, k_upper=kmax, refine=0, method=self.method,
+                                 solver=self.solver)
+        ok = math.isfinite(search.k_max) and search.certificate.certified
+        checks.append(CheckResult(
+            id=f"largest certified kmax from k = {kmin:g}", scenario=self.name,
+            quantity=(f"largest kmax (N/rad) with one verified Lyapunov function for k in [{kmin:g}, kmax], "
+                      f"bisection to 1 %; the contact cell's Hurwitz limit {search.hurwitz_limit:.6g} "
+                      "N/rad beside it"),
+            value=float(search.k_max), thesis=None, tolerance={"bound": float(search.hurwitz_limit)},
+            passed=bool(ok and search.k_max < search.hurwitz_limit), source=src, unit="N/rad",
+            other=f"Hurwitz limit {search.hurwitz_limit:.6g} N/rad; not certified at "
+                  f"{search.k_failed:.6g} N/rad",
+            status="consistency",
+            reason=("a certified kmax must lie below the Hurwitz limit (the rest point is inside the "
+                    "contact cell); the gap is the price of one function for the whole interval: "
+                    + (search.certificate.reason if not ok else
+                       f"[{kmin:g}, {search.k_failed:.6g}] is not certified")) ))
+        return (f"Robust: k in [{kmin:g}, {kmax:g}] {cert.status} ({cert.reason}); the largest interval "
+                f"[{kmin:g}, kmax] with one Lyapunov function has kmax = {search.k_max:.4g} N/rad "
+                f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).")
 
     def _decay_rate_checks(self, system, contact, checks: list) -> float | None:
         """The largest certified decay rate against the contact cell's bound, and along the flow."""

@@ -1,0 +1,152 @@
+"""Robust piecewise quadratic certificates over a box of contact stiffness and damping."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from forcekit import ParameterError
+from forcekit.analysis import (certify, certify_robust, contact_hurwitz_limit, impedance_contact_loop,
+                               max_certified_k, observer_contact_loop, switching_witness)
+from forcekit.control import butterworth_observer, lqr_design
+from forcekit.models import irb2000_joint1
+
+EXAMPLE = dict(Kc=0.02, K=5, D=1, xc=7, xr=10)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return irb2000_joint1()
+
+
+@pytest.fixture(scope="module")
+def pi_loop(model):
+    return impedance_contact_loop(model, controller="pi", Ti=2.0, **EXAMPLE)
+
+
+def _contact_hurwitz_on_grid(loop, k_range, c_range, n=60):
+    for k in np.linspace(*k_range, n):
+        for c in np.linspace(*c_range, 4):
+            assert np.max(np.linalg.eigvals(loop.contact_matrix(k, c)).real) < 0, (k, c)
+
+
+def _converges(loop, k, c, rng, trials=2):
+    """The normalised PWA flow from random states tends to the rest point."""
+    s = loop.normalized(k, c)
+    for _ in range(trials):
+        x0 = rng.standard_normal(s.n) * 2.0
+        sol = solve_ivp(lambda _, x: s.flow(x), (0.0, 25.0), x0, method="LSODA", rtol=1e-7,
+                        atol=1e-9, max_step=0.02)
+        assert np.linalg.norm(sol.y[:, -1]) < 0.05 * max(1.0, np.linalg.norm(x0))
+
+
+def test_a_box_of_the_5_9_example_is_certified_and_verified(pi_loop):
+    cert = certify_robust(pi_loop, (1.0, 40.0), (0.0, 0.2), refine=0)
+    assert cert.certified, cert.reason
+    assert cert.vertices == ((1.0, 0.0), (1.0, 0.2), (40.0, 0.0), (40.0, 0.2))
+    ver = cert.verification
+    assert ver.passed and len(ver.corners) == 4 and all(v.passed for v in ver.corners)
+    assert len(ver.interior) > 0 and all(v.passed for _, _, v in ver.interior)
+    assert ver.hurwitz_max_real < 0
+    # the same V serves every corner: one P, one multiplier set per corner
+    assert len(cert.U) == 4 and len(cert.P) == len(cert.systems[0].cells)
+    json.dumps(cert.to_dict(), allow_nan=True)
+    # a single stiffness gives what certify gives
+    assert certify(pi_loop.normalized(40.0)).certified
+
+
+def test_the_box_1_500_has_no_single_lyapunov_function(pi_loop):
+    from scipy.linalg import expm
+
+    cert = certify_robust(pi_loop, (1.0, 500.0))
+    assert cert.status == "not certified"
+    w = cert.witness
+    assert w is not None and w.rate > 0
+    # the witness, recomputed: the switched contact cells grow
+    M = expm(pi_loop.contact_matrix(*w.second) * w.dwell[1]) @ expm(pi_loop.contact_matrix(*w.first) * w.dwell[0])
+    assert np.max(np.abs(np.linalg.eigvals(M))) > 1.0
+    assert "no single Lyapunov function" in cert.reason
+
+
+def test_a_narrow_box_has_no_witness(pi_loop):
+    assert switching_witness(pi_loop, pi_loop.vertices((100.0, 150.0))) is None
+
+
+def test_past_the_hurwitz_limit_is_never_certified(pi_loop):
+    limit = contact_hurwitz_limit(pi_loop, 1.0)
+    assert 800 < limit < 900
+    assert np.max(np.linalg.eigvals(pi_loop.contact_matrix(limit * 1.001)).real) > 0
+    cert = certify_robust(pi_loop, (700.0, limit * 1.01))
+    assert cert.status == "not certified" and "not Hurwitz" in cert.reason
+
+
+def test_max_certified_k_lies_below_the_hurwitz_limit(pi_loop):
+    search = max_certified_k(pi_loop, 1.0, k_upper=200.0, refine=0, rel_tol=0.05)
+    assert search.certificate.certified
+    assert 1.0 < search.k_max < search.k_failed <= 200.0
+    assert search.k_failed <= search.k_max * 1.05 + 1e-9
+    assert 800 < search.hurwitz_limit < 900
+    assert not certify_robust(pi_loop, (1.0, search.k_failed), refine=0).certified
+
+
+def test_a_cover_by_pieces_certifies_every_constant_stiffness(pi_loop):
+    cert = certify_robust(pi_loop, (1.0, 200.0), refine=0, max_pieces=8)
+    assert cert.certified, cert.reason
+    assert len(cert.pieces) > 1 and cert.verification.passed
+    ends = [p.k_range for p in cert.pieces]
+    assert ends[0][0] == 1.0 and ends[-1][1] == 200.0
+    assert all(a[1] == pytest.approx(b[0]) for a, b in zip(ends, ends[1:]))
+    assert all(p.certified for p in cert.pieces)
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    (dict(k_range=(5.0, 1.0)), "k_range"),
+    (dict(k_range=(0.0, 1.0)), "k_range"),
+    (dict(k_range=(1.0, 2.0), damping_range=(-1.0, 0.0)), "damping_range"),
+    (dict(k_range=(1.0, 2.0), max_pieces=0), "max_pieces"),
+    (dict(k_range=(1.0, 2.0), method="cubic"), "method"),
+])
+def test_bad_input_names_the_value(pi_loop, kwargs, text):
+    with pytest.raises(ParameterError, match=text):
+        certify_robust(pi_loop, **kwargs)
+
+
+def _random_loop(rng, model):
+    kind = rng.choice(["p", "pi", "observer"])
+    if kind == "observer":
+        fb = lqr_design(model, K=float(rng.uniform(5, 20)), D=1.0, R=1000.0)
+        obs = butterworth_observer(model, float(rng.uniform(60, 150)))
+        return observer_contact_loop(model, fb, obs, xc=-3.0, xr=0.0)
+    return impedance_contact_loop(model, controller=kind, Kc=float(rng.uniform(0.01, 0.04)),
+                                  K=float(rng.uniform(2, 10)), D=float(rng.uniform(0.5, 2)),
+                                  xc=7.0, xr=10.0, Ti=float(rng.uniform(1, 4)) if kind == "pi" else None)
+
+
+@pytest.mark.parametrize("cases", [pytest.param(8, id="8 cases"),
+                                   pytest.param(30, id="30 cases", marks=pytest.mark.slow)])
+def test_property_no_false_certificates(model, cases):
+    """Random laws and intervals: a certificate means Hurwitz on the box and convergence; past
+    the Hurwitz limit never a certificate."""
+    rng = np.random.default_rng(13)
+    certified = 0
+    for case in range(cases):
+        loop = _random_loop(rng, model)
+        limit = contact_hurwitz_limit(loop, 0.5, k_upper=1e5)
+        lo = float(10 ** rng.uniform(-0.3, 1.5))
+        if rng.random() < 0.3 and np.isfinite(limit) and limit > lo:
+            hi = float(limit * rng.uniform(1.0001, 1.5))          # past the limit
+        else:
+            hi = float(lo * 10 ** rng.uniform(0, 0.5))
+        c_range = (0.0, float(rng.uniform(0, 0.3))) if rng.random() < 0.3 else (0.0, 0.0)
+        cert = certify_robust(loop, (lo, hi), c_range, refine=0, verify_samples=400, seed=case)
+        if np.isfinite(limit) and hi >= limit:
+            assert not cert.certified, (case, lo, hi, limit)
+        if cert.certified:
+            certified += 1
+            _contact_hurwitz_on_grid(loop, (lo, hi), c_range)
+            _converges(loop, hi, c_range[1], rng, trials=1)
+            _converges(loop, float(rng.uniform(lo, hi)), c_range[0], rng, trials=1)
+    assert certified >= cases // 6          # the property is not vacuous
