@@ -225,9 +225,9 @@ class PiecewiseQuadraticStudy:
         src = ("Johansson 1999, Thm 4.1 at the corners of the stiffness interval (Boyd et al. 1994, "
                "sec. 5.1); the loop (5.9) normalised by its distance to the surface")
         checks.append(CheckResult(
-            id=f"robust certificate for k in [{kmin:g}, {kmax:g}]", scenario=self.name,
+            id=f"one Lyapunov function for k in [{kmin:g}, {kmax:g}]", scenario=self.name,
             quantity=f"one Lyapunov function for every k in [{kmin:g}, {kmax:g}] N/rad, verified (1 = yes)",
-            value=1.0 if cert.certified else 0.0, thesis=None, tolerance={"atol": 0.0},
+            value=1.0 if cert.certified else 0.0, thesis=None, tolerance={"min": 1.0},
             passed=bool(cert.certified), source=src,
             status="consistency" if cert.certified else "not-reproduced",
             reason=cert.reason))
