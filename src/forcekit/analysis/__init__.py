@@ -5,6 +5,8 @@ from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact
 from ._law_loops import contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
+from ._robust import (KSearch, RobustCertificate, RobustVerification, SwitchingWitness, certify_robust,
+                      contact_hurwitz_limit, max_certified_k, switching_witness)
 from ._observer_pwa import observer_impedance_pwa
 from ._integral_pwa import IntegralContactLoop, integral_impedance_loop, observer_integral_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
@@ -20,6 +22,8 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
            "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
 __all__ += ["contact_loop"]
 __all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
+__all__ += ["RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
+            "contact_hurwitz_limit", "SwitchingWitness", "switching_witness"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
