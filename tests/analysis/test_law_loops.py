@@ -173,6 +173,11 @@ def test_every_laws_normalised_loop_has_the_fixed_partition_and_is_affine_in_k_a
 # --- the limit of the sampled implementation ------------------------------------------------
 
 def _at_period(law, Ts: float):
+    from forcekit.control import LoadObserverDesign, load_observer
+
+    if isinstance(law.observer if law.has_observer else None, LoadObserverDesign):
+        return dataclasses.replace(law, observer=load_observer(JOINT, Ts=Ts, poles=law.observer.poles,
+                                                               lever_arm=law.observer.lever_arm))
     if law.has_observer:
         # the same continuous observer (its poles), implemented at Ts
         return dataclasses.replace(law, observer=place_observer(JOINT, law.observer.poles, Ts,
@@ -329,3 +334,20 @@ def test_bad_numbers_and_models_are_refused():
             contact_loop(law, JOINT, **kwargs)
     with pytest.raises(ParameterError, match="two-mass joint"):
         contact_loop(law, object(), surface=7.0, reference=1.0)
+
+
+@pytest.mark.parametrize("lever", [0.0, LEVER])
+def test_the_integral_action_law_rests_at_its_designed_equilibrium(lever):
+    from forcekit.analysis import observer_integral_impedance_pwa
+    from forcekit.control import ObserverIntegralImpedanceController, load_observer
+
+    fb = lqr_design(JOINT, K=40, D=1)
+    law = ObserverIntegralImpedanceController(fb, load_observer(JOINT, 110, Ts=0.005))
+    loop = contact_loop(law, JOINT, surface=-3.0, reference=0.0, lever_arm=lever)
+    for k in (5.0, 50.0):
+        x_inf, _ = law.equilibrium(contact=ContactSpring(k=k, lever_arm=lever), reference=0.0, surface=-3.0)
+        assert loop.equilibrium(k)[2] == pytest.approx(x_inf, rel=1e-9)
+        want = observer_integral_impedance_pwa(JOINT, fb, law.observer, k=k, xc=-3.0, xr=0.0, lever_arm=lever)
+        for got, cell in zip(loop.at(k).cells, want.cells):
+            np.testing.assert_allclose(got.A, cell.A, atol=1e-9 * max(1.0, np.abs(cell.A).max()))
+            np.testing.assert_allclose(got.a, cell.a, atol=1e-6)

@@ -61,6 +61,7 @@ import numpy as np
 from .._core import validate as v
 from .._core.errors import ParameterError
 from ..control import (
+    ObserverIntegralImpedanceController,
     ComplianceController,
     DirectForceController,
     ImpedanceController,
@@ -70,6 +71,7 @@ from ..control import (
     kernel_entry,
 )
 from ._contact_loop import ContactLoop
+from ._integral_pwa import integral_impedance_loop
 
 __all__ = ["contact_loop"]
 
@@ -335,9 +337,11 @@ def contact_loop(law: Any, model: Any, *, surface: float, reference: float, leve
     >>> round(float(loop.equilibrium(5.0)[2]), 9)               # (5.6): (K xr + k xc)/(K + k)
     8.5
     """
+    if type(law) is ObserverIntegralImpedanceController:
+        return _integral_observer(law, model, surface=surface, reference=reference, lever_arm=lever_arm)
     builder = _BUILDERS.get(type(law))
     if builder is None:
-        supported = ", ".join(c.__name__ for c in _BUILDERS)
+        supported = ", ".join([c.__name__ for c in _BUILDERS] + ["ObserverIntegralImpedanceController"])
         entry = kernel_entry(law)
         why = (" (its kernel is a user's step(p, s, m) function, which gives no continuous model; "
                "build a ContactLoop from the law's equations)" if entry is not None and not entry.builtin
@@ -368,3 +372,19 @@ def contact_loop(law: Any, model: Any, *, surface: float, reference: float, leve
         return _ForceHoldingLoop(M, m, f, position=2, velocity=3, surface=xc, state_names=names,
                                  description=description, force_reference=r)
     return ContactLoop(M, m, f, position=2, velocity=3, surface=xc, state_names=names, description=description)
+
+
+def _integral_observer(law: Any, model: Any, *, surface: float, reference: float,
+                       lever_arm: float) -> ContactLoop:
+    """The loop of the integral-action law: plant, estimate and load estimate (9 states)."""
+    xc = v.real("surface", surface)
+    g = v.nonnegative("lever_arm", lever_arm)
+    parts = integral_impedance_loop(model, law.feedback, law.observer, xr=v.real("reference", reference),
+                                    force_scaling=law.force_scaling, lever_arm=g)
+    fb = law.feedback
+    desc = (f"ObserverIntegralImpedanceController (6.8) with a load state, K = {fb.K:g}, D = {fb.D:g}, "
+            f"R = {fb.R:g}, c = {parts.force_scaling:g}, N = {parts.load_gain:g}; continuous loop, contact at "
+            f"xc = {xc:g} rad, lever arm {g:g} ({_NOT_LINEAR})")
+    names = ("x1", "x2", "x3", "x4", "xhat1", "xhat2", "xhat3", "xhat4", "dhat")
+    return ContactLoop(parts.A_free, parts.reference_offset, parts.force_input, position=2, velocity=3,
+                       surface=xc, state_names=names, description=desc)
