@@ -33,6 +33,7 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "protective-stop": ("._study_figures", "plot_protective_stop"),
     "emps": ("._study_figures", "plot_emps"),
     "robot-arm": ("._study_figures", "plot_robot_arm"),
+    "readings": ("._reading_figures", "plot_readings"),
 }
 
 

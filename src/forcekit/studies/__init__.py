@@ -95,6 +95,16 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
+    "reading-force-gain": (
+        "._fidelity", "ForceGainReading",
+        "Hypothesis, not a fit: Figs 6.4-6.6 with the constant force gain 0.07 = l1 + l3 of the "
+        "K = 5 design (Fig C.4)",
+        "Henriksson 2000, Figs 6.4-6.8, Fig C.4, sec. 6.3; eqs. (6.1)-(6.3), (6.8)-(6.9)"),
+    "reading-fig6.9": (
+        "._fidelity", "InnerLoopReading",
+        "Hypothesis, not a fit: Fig 6.9 with the inner loop whose l_r is Fig C.8's 0.09 "
+        "(the K = 8 design)",
+        "Henriksson 2000, Fig 6.9, Fig C.8, sec. 6.4; eqs. (6.1)-(6.3), (6.10)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
