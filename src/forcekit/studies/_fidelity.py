@@ -215,7 +215,9 @@ class ForceGainReading:
                  "control, against sec. 6.3); with the hypothesis' c = "
                  f"{c:.4f} Nm/N K = 40 {deflections['hypothesis K=40']:.2f} rad, K = 30 "
                  f"{deflections['hypothesis K=30']:.2f} rad (Figs 6.4-6.6: about -20 and -22 rad), and "
-                 "compliance control deflects less, as sec. 6.3 says. Sec. 6.3 states c = (l1 + l3)/K "
+                 "compliance control deflects less, as sec. 6.3 says. The reading leaves compliance "
+                 "control as it is: its deflection stays beyond Fig 6.7's axis (-4..2 rad), declared not "
+                 "reproduced in fig6.7. Sec. 6.3 states c = (l1 + l3)/K "
                  "(0.005 for K = 40), so fig6.4, fig6.6 and fig6.7 keep that law and declare the "
                  "thesis' numbers not reproduced; this study only shows which gain would reproduce them.")
         order = ("today K=40", "today K=30", "today compliance K=5")
