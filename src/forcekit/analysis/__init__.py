@@ -1,9 +1,12 @@
 """Analysis of the closed loops: stationary points and certificates."""
 
 from ._impedance_pwa import contact_equilibrium, impedance_pwa
+from ._contact_loop import ContactLoop, impedance_contact_loop, observer_contact_loop
+from ._law_loops import contact_loop
 from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._observer_pwa import observer_impedance_pwa
+from ._integral_pwa import IntegralContactLoop, integral_impedance_loop, observer_integral_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
 from ._pwa_io import load_pwa_system
 from ._separation import SeparationCertificate, separation_certificate
@@ -13,7 +16,10 @@ from ._verify import Verification
 __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificate",
            "separation_certificate", "Cell", "PiecewiseAffineSystem", "impedance_pwa",
            "contact_equilibrium", "observer_impedance_pwa", "load_pwa_system", "Certificate", "Verification", "certify",
-           "DecayRate", "max_decay_rate"]
+           "DecayRate", "max_decay_rate",
+           "ContactLoop", "impedance_contact_loop", "observer_contact_loop"]
+__all__ += ["contact_loop"]
+__all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
