@@ -34,6 +34,7 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "emps": ("._study_figures", "plot_emps"),
     "robot-arm": ("._study_figures", "plot_robot_arm"),
     "passivity": ("._passivity_figures", "plot_admittance"),
+    "readings": ("._reading_figures", "plot_readings"),
 }
 
 

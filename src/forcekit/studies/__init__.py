@@ -103,6 +103,16 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._passivity_study", "PassivityStudy",
         "Passivity of every built-in law: stable against every passive environment?",
         "Colgate and Hogan 1988; Khalil 2002, Lemmas 6.2-6.3; Henriksson 2000, eqs. (5.8)-(5.9), (6.8)-(6.10)"),
+    "reading-force-gain": (
+        "._fidelity", "ForceGainReading",
+        "Hypothesis, not a fit: Figs 6.4-6.6 with the constant force gain 0.07 = l1 + l3 of the "
+        "K = 5 design (Fig C.4)",
+        "Henriksson 2000, Figs 6.4-6.8, Fig C.4, sec. 6.3; eqs. (6.1)-(6.3), (6.8)-(6.9)"),
+    "reading-fig6.9": (
+        "._fidelity", "InnerLoopReading",
+        "Hypothesis, not a fit: Fig 6.9 with the inner loop whose l_r is Fig C.8's 0.09 "
+        "(the K = 8 design)",
+        "Henriksson 2000, Fig 6.9, Fig C.8, sec. 6.4; eqs. (6.1)-(6.3), (6.10)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
