@@ -28,6 +28,20 @@ from ._lure import (  # noqa: E402
 from ._popov_margins import check_solver, circle_criterion, popov_lmi, popov_sweep  # noqa: E402
 from ._popov import ContactPopov, PopovAnalysis, impedance_popov, plot_popov, popov_criterion  # noqa: E402
 
+from ._sampled import (  # noqa: E402
+    SampledCertificate,
+    SampledKLimit,
+    SampledVerification,
+    certify_sampled,
+    certify_sampled_law,
+    sampled_contact_loop,
+    sampled_k_limit,
+    spectral_radius_limit,
+)
+
+__all__ += ["SampledCertificate", "SampledKLimit", "SampledVerification", "certify_sampled",
+            "certify_sampled_law", "sampled_contact_loop", "sampled_k_limit", "spectral_radius_limit"]
+
 __all__ += ["LureSystem", "PopovMargin", "CircleMargin", "PopovAnalysis", "ContactPopov",
             "popov_sweep", "popov_lmi", "popov_criterion", "circle_criterion", "hurwitz_limit",
             "contact_lure_system", "contact_slope", "impedance_popov", "plot_popov", "check_solver"]
