@@ -85,6 +85,9 @@ METHODS = ("piecewise", "quadratic")
 FALLBACK_SOLVER = "SCS"
 #: Relative margin the LMIs' eigenvalues must clear (times the LMI's 2-norm).
 LMI_TOLERANCE = 1e-9
+#: An optimal LMI margin t at or below this is no strictly feasible point (the LMIs are
+#: normalised by P <= I, so t is on the scale of the LMIs' entries).
+MARGIN_FLOOR = 1e-7
 #: Why a loop whose contact force acts on the arm has no sampled PWA certificate.
 NOT_PIECEWISE_AFFINE = (
     "the contact force acts on the arm (lever arm > 0), so the contact switches between the "
@@ -671,12 +674,19 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
     check_points = [(kc, d) for kc, d in zip(corners, data)]
     if loop is not None:
         check_points += [(kc, _cell_data(loop.normalized(*kc))) for kc in inner]
+    infeasible = None
     for name in solvers:
         found, info = _solve(geometry, data, method, S, Ts, name)
         attempts.append(info)
+        if info.get("status") in ("infeasible", "infeasible_inaccurate"):
+            infeasible = info            # a solver's answer, not a failure: no fallback
+            break
         if found is None:
             continue
         Pw, u, margin = found
+        if margin <= MARGIN_FLOOR and info.get("status") == "optimal":
+            best = (Pw, u, margin, None, info)   # no strictly feasible point: the answer
+            break
         ver = _verify(loop, system, geometry, check_points, method, S, Ts, Pw, u, rng,
                       trajectories, trajectory_steps)
         best = (Pw, u, margin, ver, info)
@@ -685,6 +695,11 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
     elapsed = time.perf_counter() - t0
     solver_info = {"name": attempts[-1]["name"] if attempts else solver, "attempts": attempts,
                    "status": attempts[-1].get("status") if attempts else None}
+    if infeasible is not None:
+        return SampledCertificate(status="not certified", solver=solver_info, solve_seconds=elapsed,
+                                  reason=f"the LMIs of the {method} method are infeasible "
+                                         f"({infeasible['name']}: {infeasible['status']})",
+                                  scaling=S, **common)
     if best is None:
         return SampledCertificate(status="numerical trouble", solver=solver_info, solve_seconds=elapsed,
                                   reason="no solver returned a solution", scaling=S, **common)
@@ -692,11 +707,11 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
     solver_info.update(name=info["name"], status=info["status"], margin=margin)
     P = _unscale(Pw, S)
     mult = {f"{i + 1}->{j + 1}": val for (i, j), val in u.items()}
-    if ver.passed:
+    if ver is not None and ver.passed:
         status, reason = "certified", (
             f"{method} quadratic V found (LMI margin t = {margin:.3g}) and verified at "
             f"{len(ver.points)} point(s) of (k, c) and along {ver.trajectories} sampled trajectories")
-    elif margin is not None and margin <= 1e-7:
+    elif margin <= MARGIN_FLOOR:
         status, reason = "not certified", (
             f"the LMIs of the {method} method have no strictly feasible point (optimal margin "
             f"t = {margin:.3g})")
