@@ -507,6 +507,33 @@ def _solve(geometry, corners_data, method, S, Ts, solver):
     return (Pn, un, float(t.value)), info
 
 
+def _origin_cell_feasible(corners_data, origin: int, S, Ts, solver) -> bool:
+    """The necessary part alone: one P with the equilibrium's cell decreasing at every corner.
+
+    Both methods impose this LMI (cell i -> i, homogeneous) with the same P at the
+    corners, so when it has no strictly feasible point nothing else is solved.
+    """
+    import cvxpy as cp
+
+    n = S.size
+    P = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    cons = [t <= 1.0, P << np.eye(n)]
+    for data in corners_data:
+        A = data[origin][0]
+        Aw = A * S[None, :] / S[:, None]
+        L = _assemble("homogeneous", Aw, np.zeros(n), [], [], P, P, [], Ts, cp.bmat, np.zeros)
+        cons.append((L + L.T) / 2 >> t * np.eye(2 * n))
+    prob = cp.Problem(cp.Maximize(t), cons)
+    try:
+        prob.solve(solver=solver)
+    except (cp.error.SolverError, ArithmeticError, ValueError):
+        return True                     # undecided: let the full search answer
+    if prob.status in ("infeasible", "infeasible_inaccurate"):
+        return False
+    return not (prob.status == "optimal" and t.value is not None and t.value <= MARGIN_FLOOR)
+
+
 def _unscale(P: tuple, S: np.ndarray) -> tuple:
     """P in the system's coordinates: V = w^T P_w w with w = S^-1 x (extended: [S^-1 x; 1])."""
     out = []
@@ -561,7 +588,7 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
                     damping_range: tuple[float, float] = (0.0, 0.0), method: str = "piecewise",
                     solver: str = "CLARABEL", interior_samples: int = 3, trajectories: int = 12,
                     trajectory_steps: int = 300, seed: int = 0,
-                    sampling_period: float | None = None) -> SampledCertificate:
+                    sampling_period: float | None = None, fallback: bool = True) -> SampledCertificate:
     """Search and verify a (piecewise) quadratic Lyapunov function of the sampled loop.
 
     Parameters
@@ -590,6 +617,8 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
     sampling_period : float, optional
         For a PWA system: its period (s), which conditions the delta-form LMIs
         (default 1; a loop's own ``sampling_period`` is used for a loop).
+    fallback : bool
+        Try SCS when the solver fails (False: a failure is 'numerical trouble').
 
     Returns
     -------
@@ -669,7 +698,13 @@ def certify_sampled(loop_or_system: ContactLoop | PiecewiseAffineSystem, *, k: f
     mid = data[0][origin_cells[0]][0] if loop is None else \
         loop.normalized(*((kr[0] + kr[1]) / 2, (cr[0] + cr[1]) / 2)).cells[origin_cells[0]].A
     S = _scaling(np.asarray(mid, float))
-    solvers = [solver] + ([FALLBACK_SOLVER] if solver != FALLBACK_SOLVER and FALLBACK_SOLVER in installed else [])
+    solvers = [solver] + ([FALLBACK_SOLVER] if fallback and solver != FALLBACK_SOLVER
+                          and FALLBACK_SOLVER in installed else [])
+    if len(data) > 1 and not _origin_cell_feasible(data, origin_cells[0], S, Ts, solver):
+        return SampledCertificate(status="not certified", solve_seconds=time.perf_counter() - t0, reason=(
+            "no single quadratic V makes the equilibrium's cell decrease at every corner of the box "
+            "(a necessary part of the LMIs of both methods has no strictly feasible point)"),
+            scaling=S, **common)
     attempts, best = [], None
     check_points = [(kc, d) for kc, d in zip(corners, data)]
     if loop is not None:
@@ -898,7 +933,7 @@ def sampled_k_limit(loop: ContactLoop, *, k_min: float = 1.0, k_max: float = 1e4
         nonlocal evals
         evals += 1
         return certify_sampled(loop, k_range=(k_min, hi), damping_range=damping_range, method=method,
-                               solver=solver, **options)
+                               solver=solver, **{"fallback": False, **options})
 
     best = cert(k_min)
     if not best.certified:

@@ -33,6 +33,7 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "protective-stop": ("._study_figures", "plot_protective_stop"),
     "emps": ("._study_figures", "plot_emps"),
     "robot-arm": ("._study_figures", "plot_robot_arm"),
+    "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
 }
 
 

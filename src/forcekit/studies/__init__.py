@@ -91,6 +91,11 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._multibody_study", "MultibodyStudy",
         "Two dimensions on MuJoCo: task-space impedance control against the screen",
         "Henriksson 2000, ch. 8 (future work: more dimensions); forcekit.multibody"),
+    "sampled-loop": (
+        "._sampled_study", "SampledLoopStudy",
+        "Certificates of the sampled loop beside the continuous ones",
+        "Henriksson 2000, eqs. (5.8)-(5.9), (6.8); Ferrari-Trecate et al. 2002 "
+        "(discrete piecewise affine systems)"),
     "friction-7.2": (
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
