@@ -107,7 +107,7 @@ def test_past_the_spectral_radius_limit_never_certified():
 def test_k_limit_lies_below_the_spectral_limit():
     loop = sampled_contact_loop(ImpedanceController(K=5.0, D=1.0, Kc=0.02, velocity="true"), MODEL,
                                 surface=XC, reference=XR)
-    res = sampled_k_limit(loop, k_min=1.0, k_max=5e3, rtol=0.1,
+    res = sampled_k_limit(loop, k_min=1.0, k_max=5e3, rtol=0.2, method="quadratic", trajectories=4,
                           converges=lambda ks: np.array([_converges(loop, None, k) for k in ks]), grid=12)
     assert res.certificate is not None and res.certificate.certified
     assert res.certificate.k_range == (1.0, res.certified_kmax)

@@ -40,5 +40,5 @@ def plot_k_ranges(rows, *, k: float, k_max: float, title: str = "Certified k ran
     ax.set_yticks([y for y, _ in labels], [text for _, text in labels])
     ax.set_xlabel("Contact stiffness k (N/rad)")
     ax.set_title(title)
-    ax.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     return fig
