@@ -901,7 +901,8 @@ class SampledKLimit:
 def sampled_k_limit(loop: ContactLoop, *, k_min: float = 1.0, k_max: float = 1e4,
                     damping_range: tuple[float, float] = (0.0, 0.0), method: str = "piecewise",
                     rtol: float = 0.02, converges: Callable[[np.ndarray], np.ndarray] | None = None,
-                    grid: int = 60, solver: str = "CLARABEL", **options: Any) -> SampledKLimit:
+                    grid: int = 60, simulation_rtol: float = 0.01, solver: str = "CLARABEL",
+                    **options: Any) -> SampledKLimit:
     """Bisect for the largest certified kmax of ``[k_min, kmax]``; the limits beside it.
 
     Parameters
@@ -918,7 +919,8 @@ def sampled_k_limit(loop: ContactLoop, *, k_min: float = 1.0, k_max: float = 1e4
         ``converges(ks) -> bools``: whether the implemented loop converges at
         each k of an array (a simulation; analysis does not run one itself).
         Its boundary is found on a log grid of ``grid`` points in
-        ``[k_min, k_max]`` and refined by bisection to ``rtol``.
+        ``[k_min, k_max]`` and refined by bisection to ``simulation_rtol``
+        (simulations are cheap beside the LMIs).
 
     Returns
     -------
@@ -926,6 +928,7 @@ def sampled_k_limit(loop: ContactLoop, *, k_min: float = 1.0, k_max: float = 1e4
     """
     k_min, k_max = _interval("k_min, k_max", (k_min, k_max), positive=True)
     rtol = v.positive("rtol", rtol)
+    simulation_rtol = v.positive("simulation_rtol", simulation_rtol)
     spectral = spectral_radius_limit(loop, k_max=max(k_max, 1e5))
     evals = 0
 
@@ -966,7 +969,7 @@ def sampled_k_limit(loop: ContactLoop, *, k_min: float = 1.0, k_max: float = 1e4
             simulated = float(ks[0])
         else:
             lo, hi = float(ks[fails[0] - 1]), float(ks[fails[0]])
-            while hi - lo > rtol * hi:
+            while hi - lo > simulation_rtol * hi:
                 mid = math.sqrt(lo * hi)
                 if bool(np.asarray(converges(np.array([mid])), bool).reshape(-1)[0]):
                     lo = mid

@@ -93,7 +93,7 @@ class SampledLoopStudy:
     k_max: float = 5000.0
     duration: float = 20.0
     settle: float = 1e-3
-    rtol: float = 0.1
+    rtol: float = 0.2
     model: TwoMassJoint = field(default_factory=irb2000_joint1)
     include: tuple[int, ...] = (0, 1, 2)
     name: str = "sampled-loop"
@@ -149,7 +149,7 @@ class SampledLoopStudy:
         s_cert = certify_sampled(loop, k=self.k)
         converges = self.converges(law, loop)
         limit = sampled_k_limit(loop, k_min=self.k_min, k_max=self.k_max, rtol=self.rtol,
-                                converges=converges, grid=40)
+                                converges=converges, grid=40, trajectories=4, trajectory_steps=200)
         grid = np.geomspace(self.k_min, self.k_max, 40)
         kmax = limit.certified_kmax
         inside = grid[grid <= kmax] if math.isfinite(kmax) else grid[:0]
@@ -185,7 +185,7 @@ class SampledLoopStudy:
                 id=f"{short}: no sampled certificate where the simulation diverges", scenario=self.name,
                 quantity="1 if every certified k (the study's k, the grid points in the certified range) "
                          "converges in simulation",
-                value=1.0 if no_false else 0.0, thesis=None, tolerance={"atol": 0.0}, passed=bool(no_false),
+                value=1.0 if no_false else 0.0, thesis=None, tolerance={"min": 1.0}, passed=bool(no_false),
                 source=_SOURCE, status="consistency",
                 reason="a certificate is a proof: the implemented loop must converge wherever it is given"))
             below = bool(math.isfinite(kmax) and sim is not None and kmax < sim)
@@ -194,7 +194,7 @@ class SampledLoopStudy:
                 quantity="certified sampled kmax over the simulated stability boundary",
                 value=float(kmax / sim) if (sim and math.isfinite(kmax) and math.isfinite(sim)) else
                 (0.0 if below else math.nan),
-                thesis=None, tolerance={"max": 1.0}, passed=below, source=_SOURCE, unit="fraction",
+                thesis=None, tolerance={"bound": 1.0}, passed=below, source=_SOURCE, unit="fraction",
                 status="consistency",
                 reason="the certified range must lie inside the range where the loop converges"))
             checks.append(CheckResult(
