@@ -35,6 +35,7 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "robot-arm": ("._study_figures", "plot_robot_arm"),
     "passivity": ("._passivity_figures", "plot_admittance"),
     "readings": ("._reading_figures", "plot_readings"),
+    "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
 }
 
 
