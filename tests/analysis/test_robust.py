@@ -150,3 +150,38 @@ def test_property_no_false_certificates(model, cases):
             _converges(loop, hi, c_range[1], rng, trials=1)
             _converges(loop, float(rng.uniform(lo, hi)), c_range[0], rng, trials=1)
     assert certified >= cases // 6          # the property is not vacuous
+
+
+def test_one_stiffness_fails_where_the_loop_at_infinity_fails(pi_loop):
+    """The two-cell LMIs imply those of the conewise loop at infinity: their limits coincide."""
+    from forcekit.analysis import recession_feasible, recession_limit, recession_system
+
+    rec = recession_system(pi_loop, 300.0)
+    assert [c.label for c in rec.cells] == ["no contact", "contact"]
+    assert all(np.allclose(c.a, 0.0) for c in rec.cells)
+    lo, hi = recession_limit(pi_loop, 100.0, 500.0, rel_tol=1e-2)
+    assert lo < hi <= 1.01 * lo
+    # at infinity infeasible => the loop's own LMIs infeasible at that stiffness (no refinement)
+    assert recession_feasible(pi_loop, hi) == "not certified"
+    assert certify(pi_loop.normalized(hi), refine=0).status == "not certified"
+    assert certify(pi_loop.normalized(lo), refine=0).certified
+    # well inside the Hurwitz range of the contact cell: a limit of the method
+    assert hi < 0.6 * contact_hurwitz_limit(pi_loop, 1.0)
+
+
+@pytest.mark.slow
+def test_the_loop_bounces_below_the_hurwitz_limit(pi_loop):
+    """At k = 700 the contact cell is Hurwitz but the loop has a periodic bouncing orbit."""
+    k = 700.0
+    assert np.max(np.linalg.eigvals(pi_loop.contact_matrix(k)).real) < 0
+    s = pi_loop.normalized(k)
+    rng = np.random.default_rng(1)
+    rng.standard_normal(5)
+    x0 = rng.standard_normal(5) * [3, 90, 3, 90, 3]
+    sol = solve_ivp(lambda _, x: s.flow(x), (0.0, 40.0), x0, method="LSODA", rtol=1e-9, atol=1e-11,
+                    max_step=0.002)
+    late = sol.t > 30.0
+    # it keeps leaving the surface (xi_p < -1) and never settles
+    assert np.min(sol.y[2, late]) < -1.0
+    assert np.max(np.abs(sol.y[2, late])) > 2.0
+    assert not certify_robust(pi_loop, (k, k)).certified

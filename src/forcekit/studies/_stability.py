@@ -222,6 +222,9 @@ class PiecewiseQuadraticStudy:
                                       xc=self.xc, xr=self.xr, Ti=self.Ti)
         kmin, kmax = self.robust_k_range
         cert = certify_robust(loop, (kmin, kmax), method=self.method, solver=self.solver)
+        reason = cert.reason
+        if not cert.certified:
+            reason += self._recession_reason(loop, kmin, kmax)
         src = ("Johansson 1999, Thm 4.1 at the corners of the stiffness interval (Boyd et al. 1994, "
                "sec. 5.1); the loop (5.9) normalised by its distance to the surface")
         checks.append(CheckResult(
@@ -230,7 +233,7 @@ class PiecewiseQuadraticStudy:
             value=1.0 if cert.certified else 0.0, thesis=None, tolerance={"min": 1.0},
             passed=bool(cert.certified), source=src,
             status="consistency" if cert.certified else "not-reproduced",
-            reason=cert.reason))
+            reason=reason))
         # refine=0 keeps the bisection to a few seconds; refinements move kmax little here
         search = max_certified_k(loop, kmin, k_upper=kmax, refine=0, method=self.method,
                                  solver=self.solver)
@@ -252,6 +255,20 @@ class PiecewiseQuadraticStudy:
         return (f"Robust: k in [{kmin:g}, {kmax:g}] {cert.status} ({cert.reason}); the largest interval "
                 f"[{kmin:g}, kmax] with one Lyapunov function has kmax = {search.k_max:.4g} N/rad "
                 f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).")
+
+    def _recession_reason(self, loop, kmin: float, kmax: float) -> str:
+        """Why no cover by pieces reaches kmax either, when the loop's part at infinity says so."""
+        from ..analysis import recession_limit
+
+        found = recession_limit(loop, kmin, kmax, method=self.method, solver=self.solver, rel_tol=1e-2)
+        if found is None:
+            return ""
+        lo, hi = found
+        return (f"; nor can pieces on the two-cell partition reach {kmax:g}: at the single k = "
+                f"{hi:.4g} N/rad its LMIs are already infeasible, because their part at infinity, the LMIs "
+                "of the conewise linear loop (free matrix | contact matrix, split at the surface, no "
+                f"offsets), is (certified at k = {lo:.4g}, infeasible at {hi:.4g}); a refinement "
+                "through the rest point must make that loop's LMIs feasible on its cones")
 
     def _decay_rate_checks(self, system, contact, checks: list) -> float | None:
         """The largest certified decay rate against the contact cell's bound, and along the flow."""
