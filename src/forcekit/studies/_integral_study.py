@@ -228,7 +228,7 @@ class IntegralActionStudy:
                 f"robust PWQ certificate over [{self.k_min:g}, kmax] holding k = {k:g}, lever arm {g:g} m",
                 f"largest kmax (N/rad) with one verified Lyapunov function for every k in "
                 f"[{self.k_min:g}, kmax] (bracket {100 * self.k_rtol:g} %), between the run's k and the "
-                f"contact cell's Hurwitz limit {limit:.6g} N/rad", kmax if math.isfinite(kmax) else math.nan,
+                "contact cell's Hurwitz limit", kmax if math.isfinite(kmax) else math.nan,
                 None, {"min": float(k), "max": limit}, ok,
                 "Johansson 1999, Thm 4.1 at the corners of the stiffness range (Boyd et al. 1994, sec. 5.1); "
                 "verified at the corners, inside and on a Hurwitz grid", NEW_LABEL, "N/rad",
@@ -321,7 +321,7 @@ class IntegralActionStudy:
             f"sampled loop, lever arm 0: certified [{self.k_min:g}, kmax] holding k = {k:g}",
             f"largest kmax (N/rad) with one verified V of the sampled loop for every k in "
             f"[{self.k_min:g}, kmax] (bracket {100 * self.k_rtol:g} %), between the run's k and the "
-            f"spectral-radius limit {spectral:.6g} N/rad", kmax, None, {"min": float(k), "max": spectral},
+            "spectral-radius limit", kmax, None, {"min": float(k), "max": spectral},
             ok, src, NEW_LABEL, "N/rad", status="consistency",
             reason="a certified kmax must lie below the limit where the discrete contact cell's spectral "
                    "radius reaches 1"))
