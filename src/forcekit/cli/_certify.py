@@ -17,6 +17,7 @@ from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, app
                     output_file_option, renamed_flags)
 from ._design import (WEIGHT_RENAMES, _OBSERVER_SYNTAX, _WeightD, _WeightK, _WeightQ3, _WeightQ4,
                       _WeightR, _finite, _pairs, parse_observer)
+from ._safe_gains import with_safe_gains
 
 
 # --- certify: stability certificates (sec. 5.4, Appendix A; sec. 6.2-6.3) -------------------
@@ -344,10 +345,12 @@ _MAP_FLAGS = {
 }
 
 
-@app.command("map", cls=renamed_flags({"--R": "--weight-R", "--k": "--wall-stiffness"}))
+@app.command("map", cls=with_safe_gains(renamed_flags({"--R": "--weight-R", "--k": "--wall-stiffness"})))
 def map_command(
     kind: Annotated[str, typer.Argument(metavar="KIND", help="pwq (chapter-5 impedance, Lyapunov) "
-                                                             "or popov (observer-based (6.8), Popov).")],
+                                                             "or popov (observer-based (6.8), Popov); "
+                                                             "safe-gains has its own flags: "
+                                                             "forcekit map safe-gains --help.")],
     out: Annotated[Path, typer.Option("--out", metavar="DIR",
                                       help="Folder (created) for map.png, map.csv, map.json and the store.")],
     controller: Annotated[Optional[str], typer.Option("--controller", metavar="{p,pi}",

@@ -28,6 +28,7 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "pwa-cells": ("._study_figures", "plot_cells"),
     "popov": ("._draw", "plot_popov_result"),
     "stability-map": ("._study_figures", "plot_map"),
+    "safe-gains": ("._safe_gain_figures", "plot_safe_gains"),
     "friction": ("._study_figures", "plot_friction"),
     "multibody": ("._study_figures", "plot_multibody"),
     "protective-stop": ("._study_figures", "plot_protective_stop"),

@@ -154,7 +154,12 @@ def evaluate_point(kind: str, fixed: Mapping[str, Any], point: Mapping[str, floa
         model = irb2000_joint1()
     t0 = time.perf_counter()
     p = {**fixed, **point}
-    rec = _pwq_point(model, p) if kind == "pwq" else _popov_point(model, p)
+    if kind == "safe-gains":
+        from ._safe_gains import safe_gain_point
+
+        rec = safe_gain_point(model, p)
+    else:
+        rec = _pwq_point(model, p) if kind == "pwq" else _popov_point(model, p)
     rec["seconds"] = time.perf_counter() - t0
     return {"point": dict(point), **rec}
 

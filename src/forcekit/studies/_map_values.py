@@ -47,6 +47,13 @@ MAP_KINDS: dict[str, tuple[dict[str, Any], tuple[str, ...]]] = {
                "xr": 10.0, "observer": 110.0, "method": "sweep", "solver": "CLARABEL",
                "duration": 5.0, "Ts": 0.005, "x0": 0.0},
               ("K", "D", "R", "q3", "q4", "k", "xc", "xr", "observer")),
+    # the environment's box [kmin, kmax] x [cmin, cmax]; see forcekit.studies._safe_gains
+    "safe-gains": ({"controller": "pi", "Kc": 0.02, "Ti": 2.0, "R": 1000.0, "q3": 0.01, "q4": 0.01,
+                    "observer": 110.0, "K": 5.0, "D": 1.0, "kmin": 1.0, "kmax": 500.0, "cmin": 0.0,
+                    "cmax": 0.0, "xc": 7.0, "xr": 10.0, "method": "piecewise", "solver": "CLARABEL",
+                    "refine": 2, "verify_samples": 2000, "seed": 0, "duration": 20.0, "Ts": 0.005,
+                    "x0": 0.0},
+                   ("K", "D")),
 }
 _TEXT = {"controller", "method", "solver"}
 
@@ -106,12 +113,14 @@ class MapSpec:
 
     Parameters
     ----------
-    kind : {'pwq', 'popov'}
+    kind : {'pwq', 'popov', 'safe-gains'}
         'pwq': chapter-5 impedance control (5.8)/(5.9), parameters ``controller``
         ('p' or 'pi'), Kc, Ti, K, D, k, xc, xr, ``method`` ('piecewise' or
         'quadratic'), ``solver``.  'popov': observer-based impedance control
         (6.8), parameters K, D, R, q3, q4, k, xc, xr, ``observer`` (Butterworth
-        radius, rad/s), ``method`` ('sweep' or 'both').  Both: ``duration`` (s),
+        radius, rad/s), ``method`` ('sweep' or 'both').  'safe-gains': robust
+        certificates over a box of walls, axes K and D (see
+        :mod:`forcekit.studies._safe_gains`).  All: ``duration`` (s),
         ``Ts`` (s) and ``x0`` (start at rest, rad) of the simulation.
     axes : mapping of name -> sequence of float
         The swept parameters in order (first = x axis of the figure).
@@ -159,6 +168,10 @@ class MapSpec:
                 fixed.pop("Ti", None)
                 if "Ti" in axes:
                     raise ParameterError("axis 'Ti' needs controller = 'pi'")
+        elif self.kind == "safe-gains":
+            from ._safe_gains import check_safe_gain_fixed
+
+            check_safe_gain_fixed(fixed, axes)
         elif fixed["method"] not in ("sweep", "both"):
             raise ParameterError(f"method = {fixed['method']!r}: expected 'sweep' or 'both'")
         for name in ("duration", "Ts"):
@@ -243,6 +256,10 @@ class StabilityMap:
             cert = {True: "certified", False: "not certified"}.get(r.get("certified"), str(r.get("status")))
             key = f"{cert} / {r.get('simulated')}"
             out[key] = out.get(key, 0) + 1
+        if self.spec.kind == "safe-gains":
+            from ._safe_gains import safe_gain_counts
+
+            return safe_gain_counts(self)
         out["certified but not settled"] = sum(1 for r in self.records
                                                if r.get("certified") is True and r.get("simulated") != "settled")
         return out
@@ -253,6 +270,9 @@ class StabilityMap:
                 "max_force", "solve_seconds", "seconds"]
         if self.spec.kind == "popov":
             cols[2:3] = ["kmax", "slope", "c", "circle_kmax", "margin", "multiplier"]
+        elif self.spec.kind == "safe-gains":
+            cols = ["certified", "status", "reason", "simulated", "solve_seconds", "certificate_seconds",
+                    "seconds"]
         rows = []
         for r in self.records:
             rows.append({**r["point"], **{c: r.get(c) for c in cols}})
