@@ -93,8 +93,8 @@ def safe_gains_command(
     """The (K, D) region certified robustly over the walls' box, beside the simulated outcome."""
     from .._core.io import atomic_write_bytes, atomic_write_text, join_under, output_folder, require_parent
     from ..analysis import check_solver
-    from ..studies import check_store, parse_axis, run_map
-    from ..studies._safe_gains import safe_gain_counts, safe_gain_figure, safe_gain_spec
+    from ..studies import (check_store, parse_axis, run_map, safe_gain_counts, safe_gain_figure,
+                           safe_gain_spec)
     from ._certify import _model
 
     with _errors_exit_2(), flags_named(_FLAGS):

@@ -32,6 +32,9 @@ _LAZY = {
     "evaluate_point": "._map_points", "run_map": "._maps",
     "MAP_KINDS": "._map_values", "parse_axis": "._map_values", "is_certified": "._map_points",
     "check_store": "._maps",
+    "safe_gain_spec": "._safe_gains", "safe_gain_counts": "._safe_gains",
+    "safe_gain_figure": "._safe_gains", "SAFE_GAIN_CONTROLLERS": "._safe_gains",
+    "SAFE_GAIN_OUTCOMES": "._safe_gains",
     "FigureSpec": "._figure_specs", "PANELS": "._figure_specs", "DEFAULT_PANELS": "._figure_specs",
     "Chapter4Outcome": "._chapter4", "VelocityEstimates": "._velocity_estimators",
 }
@@ -43,6 +46,7 @@ __all__ = [
     "scenario_directory", "scenario_commands", "require_command", "validate_name",
     "MapSpec", "StabilityMap", "plot_map", "evaluate_point", "run_map",
     "MAP_KINDS", "parse_axis", "is_certified", "check_store",
+    "safe_gain_spec", "safe_gain_counts", "safe_gain_figure", "SAFE_GAIN_CONTROLLERS", "SAFE_GAIN_OUTCOMES",
     "FigureSpec", "PANELS", "DEFAULT_PANELS", "Chapter4Outcome", "VelocityEstimates",
     "STUDIES",
 ]
