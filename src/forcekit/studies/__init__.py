@@ -99,6 +99,10 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
+    "safe-gains": (
+        "._safe_gains_study", "SafeGainStudy",
+        "Safe gains: (K, D) certified robustly for walls k in [1, 500] N/rad",
+        "Henriksson 2000, sec. 5.4 (eq. (5.9)), sec. 6.3 (eq. (6.8)), Appendix B.4"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
