@@ -3,8 +3,9 @@
 The case: PI impedance control (5.9) with the thesis' Kc = 0.02, Ti = 2 (sec. 5.4,
 xc = 7, xr = 10), a 20 x 20 grid of the desired stiffness K in [0.5, 100] N/rad
 and damping D in [0.1, 20] N s/rad (geometric), each point certified robustly for
-every wall k in [1, 500] N/rad (``forcekit.analysis.certify_robust``) and simulated
-against the walls kmin, sqrt(kmin kmax) and kmax (``forcekit map safe-gains``).
+every wall k in [1, 10] N/rad (``forcekit.analysis.certify_robust``, no cell
+refinement, as the ``safe-gains`` study) and simulated against the walls kmin,
+sqrt(kmin kmax) and kmax (``forcekit map safe-gains``).
 Nothing here asserts: it is a measurement (target: the 400 points in < 60 s on 2
 processes).
 
@@ -55,7 +56,7 @@ from _harness import cpu_name, python_peak, ratio_text, rss_mib  # noqa: E402
 
 console = Console(width=120, highlight=False, markup=False)
 MODEL = irb2000_joint1()
-K_RANGE = (1.0, 500.0)
+K_RANGE = (1.0, 10.0)
 LAW = dict(Kc=0.02, Ti=2.0, xc=7.0, xr=10.0)
 
 
@@ -78,7 +79,7 @@ def header():
 
 def spec_of(side: int):
     return safe_gain_spec("pi", K_RANGE, np.geomspace(0.5, 100.0, side), np.geomspace(0.1, 20.0, side),
-                          model=MODEL, **LAW)
+                          model=MODEL, refine=0, **LAW)
 
 
 def certificate_only(point, fixed):

@@ -16,7 +16,7 @@ from forcekit.cli import app
 from forcekit.studies import (MapSpec, SAFE_GAIN_OUTCOMES, run_map, safe_gain_counts, safe_gain_figure,
                               safe_gain_spec)
 
-K_RANGE = (1.0, 500.0)
+K_RANGE = (1.0, 10.0)      # certified at the worked example (not so [1, 500])
 # (5.9)'s worked example is the middle point (K = 5, D = 1); a stiff, barely damped and a
 # soft, heavily damped law around it
 STIFFNESS, DAMPING = (1.0, 5.0, 50.0), (0.2, 1.0, 5.0)
@@ -29,7 +29,7 @@ class Interrupt(Exception):
 
 @pytest.fixture(scope="module")
 def pi_spec(preset):
-    return safe_gain_spec("pi", K_RANGE, STIFFNESS, DAMPING, model=preset, duration=10.0, **LAW)
+    return safe_gain_spec("pi", K_RANGE, STIFFNESS, DAMPING, model=preset, duration=10.0, refine=0, **LAW)
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,7 @@ def _loop(preset, K, D):
 
 def test_spec_axes_defaults_and_validation(pi_spec, preset):
     assert pi_spec.shape == (3, 3) and list(pi_spec.axes) == ["K", "D"]
-    assert pi_spec.fixed["kmin"] == 1.0 and pi_spec.fixed["kmax"] == 500.0
+    assert pi_spec.fixed["kmin"] == 1.0 and pi_spec.fixed["kmax"] == 10.0
     assert "R" not in pi_spec.fixed and "observer" not in pi_spec.fixed   # another law's parameters
     assert safe_gain_spec("p", K_RANGE, [1.0], [1.0]).fixed.get("Ti") is None
     # 2 and 2.0 refinements are one map: the store's fingerprint does not tell them apart
@@ -72,13 +72,13 @@ def test_statuses_match_the_direct_certificates(pi_map, preset):
     for rec in pi_map.records:
         K, D = rec["point"]["K"], rec["point"]["D"]
         loop = _loop(preset, K, D)
-        direct = analysis.certify_robust(loop, K_RANGE, (0.0, 0.0))
+        direct = analysis.certify_robust(loop, K_RANGE, (0.0, 0.0), refine=0)
         assert rec["status"] == str(direct.status)
         assert rec["certified"] is (bool(direct.certified) and str(direct.status) == "certified")
         assert rec["simulated"] in SAFE_GAIN_OUTCOMES
         assert rec["certificate_seconds"] > 0
         # the runs: the walls kmin, sqrt(kmin kmax) and kmax; the point's outcome is the worst
-        assert [r["k"] for r in rec["runs"]] == pytest.approx([1.0, math.sqrt(500.0), 500.0])
+        assert [r["k"] for r in rec["runs"]] == pytest.approx([1.0, math.sqrt(10.0), 10.0])
         assert rec["simulated"] == max((r["simulated"] for r in rec["runs"]), key=SAFE_GAIN_OUTCOMES.index)
         # a wall of the box for which the loop in contact is not Hurwitz is never certified
         if any(np.linalg.eigvals(loop.contact_matrix(k)).real.max() >= 0 for k in K_RANGE):
@@ -112,7 +112,7 @@ def test_figure_data(pi_map):
         label = {True: "certified", False: "not certified"}.get(rec["certified"], "trouble")
         assert data["certificate"][j][i] == label
         assert data["simulated"][j][i] == rec["simulated"]
-    assert data["design_point"] == [5.0, 1.0] and "k in [1, 500]" in data["title"]
+    assert data["design_point"] == [5.0, 1.0] and "k in [1, 10]" in data["title"]
     from forcekit.report import draw_figure
 
     drawn = draw_figure(fig)
@@ -124,14 +124,14 @@ def test_figure_data(pi_map):
 
 
 def test_observer_law_point(preset):
-    spec = safe_gain_spec("observer", K_RANGE, [40.0], [1.0], model=preset, duration=5.0)
+    spec = safe_gain_spec("observer", (1.0, 500.0), [40.0], [1.0], model=preset, duration=5.0, refine=0)
     rec = run_map(spec, executor="serial").records[0]
     from forcekit.analysis import observer_contact_loop
     from forcekit.control import butterworth_observer, lqr_design
 
     fb = lqr_design(preset, 40.0, 1.0, 1000.0)
     loop = observer_contact_loop(preset, fb, butterworth_observer(preset, 110.0), xc=7.0, xr=10.0)
-    direct = analysis.certify_robust(loop, K_RANGE)
+    direct = analysis.certify_robust(loop, (1.0, 500.0), refine=0)
     assert rec["status"] == str(direct.status)
     assert rec["simulated"] in SAFE_GAIN_OUTCOMES and len(rec["runs"]) == 3
 
@@ -158,7 +158,8 @@ def test_interrupted_map_resumes_the_rest_only(pi_spec, pi_map, tmp_path):
         for name in ("status", "certified", "simulated"):
             assert rec[name] == fresh[name]
     # a store of another box of walls is refused, not mixed in
-    other = safe_gain_spec("pi", (1.0, 100.0), STIFFNESS, DAMPING, model=pi_spec.model, duration=10.0, **LAW)
+    other = safe_gain_spec("pi", (1.0, 100.0), STIFFNESS, DAMPING, model=pi_spec.model, duration=10.0,
+                           refine=0, **LAW)
     with pytest.raises(ParameterError, match="another map"):
         run_map(other, executor="serial", store=store)
 
@@ -169,8 +170,8 @@ def invoke(*args: str):
     return CliRunner().invoke(app, ["map", "safe-gains", *args])
 
 
-_GOOD_FLAGS = {"--controller": ["p"], "--k-range": ["1", "50"], "--stiffness-grid": ["1,5"],
-               "--damping-grid": ["1"], "--duration": ["5"], "--executor": ["serial"]}
+_GOOD_FLAGS = {"--controller": ["p"], "--k-range": ["1", "10"], "--stiffness-grid": ["1,5"],
+               "--damping-grid": ["1"], "--duration": ["5"], "--executor": ["serial"], "--refine": ["0"]}
 _GOOD = tuple(x for flag, values in _GOOD_FLAGS.items() for x in (flag, *values))
 
 

@@ -15,13 +15,25 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._study_figures import _edges
 
 __all__ = ["plot_safe_gains"]
 
 # one colour per simulated outcome (green converged, red diverged), as the stability maps
 _OUTCOME_COLORS = {"converged": "#1a9850", "oscillating": "#fee08b", "diverged": "#d73027",
                    "error": "#bdbdbd"}
+
+
+def _edges(values) -> tuple[np.ndarray, bool]:
+    """Cell edges around the grid values: halfway in log when they span more than a decade."""
+    v = np.asarray(values, float)
+    log = bool(v.size > 1 and np.all(v > 0) and v.max() / v.min() > 10)
+    u = np.log(v) if log else v
+    if u.size == 1:
+        e = np.array([u[0] - 0.5, u[0] + 0.5]) if not log else u[0] + np.array([-0.1, 0.1])
+    else:
+        mid = 0.5 * (u[1:] + u[:-1])
+        e = np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
+    return (np.exp(e) if log else e), log
 
 
 def plot_safe_gains(stiffness: Sequence[float], damping: Sequence[float],

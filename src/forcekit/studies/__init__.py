@@ -101,7 +101,7 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
     "safe-gains": (
         "._safe_gains_study", "SafeGainStudy",
-        "Safe gains: (K, D) certified robustly for walls k in [1, 500] N/rad",
+        "Safe gains: (K, D) certified robustly for a range of walls (PI (5.9), observer (6.8))",
         "Henriksson 2000, sec. 5.4 (eq. (5.9)), sec. 6.3 (eq. (6.8)), Appendix B.4"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
