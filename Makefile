@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_runtime.py
 	$(BIN)/python benchmarks/bench_cli.py
 	$(BIN)/python benchmarks/bench_spine.py
+	$(BIN)/python benchmarks/bench_safe_gains.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
