@@ -34,6 +34,9 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "protective-stop": ("._study_figures", "plot_protective_stop"),
     "emps": ("._study_figures", "plot_emps"),
     "robot-arm": ("._study_figures", "plot_robot_arm"),
+    "passivity": ("._passivity_figures", "plot_admittance"),
+    "readings": ("._reading_figures", "plot_readings"),
+    "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
 }
 
 

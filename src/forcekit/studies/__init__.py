@@ -95,6 +95,11 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._multibody_study", "MultibodyStudy",
         "Two dimensions on MuJoCo: task-space impedance control against the screen",
         "Henriksson 2000, ch. 8 (future work: more dimensions); forcekit.multibody"),
+    "sampled-loop": (
+        "._sampled_study", "SampledLoopStudy",
+        "Certificates of the sampled loop beside the continuous ones",
+        "Henriksson 2000, eqs. (5.8)-(5.9), (6.8); Ferrari-Trecate et al. 2002 "
+        "(discrete piecewise affine systems)"),
     "friction-7.2": (
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
@@ -103,6 +108,24 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._safe_gains_study", "SafeGainStudy",
         "Safe gains: (K, D) certified robustly for a range of walls (PI (5.9), observer (6.8))",
         "Henriksson 2000, sec. 5.4 (eq. (5.9)), sec. 6.3 (eq. (6.8)), Appendix B.4"),
+    "integral-fig6.3": (
+        "._integral_study", "IntegralActionStudy",
+        "Fig 6.3 with integral action: a load-torque state in the observer",
+        "Henriksson 2000, sec. 6.3 ('no integral action'), Fig 6.3; eqs. (5.5)-(5.6), (6.8)"),
+    "passivity": (
+        "._passivity_study", "PassivityStudy",
+        "Passivity of every built-in law: stable against every passive environment?",
+        "Colgate and Hogan 1988; Khalil 2002, Lemmas 6.2-6.3; Henriksson 2000, eqs. (5.8)-(5.9), (6.8)-(6.10)"),
+    "reading-force-gain": (
+        "._fidelity", "ForceGainReading",
+        "Hypothesis, not a fit: Figs 6.4-6.6 with the constant force gain 0.07 = l1 + l3 of the "
+        "K = 5 design (Fig C.4)",
+        "Henriksson 2000, Figs 6.4-6.8, Fig C.4, sec. 6.3; eqs. (6.1)-(6.3), (6.8)-(6.9)"),
+    "reading-fig6.9": (
+        "._fidelity", "InnerLoopReading",
+        "Hypothesis, not a fit: Fig 6.9 with the inner loop whose l_r is Fig C.8's 0.09 "
+        "(the K = 8 design)",
+        "Henriksson 2000, Fig 6.9, Fig C.8, sec. 6.4; eqs. (6.1)-(6.3), (6.10)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
