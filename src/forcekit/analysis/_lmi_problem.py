@@ -52,7 +52,7 @@ from scipy import linalg
 from ._lmi_matrices import LMIStructure
 
 __all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module",
-           "solver_output_to_stderr"]
+           "installed_solvers", "solver_output_to_stderr"]
 
 
 @functools.cache
@@ -60,6 +60,12 @@ def cvxpy_module():
     """CVXPY, imported on first use (it takes a while to import)."""
     import cvxpy
     return cvxpy
+
+
+@functools.cache
+def installed_solvers() -> tuple[str, ...]:
+    """CVXPY's installed solvers, asked once (CVXPY probes every solver's import on each call)."""
+    return tuple(cvxpy_module().installed_solvers())
 
 
 def _svec_basis(q: int) -> np.ndarray:

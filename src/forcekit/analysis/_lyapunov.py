@@ -56,7 +56,7 @@ from scipy import linalg
 from .._core.errors import ParameterError
 from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, lmi_structure, state_scaling
-from ._lmi_problem import build_problem, cvxpy_module, decode, solve
+from ._lmi_problem import build_problem, decode, installed_solvers, solve
 from ._pwa import PiecewiseAffineSystem
 from ._verify import Verification, verify
 
@@ -196,7 +196,7 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
     if (isinstance(decay_rate, bool) or not isinstance(decay_rate, (int, float, np.number))
             or not math.isfinite(decay_rate) or decay_rate < 0):
         raise ParameterError(f"decay_rate = {decay_rate!r}: expected a finite number >= 0 (1/s)")
-    installed = cvxpy_module().installed_solvers()
+    installed = installed_solvers()
     name = solver.upper()
     if name not in installed:
         raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
@@ -391,7 +391,7 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
     _check_equilibrium(system)
     _check_coverage(system)
     solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
-                        and FALLBACK_SOLVER in cvxpy_module().installed_solvers() else [])
+                        and FALLBACK_SOLVER in installed_solvers() else [])
     t0 = time.perf_counter()
     bad = _interior_unstable(system, alpha)
     if bad is not None:

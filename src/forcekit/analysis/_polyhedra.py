@@ -5,17 +5,75 @@ of a hyperplane a cell lies, to find the shared facets of neighbouring cells and
 to pick sample points inside cells.  All tests are made in a unit frame: rows
 are normalised and coordinates divided by the largest distance of a bounding
 hyperplane from the origin, so the tolerances do not depend on the units.
+
+The linear programs are memoised on the exact bytes of their data
+(:func:`memoised_lp`): a robust certificate and a safe-gain map rebuild and
+check the same normalised partition at every corner and every point, and an LP
+is a deterministic function of its data, so a repeated one is looked up, never
+approximated.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.optimize import linprog
 
-__all__ = ["normalise", "interior_ball", "side", "RADIUS_TOL"]
+__all__ = ["normalise", "interior_ball", "side", "RADIUS_TOL", "memoised_lp", "LP_CACHE_SIZE"]
 
 #: A cell (or facet) is empty unless it holds a ball of this radius in the unit frame.
 RADIUS_TOL = 1e-7
+#: Linear programs remembered per memoised function (least recently used dropped).
+LP_CACHE_SIZE = 4096
+
+
+def _frozen(x) -> tuple:
+    """An argument as a hashable key: numbers as they are, arrays by shape and exact bytes."""
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return ("value", x)
+    if isinstance(x, tuple):
+        return ("tuple", tuple(_frozen(v) for v in x))
+    a = np.ascontiguousarray(x, dtype=float)
+    return ("array", a.shape, a.tobytes())
+
+
+def _thawed(key: tuple):
+    if key[0] == "value":
+        return key[1]
+    if key[0] == "tuple":
+        return tuple(_thawed(v) for v in key[1])
+    return np.frombuffer(key[2], dtype=float).reshape(key[1]).copy()
+
+
+def _copied(value):
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, tuple):
+        return tuple(_copied(v) for v in value)
+    return value
+
+
+def memoised_lp(fn):
+    """Memoise a pure function of arrays and numbers on the exact bytes of its arguments.
+
+    Arguments are converted to float64 (as the LP solver sees them), keyed by
+    shape and bytes, and rebuilt from the key for the call, so the cached
+    answer is the one the call with these very numbers gives; arrays in the
+    answer are copied out, so callers may modify them.
+    """
+    @functools.lru_cache(maxsize=LP_CACHE_SIZE)
+    def cached(args: tuple, kwargs: tuple):
+        return fn(*(_thawed(a) for a in args), **{k: _thawed(v) for k, v in kwargs})
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        key = (tuple(_frozen(a) for a in args), tuple(sorted((k, _frozen(v)) for k, v in kwargs.items())))
+        return _copied(cached(*key))
+
+    wrapper.cache_info = cached.cache_info
+    wrapper.cache_clear = cached.cache_clear
+    return wrapper
 
 
 def normalise(G: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -28,6 +86,7 @@ def _frame(g: np.ndarray) -> float:
     return max(1.0, float(np.max(np.abs(g)))) if g.size else 1.0
 
 
+@memoised_lp
 def interior_ball(G: np.ndarray, g: np.ndarray, *, on: np.ndarray | None = None,
                   cap: float = 1.0) -> tuple[float, np.ndarray | None, float]:
     """Largest ball (Chebyshev centre) inside ``{G x + g >= 0}``, capped at ``cap``.

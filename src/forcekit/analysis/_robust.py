@@ -53,7 +53,7 @@ import numpy as np
 from .._core.errors import ParameterError
 from ._contact_loop import ContactLoop, _interval
 from ._lmi_matrices import lmi_structure, state_scaling
-from ._lmi_problem import build_problem, cvxpy_module, decode, solve
+from ._lmi_problem import build_problem, decode, installed_solvers, solve
 from ._lyapunov import (FALLBACK_SOLVER, METHODS, Certificate, _check_coverage, _check_equilibrium,
                         _lists, _margin, _refined)
 from ._pwa import PiecewiseAffineSystem
@@ -237,7 +237,7 @@ def _check(loop, method, solver, refine, verify_samples, seed) -> str:
             raise ParameterError(f"{name} = {val!r}: expected an integer >= {lo}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ParameterError(f"seed = {seed!r}: expected an integer")
-    installed = cvxpy_module().installed_solvers()
+    installed = installed_solvers()
     if solver.upper() not in installed:
         raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
                              f"{', '.join(installed)}")
@@ -258,12 +258,14 @@ def _grid(lo: float, hi: float, count: int) -> np.ndarray:
 def _hurwitz_scan(loop: ContactLoop, k_range, c_range) -> tuple[float, int, tuple[float, float]]:
     """Largest real eigenvalue of the contact cell over a grid of the box, its size, and where."""
     worst, where, count = -math.inf, (k_range[0], c_range[0]), 0
-    for k in _grid(*k_range, HURWITZ_GRID[0]):
-        for c in _grid(*c_range, HURWITZ_GRID[1]):
-            m = float(np.max(np.linalg.eigvals(loop.contact_matrix(k, c)).real))
-            count += 1
-            if m > worst:
-                worst, where = m, (float(k), float(c))
+    points = [(k, c) for k in _grid(*k_range, HURWITZ_GRID[0]) for c in _grid(*c_range, HURWITZ_GRID[1])]
+    # one batched LAPACK call: the same eigenvalues as matrix by matrix, without the loop's overhead
+    reals = np.max(np.linalg.eigvals(np.stack([loop.contact_matrix(k, c) for k, c in points])).real,
+                   axis=1)
+    for (k, c), m in zip(points, reals.tolist()):
+        count += 1
+        if m > worst:
+            worst, where = m, (float(k), float(c))
     return worst, count, where
 
 
@@ -347,7 +349,8 @@ def switching_witness(loop: ContactLoop, vertices) -> SwitchingWitness | None:
                 E1, E2 = _transitions(A1, ts), _transitions(A2, ts)
             except np.linalg.LinAlgError:
                 continue
-            R = np.array([[np.max(np.abs(np.linalg.eigvals(e2 @ e1))) for e2 in E2] for e1 in E1])
+            # R[i, j] = spectral radius of E2[j] E1[i], all pairs in one batched call
+            R = np.max(np.abs(np.linalg.eigvals(np.stack(E2)[None, :] @ np.stack(E1)[:, None])), axis=2)
             with np.errstate(divide="ignore"):
                 rate = np.log(R) / (ts[:, None] + ts[None, :])
             i, j = np.unravel_index(int(np.argmax(rate)), rate.shape)
@@ -526,7 +529,7 @@ def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samp
         _check_equilibrium(s)
     _check_coverage(systems[0])
     solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
-                        and FALLBACK_SOLVER in cvxpy_module().installed_solvers() else [])
+                        and FALLBACK_SOLVER in installed_solvers() else [])
     planes: list[np.ndarray] = []
     notes: list[str] = []
     attempts: list = []

@@ -116,6 +116,7 @@ def _normal_component(cell, h: np.ndarray) -> tuple[np.ndarray, float]:
     return cell.A.T @ h, float(h @ cell.a)
 
 
+@poly.memoised_lp
 def _sliding_lp(G, g, hbar, phi_plus, phi_minus, sign: float):
     """Largest s with ``sign phi_plus <= -s w``, ``sign phi_minus >= s w`` on the facet."""
     n = G.shape[1]
