@@ -1,4 +1,4 @@
-"""Shared fixtures: the thesis' plant and contact; Hypothesis profiles.
+"""Shared fixtures: the thesis' plant and contact, the studies' outcomes; Hypothesis profiles.
 
 Property tests run derandomized by default, so a run is reproducible and a
 failure is the same on every machine.  ``HYPOTHESIS_PROFILE=explore`` draws new
@@ -8,6 +8,9 @@ examples on every run (and more of them), to look for counterexamples.
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -17,6 +20,88 @@ settings.register_profile("explore", derandomize=False, max_examples=200)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 from forcekit.models import ContactSpring, irb2000_joint1
+
+#: the xdist group of the tests that share the studies' outcomes (one worker runs them all)
+STUDIES_GROUP = "studies"
+
+
+def pytest_configure(config):
+    """Compile the simulator's two loops once, before the xdist workers start.
+
+    On a fresh clone Numba's cache is empty: every worker, and every ``forcekit``
+    subprocess started before a worker has written the cache, would otherwise
+    compile the same kernels (about a minute of CPU each).  Two processes compile
+    the one-run and the batch loop side by side; the workers then load the cache.
+    """
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    from forcekit._core import jit   # drops cache files made stale by an edit of a kernel
+
+    cache = Path(jit.__file__).resolve().parent.parent / "simulation" / "__pycache__"
+    if all(list(cache.glob(f"_kernel.{fn}-*.nbi")) for fn in ("run_core", "run_batch")):
+        return
+    src = str(Path(jit.__file__).resolve().parents[2])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p))
+    script = str(Path(__file__).with_name("_warm_jit.py"))
+    procs = [subprocess.Popen([sys.executable, script, which], env=env) for which in ("single", "batch")]
+    for proc in procs:
+        proc.wait()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that read a study's outcome run on one worker (``--dist loadgroup``), so each
+    study runs once per test session (:func:`study_outcome`)."""
+    for item in items:
+        if "study_outcome" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group(STUDIES_GROUP))
+
+
+_OUTCOMES: dict = {}
+
+
+def _outcome(name: str):
+    if name not in _OUTCOMES:
+        from forcekit.studies import load_scenario
+
+        _OUTCOMES[name] = load_scenario(name).run()
+    return _OUTCOMES[name]
+
+
+@pytest.fixture(scope="session")
+def study_outcome():
+    """``study_outcome(name)``: the outcome of ``load_scenario(name).run()``, run once per session.
+
+    The outcomes are shared by every test that only inspects them and by the
+    reproduction report (tests/report/test_reproduce.py), which would otherwise
+    run each study again.  Tests must not modify an outcome.
+    """
+    return _outcome
+
+
+class _SharedRun:
+    """A loaded scenario whose ``run()`` is :func:`study_outcome`'s (for ``reproduce``)."""
+
+    def __init__(self, scenario):
+        self._scenario = scenario
+
+    def __getattr__(self, attr):
+        return getattr(self._scenario, attr)
+
+    def run(self, progress=None):
+        return _outcome(self._scenario.name)
+
+
+@pytest.fixture(scope="session")
+def shared_load_scenario(study_outcome):
+    """``load_scenario`` for ``report.reproduce``: registered names run through :func:`study_outcome`."""
+    from forcekit.studies import load_scenario
+
+    def load(name_or_path):
+        scenario = load_scenario(name_or_path)
+        return _SharedRun(scenario) if isinstance(name_or_path, str) and scenario.name == name_or_path \
+            else scenario
+
+    return load
 
 
 @pytest.fixture(scope="session")

@@ -89,8 +89,8 @@ def test_sensitivity_figure_has_no_clipped_text():
 # --- chapter 4 --------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def ch4_outcome():
-    return load_scenario("ch4").run()
+def ch4_outcome(study_outcome):
+    return study_outcome("ch4")
 
 
 CH4_PLOTS = (ch4.plot_step_response, ch4.plot_prbs, ch4.plot_bode, ch4.plot_pole_zero,

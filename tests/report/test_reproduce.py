@@ -9,6 +9,7 @@ import pytest
 
 from forcekit import DivergenceError, ParameterError
 from forcekit.report import PANELS, plot_runs, reproduce
+from forcekit.report import _reproduce
 from forcekit.studies import ScenarioOutcome, list_scenarios, load_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -50,9 +51,12 @@ source = "nowhere"
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, shared_load_scenario):
+    """The whole report; its studies' outcomes are shared with the studies' own tests (conftest)."""
     out = tmp_path_factory.mktemp("reproduce")
-    return reproduce(out, progress=False)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(_reproduce, "load_scenario", shared_load_scenario)
+        return reproduce(out, progress=False)
 
 
 def test_every_registered_scenario_is_reported(report):
@@ -132,9 +136,9 @@ def test_an_error_leaves_no_files(tmp_path):
     assert not out.exists() or not list(out.iterdir())
 
 
-def test_plot_runs_draws_thesis_panels_and_references(tmp_path):
-    outcome = load_scenario("fig5.6").run() if "fig5.6" in list_scenarios() else None
-    fig54 = load_scenario("fig5.4").run()
+def test_plot_runs_draws_thesis_panels_and_references(study_outcome):
+    outcome = study_outcome("fig5.6") if "fig5.6" in list_scenarios() else None
+    fig54 = study_outcome("fig5.4")
     fig = plot_runs(fig54, panels=("position", "velocity", "force"), plot_until=5.0)
     axes = fig.axes
     assert [a.get_ylabel() for a in axes] == ["Position (rad)", "Velocity (rad/sec)", "Force (N)"]

@@ -16,8 +16,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def outcome():
-    return load_scenario("ch4").run()
+def outcome(study_outcome):
+    return study_outcome("ch4")
 
 
 def test_registered_and_shaped_like_a_scenario():

@@ -22,13 +22,13 @@ def joint():
 
 
 @pytest.fixture(scope="module")
-def force_gain():
-    return ForceGainReading().run()
+def force_gain(study_outcome):
+    return study_outcome("reading-force-gain")   # ForceGainReading(), as registered
 
 
 @pytest.fixture(scope="module")
-def inner_loop():
-    return InnerLoopReading().run()
+def inner_loop(study_outcome):
+    return study_outcome("reading-fig6.9")   # InnerLoopReading(), as registered
 
 
 def _by_id(outcome):

@@ -9,8 +9,8 @@ from forcekit.studies import list_scenarios, load_scenario
 
 
 @pytest.fixture(scope="module")
-def outcome():
-    return FrictionStudy().run()
+def outcome(study_outcome):
+    return study_outcome("friction-7.2")   # FrictionStudy(), as registered
 
 
 def test_registered():

@@ -9,8 +9,8 @@ from forcekit.studies import list_scenarios, load_scenario
 
 
 @pytest.fixture(scope="module")
-def outcome():
-    return MultibodyStudy().run()
+def outcome(study_outcome):
+    return study_outcome("multibody-2d")   # MultibodyStudy(), as registered
 
 
 def test_registered():

@@ -71,8 +71,8 @@ def write(tmp_path, text, name="tiny.toml"):
 
 
 @pytest.fixture(scope="module")
-def fig54_outcome() -> ScenarioOutcome:
-    return load_scenario("fig5.4").run()
+def fig54_outcome(study_outcome) -> ScenarioOutcome:
+    return study_outcome("fig5.4")
 
 
 @pytest.fixture

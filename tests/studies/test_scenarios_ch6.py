@@ -76,8 +76,8 @@ def write(tmp_path, text, name="obs.toml"):
 
 
 @pytest.fixture(scope="module")
-def outcomes():
-    return {name: load_scenario(name).run() for name in CH6}
+def outcomes(study_outcome):
+    return {name: study_outcome(name) for name in CH6}
 
 
 @pytest.fixture(scope="module")

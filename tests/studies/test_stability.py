@@ -16,13 +16,13 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def pwq():
-    return load_scenario("stability-5.4").run()
+def pwq(study_outcome):
+    return study_outcome("stability-5.4")
 
 
 @pytest.fixture(scope="module")
-def popov():
-    return load_scenario("popov-fig6.2").run()
+def popov(study_outcome):
+    return study_outcome("popov-fig6.2")
 
 
 def test_registered():

@@ -25,8 +25,8 @@ def study() -> VelocityEstimationStudy:
 
 
 @pytest.fixture(scope="module")
-def outcome(study) -> VelocityStudyOutcome:
-    return study.run()
+def outcome(study, study_outcome) -> VelocityStudyOutcome:
+    return study_outcome(study.name)
 
 
 def _run(outcome, label):

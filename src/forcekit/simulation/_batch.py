@@ -247,8 +247,9 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
         xc_a = arrays["xc"].reshape(N, 1).copy()
         xcd_a = np.zeros((N, 1))
     else:
-        xc_a = np.ascontiguousarray(np.broadcast_to(run.xc, (N, run.xc.size)))
-        xcd_a = np.ascontiguousarray(np.broadcast_to(run.xcd, (N, run.xcd.size)))
+        # copies (writable) even for N = 1: a read-only array would compile a second signature
+        xc_a = np.array(np.broadcast_to(run.xc, (N, run.xc.size)))
+        xcd_a = np.array(np.broadcast_to(run.xcd, (N, run.xcd.size)))
     S = g.n_samples
     if record:
         rx, ru, rf = np.empty((N, S + 1, n)), np.empty((N, S)), np.empty((N, S + 1))

@@ -321,7 +321,9 @@ def _run_compiled(run: _Run, controller: Controller, max_events: int) -> dict[st
     c = run.contact
     status, n_ev, t_fail, _ = _kernel.run_core(
         run.Phi, run.Gam, run.Maug, run.x0.copy(), g.h, g.n_sub, N,
-        np.array([c.k, c.damping, c.lever_arm]), run.xc, run.xcd, run.fext,
+        # writable (a read-only surface array would compile a second signature of the loop)
+        np.array([c.k, c.damping, c.lever_arm]), np.require(run.xc, requirements="W"),
+        np.require(run.xcd, requirements="W"), run.fext,
         kind, controller.parameters(), cs,
         run.position_sensor.harmonics_array(), run.position_sensor.resolution, run.q_noise,
         run.force_sensor.pole(g.Ts), run.force_sensor.resolution, run.f_noise, run.ref,
