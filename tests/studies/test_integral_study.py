@@ -10,8 +10,8 @@ from forcekit.studies import STUDIES, load_scenario
 
 
 @pytest.fixture(scope="module")
-def outcome():
-    return load_scenario("integral-fig6.3").run()
+def outcome(study_outcome):
+    return study_outcome("integral-fig6.3")   # IntegralActionStudy(), as registered
 
 
 def test_registered_for_reproduce():
