@@ -51,6 +51,7 @@ def plot_safe_gains(stiffness: Sequence[float], damping: Sequence[float],
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
 
     cats = list(_OUTCOME_COLORS)
@@ -72,6 +73,9 @@ def plot_safe_gains(stiffness: Sequence[float], damping: Sequence[float],
                 np.sqrt(ye[j] * ye[j + 1]) if ylog else 0.5 * (ye[j] + ye[j + 1]), "k.", markersize=4)
     handles = [Patch(facecolor=c, edgecolor="0.6", label=f"simulated: {n}") for n, c in _OUTCOME_COLORS.items()]
     handles.append(Patch(facecolor="none", edgecolor="0.1", hatch="///", label="certified robustly"))
+    if np.any(cert == "trouble"):
+        handles.append(Line2D([], [], color="k", marker=".", markersize=4, linestyle="none",
+                              label="certificate: numerical trouble"))
     if design_point is not None:
         ax.plot(*design_point, marker="*", color="black", markersize=13, markerfacecolor="white",
                 linestyle="none")
