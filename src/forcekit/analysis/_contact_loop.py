@@ -245,7 +245,7 @@ def impedance_contact_loop(model: Any, *, controller: str, Kc: float, K: float, 
     ``model.B_load``.  At a given k, :meth:`ContactLoop.at` equals
     :func:`~forcekit.analysis.impedance_pwa`.
     """
-    from ._impedance_pwa import _plant
+    from ._impedance_pwa import _plant, integral_time
 
     A, b = _plant(model)
     if controller not in ("p", "pi"):
@@ -253,12 +253,7 @@ def impedance_contact_loop(model: Any, *, controller: str, Kc: float, K: float, 
     Kc, K, D = v.positive("Kc", Kc), v.positive("K", K), v.nonnegative("D", D)
     xc, xr = v.real("xc", xc), v.real("xr", xr)
     g = v.nonnegative("lever_arm", lever_arm)
-    if controller == "pi":
-        if Ti is None:
-            raise ParameterError("Ti = None: expected an integral time > 0 for controller 'pi'")
-        Ti = v.positive("Ti", Ti)
-    elif Ti is not None and not (isinstance(Ti, float) and math.isinf(Ti) and Ti > 0):
-        raise ParameterError(f"Ti = {Ti!r}: expected None (or inf) for controller 'p'")
+    Ti = integral_time(controller, Ti)
     n = 4 if controller == "p" else 5
     bK = b * Kc
     M = np.zeros((n, n))

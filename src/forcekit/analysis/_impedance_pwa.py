@@ -49,6 +49,17 @@ def contact_equilibrium(K: float, k: float, xc: float, xr: float) -> float:
     return (K * xr + k * xc) / (K + k) if xr > xc else xr
 
 
+def integral_time(controller: str, Ti: Any) -> float | None:
+    """Ti checked against the controller: > 0 for 'pi'; None (or inf) for 'p'."""
+    if controller == "pi":
+        if Ti is None:
+            raise ParameterError("Ti = None: expected an integral time > 0 for controller 'pi'")
+        return v.positive("Ti", Ti)
+    if Ti is not None and not (isinstance(Ti, float) and math.isinf(Ti) and Ti > 0):
+        raise ParameterError(f"Ti = {Ti!r}: expected None (or inf) for controller 'p'")
+    return Ti
+
+
 def _plant(model: Any) -> tuple[np.ndarray, np.ndarray]:
     try:
         A, B = np.asarray(model.A, dtype=float), np.asarray(model.B, dtype=float).reshape(-1)
@@ -101,12 +112,7 @@ def impedance_pwa(model: Any, *, controller: str, Kc: float, K: float, D: float,
     D = v.nonnegative("D", D)
     k = v.positive("k", k)
     xc, xr = v.real("xc", xc), v.real("xr", xr)
-    if controller == "pi":
-        if Ti is None:
-            raise ParameterError("Ti = None: expected an integral time > 0 for controller 'pi'")
-        Ti = v.positive("Ti", Ti)
-    elif Ti is not None and not (isinstance(Ti, float) and math.isinf(Ti) and Ti > 0):
-        raise ParameterError(f"Ti = {Ti!r}: expected None (or inf) for controller 'p'")
+    Ti = integral_time(controller, Ti)
     x_inf = contact_equilibrium(K, k, xc, xr)
     bK = b * Kc                                   # B*Kc as in Appendix B.3
     n = 4 if controller == "p" else 5
