@@ -178,10 +178,8 @@ class Certificate:
 
 # --- input checks ------------------------------------------------------------------
 
-def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
-                decay_rate=0.0) -> str:
-    if not isinstance(system, PiecewiseAffineSystem):
-        raise ParameterError(f"system = {system!r}: expected a PiecewiseAffineSystem")
+def check_search_options(method, solver, refine, verify_samples, seed) -> str:
+    """The options every certificate search shares, checked; returns the solver's name."""
     if method not in METHODS:
         raise ParameterError(f"method = {method!r}: expected one of {METHODS}")
     if not isinstance(solver, str):
@@ -191,17 +189,24 @@ def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
             raise ParameterError(f"{name} = {val!r}: expected an integer >= {lo}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ParameterError(f"seed = {seed!r}: expected an integer")
-    if not isinstance(scaling, bool):
-        raise ParameterError(f"scaling = {scaling!r}: expected True or False")
-    if (isinstance(decay_rate, bool) or not isinstance(decay_rate, (int, float, np.number))
-            or not math.isfinite(decay_rate) or decay_rate < 0):
-        raise ParameterError(f"decay_rate = {decay_rate!r}: expected a finite number >= 0 (1/s)")
     installed = installed_solvers()
     name = solver.upper()
     if name not in installed:
         raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
                              f"{', '.join(installed)}")
     return name
+
+
+def _check_args(system, method, solver, refine, scaling, verify_samples, seed,
+                decay_rate=0.0) -> str:
+    if not isinstance(system, PiecewiseAffineSystem):
+        raise ParameterError(f"system = {system!r}: expected a PiecewiseAffineSystem")
+    if not isinstance(scaling, bool):
+        raise ParameterError(f"scaling = {scaling!r}: expected True or False")
+    if (isinstance(decay_rate, bool) or not isinstance(decay_rate, (int, float, np.number))
+            or not math.isfinite(decay_rate) or decay_rate < 0):
+        raise ParameterError(f"decay_rate = {decay_rate!r}: expected a finite number >= 0 (1/s)")
+    return check_search_options(method, solver, refine, verify_samples, seed)
 
 
 def _check_coverage(system: PiecewiseAffineSystem) -> None:

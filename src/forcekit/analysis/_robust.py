@@ -54,8 +54,8 @@ from .._core.errors import ParameterError
 from ._contact_loop import ContactLoop, _interval
 from ._lmi_matrices import lmi_structure, state_scaling
 from ._lmi_problem import build_problem, decode, installed_solvers, solve
-from ._lyapunov import (FALLBACK_SOLVER, METHODS, Certificate, _check_coverage, _check_equilibrium,
-                        _lists, _margin, _refined)
+from ._lyapunov import (FALLBACK_SOLVER, Certificate, _check_coverage, _check_equilibrium, _lists, _margin,
+                        _refined, check_search_options)
 from ._pwa import PiecewiseAffineSystem
 from ._verify import Verification, verify
 
@@ -228,20 +228,7 @@ def _check(loop, method, solver, refine, verify_samples, seed) -> str:
     if loop.discrete:
         raise ParameterError(f"loop.sampling_period = {loop.sampling_period!r}: certify_robust "
                              "certifies continuous loops (expected sampling_period None)")
-    if method not in METHODS:
-        raise ParameterError(f"method = {method!r}: expected one of {METHODS}")
-    if not isinstance(solver, str):
-        raise ParameterError(f"solver = {solver!r}: expected a solver name such as 'CLARABEL'")
-    for name, val, lo in (("refine", refine, 0), ("verify_samples", verify_samples, 1)):
-        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
-            raise ParameterError(f"{name} = {val!r}: expected an integer >= {lo}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ParameterError(f"seed = {seed!r}: expected an integer")
-    installed = installed_solvers()
-    if solver.upper() not in installed:
-        raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
-                             f"{', '.join(installed)}")
-    return solver.upper()
+    return check_search_options(method, solver, refine, verify_samples, seed)
 
 
 def _grid(lo: float, hi: float, count: int) -> np.ndarray:
