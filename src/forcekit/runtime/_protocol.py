@@ -29,7 +29,15 @@ bytes.  :func:`decode` checks the size, magic, version, kind, mode, joint
 count and flags, and that a HELLO's period and a COMMAND's values are finite,
 raising :class:`MalformedPacket` with the reason otherwise: a receiver counts
 and drops those, it never acts on them.  A STATE may carry NaN readings (a
-sensor fault is the supervisor's to judge, not the link's).
+sensor fault is the supervisor's to judge, not the link's); :func:`encode`
+refuses to put a non-finite command or period on the wire at all.
+
+Sequence rules (the receivers' side, :class:`~forcekit.runtime.RobotServer` and
+:class:`~forcekit.runtime.UdpBackend`): the controller numbers its packets
+HELLO 0, COMMAND 1, 2, ..., BYE last; the robot answers a HELLO with STATE 0
+and, with a locked clock, each COMMAND ``s`` with the STATE of its next cycle
+carrying ``ack = s``.  A packet whose sequence is not newer than the last one
+accepted is old (or a duplicate) and dropped.
 
 References
 ----------
@@ -49,8 +57,9 @@ import numpy as np
 
 from .._core.errors import ForcekitError, ParameterError
 
-__all__ = ["PROTOCOL_VERSION", "MAGIC", "MAX_JOINTS", "HEADER_SIZE", "Kind", "Mode", "Status",
-           "Hello", "State", "Order", "Bye", "MalformedPacket", "packet_dtype", "encode", "decode"]
+__all__ = ["PROTOCOL_VERSION", "MAGIC", "MAX_JOINTS", "HEADER_SIZE", "MAX_PACKET", "Kind", "Mode",
+           "Status", "Hello", "State", "Order", "Bye", "MalformedPacket", "LinkError",
+           "PeerUnreachable", "RobotLost", "RobotStopped", "packet_dtype", "encode", "decode"]
 
 PROTOCOL_VERSION = 1
 MAGIC = 0x4C524B46          # b"FKRL" read as a little-endian u4
@@ -93,6 +102,8 @@ _HEADER = [("magic", "<u4"), ("version", "<u2"), ("kind", "u1"), ("mode", "u1"),
            ("status", "<u2"), ("reserved", "<u2"), ("time", "<f8")]
 _HEADER_DTYPE = np.dtype(_HEADER)
 HEADER_SIZE = _HEADER_DTYPE.itemsize   # 32
+#: The largest packet (a STATE of MAX_JOINTS joints with a wrench): a receive buffer's size.
+MAX_PACKET = HEADER_SIZE + 8 * (2 * MAX_JOINTS + 6)
 
 
 @lru_cache(maxsize=None)
@@ -115,6 +126,35 @@ def packet_dtype(kind: Kind, n_joints: int = 1, wrench: bool = False) -> np.dtyp
 
 class MalformedPacket(ForcekitError, ValueError):
     """A datagram that is not a valid packet of this protocol (the receiver drops it)."""
+
+
+class LinkError(ForcekitError, RuntimeError):
+    """The robot link failed: the peer cannot be reached, went silent, or stopped itself."""
+
+
+class PeerUnreachable(LinkError):
+    """No robot answered the HELLO (nothing listens at the address, or it stays silent)."""
+
+
+class RobotLost(LinkError):
+    """The robot stopped answering in the middle of a run (its process died, the link broke)."""
+
+
+class RobotStopped(LinkError):
+    """The robot reported that it stopped itself (its watchdog fired, or a fault).
+
+    Attributes
+    ----------
+    status : Status
+        What the robot's STATE said (``WATCHDOG`` or ``FAULT``).
+    cycle : int
+        The robot's cycle in that STATE.
+    """
+
+    def __init__(self, message: str, status: "Status" = None, cycle: int = -1) -> None:
+        super().__init__(message)
+        self.status = status
+        self.cycle = cycle
 
 
 @dataclass(frozen=True)
@@ -185,6 +225,12 @@ def _joints(n: int) -> int:
     return n
 
 
+def _same_size(name: str, values, n: int) -> None:
+    size = int(np.size(values))
+    if size != n:
+        raise ParameterError(f"{name} has {size} values: expected {n}")
+
+
 def _header(rec, kind: Kind, *, mode=0, n_joints=1, flags=0, sequence=0, ack=0, status=0,
             time=0.0) -> None:
     rec["magic"], rec["version"], rec["kind"], rec["mode"] = MAGIC, PROTOCOL_VERSION, kind, mode
@@ -202,11 +248,17 @@ def encode(packet: Hello | State | Order | Bye) -> bytes:
         _header(rec, Kind.HELLO, mode=Mode(packet.mode), n_joints=packet.n_joints,
                 flags=FLAG_LOCKED if packet.locked else 0, sequence=packet.sequence,
                 time=packet.time)
-        rec["Ts"], rec["n_cycles"] = packet.Ts, int(packet.n_cycles)
+        n_cycles = int(packet.n_cycles)
+        if not 0 <= n_cycles < 2**64:
+            raise ParameterError(f"Hello.n_cycles = {n_cycles}: expected 0 <= n_cycles < 2**64")
+        rec["Ts"], rec["n_cycles"] = packet.Ts, n_cycles
     elif isinstance(packet, State):
         n = packet.n_joints
         wrench = packet.wrench is not None
         rec = np.zeros((), packet_dtype(Kind.STATE, n, wrench))
+        _same_size("State.force", packet.force, n)
+        if wrench:
+            _same_size("State.wrench", packet.wrench, 6)
         _header(rec, Kind.STATE, n_joints=n, flags=FLAG_WRENCH if wrench else 0,
                 sequence=packet.sequence, ack=packet.ack, status=Status(packet.status),
                 time=packet.time)
@@ -216,6 +268,9 @@ def encode(packet: Hello | State | Order | Bye) -> bytes:
     elif isinstance(packet, Order):
         n = packet.n_joints
         rec = np.zeros((), packet_dtype(Kind.COMMAND, n))
+        if not np.all(np.isfinite(packet.value)):
+            raise ParameterError(f"Order.value = {np.asarray(packet.value).tolist()!r}: expected "
+                                 "finite numbers (a non-finite command never goes on the wire)")
         _header(rec, Kind.COMMAND, mode=Mode(packet.mode), n_joints=n, sequence=packet.sequence,
                 ack=packet.ack, time=packet.time)
         rec["value"] = packet.value
@@ -238,7 +293,7 @@ def decode(data: bytes) -> Hello | State | Order | Bye:
     if size < HEADER_SIZE:
         _bad(f"{size} bytes: shorter than the {HEADER_SIZE}-byte header")
     # one .item() per record: a tuple of Python numbers, far cheaper than field-by-field access
-    magic, version, kind, mode, n, flags, seq, ack, status, _, t = np.frombuffer(
+    magic, version, kind, mode, n, flags, seq, ack, status, reserved, t = np.frombuffer(
         data, _HEADER_DTYPE, count=1).item(0)
     if magic != MAGIC:
         _bad(f"magic 0x{magic:08x}: expected 0x{MAGIC:08x}")
@@ -252,6 +307,8 @@ def decode(data: bytes) -> Hello | State | Order | Bye:
         _bad(f"n_joints {n}: expected 1 ... {MAX_JOINTS}")
     if flags & ~_KNOWN_FLAGS:
         _bad(f"flags 0x{flags:04x}: unknown bits")
+    if reserved:
+        _bad(f"reserved field {reserved}: expected 0")
     dtype = packet_dtype(kind, n, bool(flags & FLAG_WRENCH) and kind is Kind.STATE)
     if size != dtype.itemsize:
         _bad(f"{size} bytes: a {kind.name} of {n} joint(s) is {dtype.itemsize}")
