@@ -6,15 +6,33 @@ calls the same ``step()`` the simulator calls, against a :class:`RobotBackend`
 :class:`JointGroup`, or your robot's driver), behind a
 :class:`Supervisor` enforcing :class:`SafetyLimits`, and writes every cycle to
 a flight log that survives a crash (:func:`read_log`).
+
+A robot in another process is one more backend: :class:`UdpBackend` talks to a
+:class:`RobotServer` (``forcekit robot-sim``) over the small binary protocol of
+:func:`encode`/:func:`decode` (:class:`Hello`, :class:`State`, :class:`Order`,
+:class:`Bye`), the robot keeping its own watchdog; with ``clock='locked'`` the
+robot advances one period per command and a run is deterministic.
+
+References
+----------
+Franka Robotics, libfranka: the Franka Control Interface (FCI); KUKA Fast
+Research Interface (FRI); ABB Externally Guided Motion (EGM).
 """
 
 from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._protocol import (PROTOCOL_VERSION, Bye, Hello, LinkError, MalformedPacket, Mode, Order,
+                        PeerUnreachable, RobotLost, RobotStopped, State, Status, decode, encode)
+from ._robot import RobotServer
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
+from ._udp import UdpBackend
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log"]
+           "FlightLog", "read_log",
+           "RobotServer", "UdpBackend", "PROTOCOL_VERSION", "Hello", "State", "Order", "Bye",
+           "Mode", "Status", "encode", "decode", "MalformedPacket", "LinkError", "PeerUnreachable",
+           "RobotLost", "RobotStopped"]
