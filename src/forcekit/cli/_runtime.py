@@ -21,7 +21,7 @@ from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, _pr
 _RUN_FLAGS = {"torque": "--torque-limit", "torque_rate": "--torque-rate", "force": "--force-limit",
               "position": "--position-limits", "velocity": "--velocity-limit",
               "stale_cycles": "--stale-cycles", "missed_deadlines": "--missed-deadlines",
-              "duration": "--duration", "clock": "--clock"}
+              "duration": "--duration", "clock": "--clock", "backend": "--backend"}
 
 
 def _limits_range(text: str | None) -> tuple[float, float]:
@@ -89,8 +89,13 @@ def run_command(
     run: Annotated[Optional[str], typer.Option("--run", help="The run's label (default: the first).")] = None,
     duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the run's).")] = None,
     clock: Annotated[str, typer.Option(
-        "--clock", metavar="{realtime,simulated}",
-        help="Keep the wall-clock schedule, or step as fast as possible.")] = "realtime",
+        "--clock", metavar="{realtime,simulated,locked}",
+        help="Keep the wall-clock schedule, or step as fast as possible (simulated: the "
+             "in-process joint; locked: a --backend robot advancing one period per command).")] = "realtime",
+    backend: Annotated[Optional[str], typer.Option(
+        "--backend", metavar="udp://HOST:PORT",
+        help="Drive the robot at this address (forcekit robot-sim) instead of the in-process "
+             "joint.")] = None,
     log: Annotated[Optional[Path], typer.Option(
         "--log", callback=_new_log_option,
         help="Write a flight log (a new file; its folder must exist).")] = None,
@@ -118,13 +123,12 @@ def run_command(
     3 when the flight log could not be written (disk full, I/O error: the robot is
     stopped and the fault recorded).  A limit switched off (none) is warned about.
     """
-    from ..runtime import SafetyLimits, SimulatedJoint, run_loop
+    from ..runtime import SafetyLimits, run_loop
+    from ._robot import run_backend
     from ..studies import load_scenario, require_command
     from ..simulation import sample_count
 
     with _errors_exit_2(), flags_named(_RUN_FLAGS):
-        if clock not in ("realtime", "simulated"):
-            raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
         force_limit = _limit("--force-limit", force, DEFAULT_FORCE_LIMIT)
         torque_given = _limit("--torque-limit", torque, math.nan)
         sc = load_scenario(scenario)
@@ -145,14 +149,15 @@ def run_command(
                       "(and the stuck-encoder check, set from it, is off)")
         if not math.isfinite(limits.force):
             _warn_off("--force-limit", "no protective stop on the measured contact force")
-        joint = SimulatedJoint(sc.model, **sc.world(spec))
+        joint = run_backend(backend, clock, sc, spec)
         T = spec.duration if duration is None else duration
         bar, advance = _progress_bar(sample_count(T, spec.controller.Ts), sys.stderr.isatty())
         try:
             with bar:
                 report = run_loop(spec.controller, joint, duration=T, reference=spec.reference,
                                   limits=limits, log=log, clock=clock, progress=advance,
-                                  meta={"scenario": sc.name, "run": spec.label})
+                                  meta={"scenario": sc.name, "run": spec.label,
+                                        **({"backend": backend} if backend else {})})
         except OSError as exc:
             if exc.errno not in _IO_ERRNOS:
                 raise

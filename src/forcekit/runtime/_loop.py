@@ -78,7 +78,9 @@ from ._safety import Fault, SafetyLimits, Supervisor
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS", "log_columns"]
 
-Clock = Literal["realtime", "simulated"]
+#: 'locked': a robot locked to the controller's packets (a network backend with clock='locked'):
+#: the loop does not wait, as with 'simulated'; the backend's read waits for the robot's answer.
+Clock = Literal["realtime", "simulated", "locked"]
 #: Columns of the flight log, one row per cycle.
 LOG_COLUMNS = (("cycle", "int64"), ("t", "float64"), ("position", "float64"),
                ("force", "float64"), ("reference", "float64"), ("command", "float64"),
@@ -152,7 +154,7 @@ class LoopReport:
     dropout : ndarray of int
         The row's measurement: 0 fresh, 1 stale, 2 non-finite
         (:data:`~forcekit.runtime.DROPOUT_CODES`).
-    clock : {'realtime', 'simulated'}
+    clock : {'realtime', 'simulated', 'locked'}
     log : Path or None
         The flight log written, if any.
     wall_seconds : float
@@ -232,8 +234,13 @@ def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]
     if not isinstance(backend, RobotBackend):
         raise ParameterError(f"backend = {backend!r}: expected a RobotBackend "
                              "(e.g. forcekit.runtime.SimulatedJoint)")
-    if clock not in ("realtime", "simulated"):
-        raise ParameterError(f"clock = {clock!r}: expected 'realtime' or 'simulated'")
+    if clock not in ("realtime", "simulated", "locked"):
+        raise ParameterError(f"clock = {clock!r}: expected 'realtime', 'simulated' or 'locked'")
+    if clock == "locked" and getattr(backend, "clock", None) != "locked":
+        raise ParameterError(f"clock = 'locked' with backend {type(backend).__name__}: expected a "
+                             "network backend locked to the loop's packets (e.g. "
+                             "forcekit.runtime.UdpBackend(url, clock='locked')); an in-process "
+                             "joint runs with clock='simulated'")
     if isinstance(keep_rows, bool) or not isinstance(keep_rows, int) or keep_rows < 2:
         raise ParameterError(f"keep_rows = {keep_rows!r}: expected a whole number of rows >= 2")
     if getattr(controller, "uses_true_state", False) and not backend.provides_true_state:
@@ -355,8 +362,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
         A new flight log (Arrow IPC stream, see :mod:`._log`): one row per
         cycle (:data:`LOG_COLUMNS`, units in its meta), events in
         ``<log>.events.jsonl`` (start, dropouts, watchdog, fault, close).
-    clock : {'realtime', 'simulated'}
-        Keep the wall-clock schedule, or step as fast as possible.
+    clock : {'realtime', 'simulated', 'locked'}
+        Keep the wall-clock schedule, or step as fast as possible ('locked': as
+        fast as a network robot locked to the loop's packets answers).
     meta : dict, optional
         Stored in the log and the report.
     progress : callable, optional

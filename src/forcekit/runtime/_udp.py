@@ -94,7 +94,7 @@ class UdpBackend(RobotBackend):
 
     def __init__(self, url: str, *, clock: Literal["locked", "realtime"] = "locked",
                  n_joints: int = 1, wrench: bool = False, mode: str = "torque",
-                 timeout: float | None = None, connect_timeout: float = 1.0) -> None:
+                 timeout: float | None = None, connect_timeout: float = 2.0) -> None:
         self.url = url
         self.host, self.port = parse_udp_url(url)
         if clock not in ("locked", "realtime"):
