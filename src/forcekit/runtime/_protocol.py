@@ -16,6 +16,8 @@ Every packet starts with the same 32-byte header::
     22      reserved   u2     0
     24      time       f8     the sender's clock (s): robot time in STATE, loop time in COMMAND
 
+(a field or flag a kind does not use is 0: every packet has one encoding)
+
 followed by the kind's payload (float64, n = n_joints)::
 
     HELLO    Ts f8, n_cycles u8 (0: unbounded)                 controller -> robot: start a run
@@ -76,6 +78,10 @@ class Kind(enum.IntEnum):
     STATE = 2
     COMMAND = 3
     BYE = 4
+
+
+#: The flags each kind may carry.
+_FLAGS_OF = {Kind.HELLO: FLAG_LOCKED, Kind.STATE: FLAG_WRENCH, Kind.COMMAND: 0, Kind.BYE: 0}
 
 
 class Mode(enum.IntEnum):
@@ -309,7 +315,14 @@ def decode(data: bytes) -> Hello | State | Order | Bye:
         _bad(f"flags 0x{flags:04x}: unknown bits")
     if reserved:
         _bad(f"reserved field {reserved}: expected 0")
-    dtype = packet_dtype(kind, n, bool(flags & FLAG_WRENCH) and kind is Kind.STATE)
+    # the fields a kind does not use are zero: one packet has exactly one encoding
+    unused = {"flags": flags & ~_FLAGS_OF[kind], "mode": mode if kind in (Kind.STATE, Kind.BYE) else 0,
+              "ack": ack if kind in (Kind.HELLO, Kind.BYE) else 0,
+              "status": status if kind in (Kind.HELLO, Kind.COMMAND) else 0}
+    for name, value in unused.items():
+        if value:
+            _bad(f"{kind.name} with {name} {value}: a field this kind does not use must be 0")
+    dtype = packet_dtype(kind, n, bool(flags & FLAG_WRENCH))
     if size != dtype.itemsize:
         _bad(f"{size} bytes: a {kind.name} of {n} joint(s) is {dtype.itemsize}")
     payload = np.frombuffer(data, np.float64, offset=HEADER_SIZE)   # every payload is 8-byte words
