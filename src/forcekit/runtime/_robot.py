@@ -219,10 +219,22 @@ class RobotServer:
                 self._serve_once(time.perf_counter())
         except OSError:
             if not self._closed.is_set():       # the socket closed under us by close(): done
+                self._crashed()
                 raise
+        except BaseException:
+            self._crashed()
+            raise
         finally:
             with self._lock:
                 self._finish_run()
+
+    def _crashed(self) -> None:
+        """The serving loop itself failed: the robot stops, and says so."""
+        import traceback
+
+        with self._lock:
+            if not self._over:
+                self._fault("the robot's server failed: " + traceback.format_exc(limit=3))
 
     def close(self) -> None:
         """Stop serving, brake the robot if a run is on, and close the socket."""
@@ -261,7 +273,7 @@ class RobotServer:
         self._sock.settimeout(max(0.0, min(self._next_wake(now) - now, _POLL)))
         try:
             data, address = self._sock.recvfrom(MAX_PACKET + 1)
-        except TimeoutError:
+        except (TimeoutError, BlockingIOError):    # a deadline is due (timeout 0: non-blocking)
             data = None
         except ConnectionError:        # an ICMP error of an earlier send (the peer is gone)
             data = None
