@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import forcekit
-from forcekit.runtime import (PeerUnreachable, RobotServer, RobotStopped, SafetyLimits,
-                              SimulatedJoint, Status, UdpBackend, read_log, run_loop)
+from forcekit.runtime import (Order, PeerUnreachable, RobotServer, RobotStopped, SafetyLimits,
+                              SimulatedJoint, Status, UdpBackend, encode, read_log, run_loop)
 from forcekit.studies import load_scenario
 
 DURATION = 3.0          # s of fig5.4 (600 cycles): free motion, then the contact
@@ -282,3 +282,31 @@ def test_a_killed_robot_process_stops_the_loop_naming_the_lost_robot(fig54, tmp_
     for name in ("t", "position", "force", "torque"):
         assert np.array_equal(flight.columns[name], getattr(report, name), equal_nan=True), name
     assert flight.summary()["fault"]["fault"]["kind"] == "backend error"
+
+
+def test_a_robot_serves_one_controller_per_run(fig54):
+    import socket
+
+    Ts = fig54[1].controller.Ts
+    with RobotServer(_joint(fig54), clock="locked", watchdog=5.0) as robot:
+        first = UdpBackend(robot.url, clock="locked")
+        first.start(Ts, 5)
+        m = np.full(first.layout.size, np.nan)
+        assert first.read(m)
+        with pytest.raises(PeerUnreachable, match="no answer"):       # one run at a time
+            UdpBackend(robot.url, clock="locked", connect_timeout=0.2).start(Ts, 5)
+        assert robot.counts["foreign"] >= 1                           # its HELLOs: not the peer
+        foreign = robot.counts["foreign"]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
+            stranger.sendto(encode(Order(99, np.array([0.5]))), robot.address)   # valid, foreign
+            _wait_for(lambda: robot.counts["foreign"] > foreign, "the stranger's command counted", 2.0)
+        assert robot.cycle == 0
+        for _ in range(5):
+            first.write(0.1)
+            assert first.read(m)
+        first.stop()
+        _wait_for(lambda: robot.runs_done == 1, "the first run to end", 2.0)
+        second = UdpBackend(robot.url, clock="locked")                 # a new controller, a new run
+        second.start(Ts, 5)
+        assert second.read(m) and robot.cycle == 0 and robot.status is Status.OK
+        second.stop()

@@ -108,7 +108,7 @@ class RobotServer:
         The UDP port; 0 lets the system choose (:attr:`address` tells which).
     peer : str, optional
         ``"HOST[:PORT]"``: the only controller accepted.  Default: the first address
-        that sends a valid HELLO (kept until the server closes).
+        that sends a valid HELLO, the only one accepted until its run is over.
     clock : {'locked', 'realtime'}
         One period per command packet, or one per ``Ts`` of wall time.
     watchdog : float, optional
@@ -527,3 +527,5 @@ class RobotServer:
         self._stop_backend()
         self._over = True
         self.runs_done += 1
+        if self._peer_fixed is None:
+            self.peer = None            # a learned peer serves its run; the next HELLO names the next
