@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import os
 import queue
-import re
+import signal
 import socket
 import subprocess
 import sys
@@ -75,6 +75,20 @@ def test_a_run_over_the_robot_process_logs_what_the_in_process_run_logs(tmp_path
     a_csv, b_csv = (tmp_path / "a.csv").read_bytes(), (tmp_path / "b.csv").read_bytes()
     assert a_csv.count(b"\n") == 4002                # header and 4001 rows: the whole run
     assert a_csv == b_csv
+
+
+def test_ctrl_c_stops_the_robot_process_cleanly(tmp_path):
+    robot = _start("robot-sim", "fig5.4", "--json", cwd=tmp_path)
+    try:
+        assert robot.stderr.readline().startswith("listening on udp://127.0.0.1:")
+        robot.send_signal(signal.SIGINT)
+        out, err = robot.communicate(timeout=30)
+    finally:
+        robot.kill()
+        robot.wait(10)
+    assert robot.returncode == 0, err            # no run was on: nothing to brake
+    report = json.loads(out)
+    assert report["interrupted"] and report["status"] == "waiting" and report["runs"] == 0
 
 
 def invoke(*args: str):

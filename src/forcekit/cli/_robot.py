@@ -113,10 +113,9 @@ def robot_sim_command(
         if not as_json:
             typer.echo(line)
         sys.stdout.flush()
-        try:
-            server.serve_forever()
-        except KeyboardInterrupt:
-            interrupted = True
+        server.serve_forever()
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         server.close()                   # brakes a run still on, closes the socket
         logger.removeHandler(handler)
@@ -125,8 +124,9 @@ def robot_sim_command(
         typer.echo(json.dumps(_plain(doc), allow_nan=False))
     else:
         _print_robot(doc)
-    idle = server.runs_done == 0
-    raise typer.Exit(code=0 if server.status is Status.ENDED or (idle and interrupted) else 1)
+    idle = server.status is Status.WAITING
+    ended = server.status is Status.ENDED and not interrupted
+    raise typer.Exit(code=0 if ended or idle else 1)
 
 
 def _print_robot(doc: dict) -> None:

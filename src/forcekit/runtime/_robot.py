@@ -221,6 +221,8 @@ class RobotServer:
             if not self._closed.is_set():       # the socket closed under us by close(): done
                 self._crashed()
                 raise
+        except KeyboardInterrupt:
+            raise                               # Ctrl-C: the run ends below, braking
         except BaseException:
             self._crashed()
             raise
