@@ -3,6 +3,7 @@
 from ._controller import Controller, ControllerSession, check_limits
 from ._registry import USER_KIND, KernelEntry, kernel_entry, register_kernel, registered_laws
 from ._state_view import StateField, StateView
+from ._tunable import Tunable, redesign_feedback
 from ._laws import ComplianceController, DirectForceController, ImpedanceController
 from ._equilibrium import impedance_equilibrium
 from ._lqr import StateFeedbackDesign, lqr_design
@@ -37,6 +38,8 @@ __all__ = [
     "USER_KIND",
     "StateField",
     "StateView",
+    "Tunable",
+    "redesign_feedback",
     "StationaryForm",
     "Measurement",
     "Command",

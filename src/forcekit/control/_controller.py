@@ -26,6 +26,7 @@ fixed-rate loop.  A user's object with only ``Ts``, ``initial_state`` and
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from abc import ABC, abstractmethod
@@ -39,6 +40,7 @@ from ._measurement import M_SIZE, Measurement
 from ._registry import USER_KIND, kernel_entry
 from ._signals import SignalLayout
 from ._state_view import StateField, StateView
+from ._tunable import Tunable, check_parameter_values
 
 __all__ = ["Controller", "ControllerSession", "VelocitySource", "check_limits"]
 
@@ -196,6 +198,42 @@ class Controller(ABC):
     def designed_gains(self) -> dict[str, float]:
         """The gains derived from the law's design, by name (none for the chapter-5 laws)."""
         return {}
+
+    # --- run-time parameters (the thesis' L1-L5) ---------------------------
+    def tunable(self) -> dict[str, Tunable]:
+        """The parameters that may change while the law runs: name -> :class:`Tunable`
+        (unit, value, safe range, what a change re-computes).  None for a law that
+        does not list any."""
+        return {}
+
+    def with_parameters(self, **values: float) -> Controller:
+        """A new law with ``values`` (names of :meth:`tunable`), validated.
+
+        Raises
+        ------
+        ParameterError
+            An unknown name (the message lists the law's tunable ones), or a value
+            outside its safe range (the message names the range).
+        """
+        checked = check_parameter_values(type(self).__name__, self.tunable(), values)
+        return self._with_checked(checked) if checked else self
+
+    def _with_checked(self, values: dict[str, float]) -> Controller:
+        # the law's fields are the parameters: a new frozen value, validated by __post_init__
+        return dataclasses.replace(self, **values)
+
+    def step_packed(self, p: np.ndarray, state: np.ndarray, measurement: np.ndarray) -> float:
+        """As :meth:`step`, with the packed kernel parameters ``p`` in place of the law's own.
+
+        For a fixed-rate loop that moves the parameters between two values of
+        this law over a few samples (a bumpless ramp,
+        :class:`forcekit.runtime.ParameterChannel`); ``p`` has the layout of
+        :meth:`parameters`.
+        """
+        kind, user = self._kernel
+        if user is not None:
+            return float(user(p, state, measurement))
+        return (_COMPILED_STEP or compiled_step())(kind, p, state, measurement)
 
     @abstractmethod
     def parameters(self) -> np.ndarray:

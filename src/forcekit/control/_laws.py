@@ -19,6 +19,7 @@ from ._controller import Controller, VelocitySource, check_limits
 from ._equilibrium import impedance_equilibrium
 from ._registry import register_kernel
 from ._state_view import StateField
+from ._tunable import Tunable, damping_tunable, gain_tunable, integral_time_tunable, stiffness_tunable
 
 __all__ = ["ImpedanceController", "ComplianceController", "DirectForceController"]
 
@@ -115,6 +116,17 @@ class ImpedanceController(Controller):
     def is_pi(self) -> bool:
         return math.isfinite(self.Ti)
 
+    def tunable(self) -> dict[str, Tunable]:
+        """K, D, Kc and Ti, the gains of (5.2)-(5.4); a change re-computes nothing."""
+        return {t.name: t for t in (
+            stiffness_tunable(self.K, "N/rad", "the desired stiffness of (5.2), the stationary force "
+                              "per rad of deflection (5.6); a stiffness is positive"),
+            damping_tunable(self.D, "N s/rad", "the desired damping of (5.2); damping is not negative"),
+            gain_tunable("Kc", self.Kc, "Nm/N", "the regulator gain of (5.3)-(5.4); a gain of the "
+                         "sign that closes the loop is positive"),
+            integral_time_tunable("Ti", self.Ti, self.Ts, "the integral time of the PI regulation "
+                                  "(5.4)"))}
+
     def parameters(self) -> np.ndarray:
         p = np.zeros(k.IMP_NP)
         tt = self.tracking_time if self.tracking_time is not None else self.Ti
@@ -194,6 +206,12 @@ class ComplianceController(Controller):
         """Representative values for the conformance suite."""
         return (cls(K=0.2, D=0.02), cls(K=0.2, D=0.02, torque_limit=0.6, prefilter_time_constant=0.4),
                 cls(K=0.2, D=0.02, velocity="true"))
+
+    def tunable(self) -> dict[str, Tunable]:
+        """K and D, the PD servo's gains; a change re-computes nothing."""
+        return {t.name: t for t in (
+            stiffness_tunable(self.K, "Nm/rad", "the servo stiffness; a stiffness is positive"),
+            damping_tunable(self.D, "Nm s/rad", "the velocity gain; damping is not negative"))}
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", v.nonnegative("ComplianceController.K", self.K))
@@ -283,6 +301,18 @@ class DirectForceController(Controller):
         return (cls(0.2, 0.1, 1.0, 0.05), cls(0.2, 0.1, 1.0, 0.05, torque_limit=0.6, position_limits=(-50, 50)),
                 cls(0.2, math.inf, 1.0, 0.05, prefilter_time_constant=0.05),
                 cls(0.2, 0.1, 1.0, 0.05, velocity="true"))
+
+    def tunable(self) -> dict[str, Tunable]:
+        """The outer PI force loop's and the inner PD loop's gains; a change re-computes nothing."""
+        return {t.name: t for t in (
+            gain_tunable("force_gain", self.force_gain, "rad/N", "Kf of the outer PI force loop; "
+                         "a gain of the sign that closes the loop is positive"),
+            integral_time_tunable("force_integral_time", self.force_integral_time, self.Ts,
+                                  "Tif of the outer PI force loop"),
+            gain_tunable("position_gain", self.position_gain, "Nm/rad", "Kp of the inner PD loop; "
+                         "a gain of the sign that closes the loop is positive"),
+            Tunable("velocity_gain", "Nm s/rad", self.velocity_gain, 0.0, _INF,
+                    "Kd of the inner PD loop; damping is not negative"))}
 
     def __post_init__(self) -> None:
         n = "DirectForceController"

@@ -24,6 +24,7 @@ Henriksson 2000, eqs. (6.3), (6.8)-(6.10); Appendix C, Figs C.3, C.4, C.7, C.8.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -38,6 +39,8 @@ from ._lqr import StateFeedbackDesign
 from ._observer import ObserverDesign
 from ._registry import register_kernel
 from ._state_view import StateField
+from ._tunable import (Tunable, damping_tunable, gain_tunable, integral_time_tunable,
+                       redesign_feedback, stiffness_tunable)
 
 __all__ = ["ObserverImpedanceController", "ObserverComplianceController",
            "ObserverDirectForceController", "ObserverIntegralImpedanceController", "StationaryForm",
@@ -99,7 +102,34 @@ _COMMON_FIELDS = (
 )
 
 
-class _ObserverLaw(Controller):
+_REDESIGN = ("a new LQR design (6.1)-(6.2): lqr_design on the design's model with its R, q3 and "
+             "q4 (one Riccati solve, milliseconds); c = (l1 + l3)/K, lr and N follow the new L "
+             "unless given explicitly; the observer is kept")
+
+
+class _RedesignedWeights:
+    """K and D of an observer law: the LQR weights its feedback L was designed with."""
+
+    def _weight_tunables(self) -> tuple[Tunable, ...]:
+        fb = self.feedback
+        return (stiffness_tunable(fb.K, "N/rad", "the LQR weight on the motor position, the desired "
+                                  "stiffness with c = (l1 + l3)/K (5.6); positive, so that c is "
+                                  "defined", _REDESIGN),
+                damping_tunable(fb.D, "N s/rad", "the LQR weight on the motor velocity, the desired "
+                                "damping; a weight is not negative", _REDESIGN))
+
+    def tunable(self) -> dict[str, Tunable]:
+        """K and D, the LQR weights of (6.1)-(6.2): a change redesigns L (see :attr:`Tunable.redesign`)."""
+        return {t.name: t for t in self._weight_tunables()}
+
+    def _with_checked(self, values: dict[str, float]) -> Controller:
+        weights = {name: values.pop(name) for name in ("K", "D") if name in values}
+        if weights:
+            values["feedback"] = redesign_feedback(self.feedback, **weights)
+        return dataclasses.replace(self, **values)
+
+
+class _ObserverLaw(_RedesignedWeights, Controller):
     state_size = k.OB_NS
     has_observer = True
     state_fields = _COMMON_FIELDS
@@ -334,6 +364,16 @@ class ObserverDirectForceController(_ObserverLaw):
         if self.tracking_time is not None:
             object.__setattr__(self, "tracking_time", v.positive(f"{n}.tracking_time", self.tracking_time))
 
+    def tunable(self) -> dict[str, Tunable]:
+        """K and D (the LQR weights: a change redesigns L and, unless given, lr), and the outer
+        PI force loop's Kf and Tif (a change re-computes nothing)."""
+        return {t.name: t for t in (
+            *self._weight_tunables(),
+            gain_tunable("force_gain", self.force_gain, "rad/N", "Kf of the outer PI force loop "
+                         "(6.10); a gain of the sign that closes the loop is positive"),
+            integral_time_tunable("force_integral_time", self.force_integral_time, self.Ts,
+                                  "Tif of the outer PI force loop (6.10)"))}
+
     @property
     def reference_gain_value(self) -> float:
         """lr in use: ``reference_gain`` or the design's unit-gain value."""
@@ -408,7 +448,7 @@ _LOAD_FIELDS = (
 
 @register_kernel("observer_load_step")
 @dataclass(frozen=True)
-class ObserverIntegralImpedanceController(Controller):
+class ObserverIntegralImpedanceController(_RedesignedWeights, Controller):
     """Observer-based impedance control (6.8) with integral action through a load-torque state.
 
     ``u = -L (xhat - x_ref) - c F + N dhat``, with ``[xhat, dhat]`` from the
