@@ -12,9 +12,12 @@ from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._parameters import (DEFAULT_RAMP_PERIODS, Change, ParameterChannel, Schedule, parse_change,
+                          run_time_parameters)
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log"]
+           "FlightLog", "read_log", "ParameterChannel", "Schedule", "Change", "parse_change",
+           "run_time_parameters", "DEFAULT_RAMP_PERIODS"]

@@ -74,6 +74,7 @@ from ..signals import Signal, as_signal
 from ..simulation import sample_count
 from ._backend import RobotBackend
 from ._log import FlightRecorder
+from ._parameters import prepare as prepare_parameters
 from ._safety import Fault, SafetyLimits, Supervisor
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS", "log_columns"]
@@ -334,7 +335,8 @@ def _warm_up(controller, backend, layout, refs, progress) -> None:
 def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.0,
              limits: SafetyLimits | None = None, log: str | Path | None = None,
              clock: Clock = "realtime", meta: dict | None = None,
-             progress: Callable[[int], Any] | None = None, keep_rows: int = KEEP_ROWS) -> LoopReport:
+             progress: Callable[[int], Any] | None = None, keep_rows: int = KEEP_ROWS,
+             parameters=None) -> LoopReport:
     """Run ``controller`` against ``backend`` at its period for ``duration`` seconds.
 
     Parameters
@@ -364,6 +366,10 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
         0.1 s of loop time).
     keep_rows : int
         Rows the report keeps in memory (the latest); the log keeps them all.
+    parameters : Schedule or ParameterChannel, or a list of them, optional
+        Run-time changes of the law's gains and the reference level, applied at
+        cycle boundaries and ramped (:mod:`._parameters`); checked before the
+        backend starts, each change an event in the log.
 
     Returns
     -------
@@ -385,12 +391,16 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     one = nj == 1
     supervisor = Supervisor(limits, Ts, nj)
     refs = _references(reference, nj)
+    tuner = prepare_parameters(parameters, controller, duration=duration, Ts=Ts, limits=limits,
+                               references=refs, n_joints=nj)
     meta = dict(meta or {})
     units = _log_units(nj, getattr(controller, "reference_unit", "rad"))
     columns = log_columns(nj)
     meta.update(forcekit=__version__, Ts=Ts, cycles=n, clock=clock, limits=limits.to_dict(),
                 controller=type(controller).__name__, units=units,
                 deadline_policy="skip to the next period boundary; missed periods counted")
+    if tuner is not None:
+        meta.update(parameters=tuner.describe())
     if not one:
         meta.update(n_joints=nj)
     size = min(n + 1, keep_rows)
@@ -474,6 +484,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                 dropout_from, dropout_kinds = -1, set()
             phase = "reference"
             r = float(refs[0].value(t)) if one else [float(s.value(t)) for s in refs]
+            if tuner is not None:       # run-time parameters: changes start between two steps
+                controller, r = tuner.boundary(k, t, r, recorder)
             u = math.nan
             torque = zero
             final = slot >= n
@@ -545,6 +557,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     finally:
         if watchdog is not None:
             watchdog.close()
+        if tuner is not None:
+            tuner.close()
         if gc_was_on:
             gc.enable()
         stop_errors = _safe_stop(backend, already=watchdog is not None and watchdog.fired, zero=zero)

@@ -1,0 +1,628 @@
+"""Run-time parameters: gains and references changed while the loop runs (the thesis' L1-L5).
+
+Two sources of changes, both given to :func:`~forcekit.runtime.run_loop` as
+``parameters=`` (one of them, or a list of both):
+
+* a :class:`Schedule`, a time-ordered list of changes known before the run
+  (``forcekit run ... --set K=60@2.0s --schedule FILE``);
+* a :class:`ParameterChannel`, for changes from any other thread while the
+  loop runs: ``channel.set("K", 60.0, ramp_s=0.5)``.
+
+The names are the law's :meth:`~forcekit.control.Controller.tunable` ones
+(K, D, Kc, Ti of impedance control, ...) and ``reference``, the reference
+level (rad, or N for the force laws): once changed, the reference is that
+constant level instead of the run's reference signal.
+
+**At a cycle boundary, never mid-step.**  The loop takes the changes that are
+due (a schedule's at the first cycle whose loop time has reached theirs, a
+channel's at the first cycle that starts after ``set`` returned) just before
+it steps the controller, so a step always runs with one set of parameters.
+
+**Bumpless.**  The controller's state is kept, and a change ramps linearly
+over ``ramp_s`` (default :data:`DEFAULT_RAMP_PERIODS` periods; 0 is a step at
+the boundary): over the ramp's ``m = max(1, round(ramp_s / Ts))`` cycles the
+kernel's packed parameters move from the old law's to the new law's in ``m``
+equal steps, so the torque changes by about ``1/m`` of the change's effect
+per cycle.  The ramp is linear in the packed parameters: in K, D and Kc; in
+1/Ti (so a change from P to PI control, Ti = inf to a finite Ti, fades the
+integral in); for the observer laws in L, c, lr and N, each end a full LQR
+design, the laws in between blends of the two (near either design, not
+themselves LQR designs).  A change that arrives during a ramp starts from
+where the ramp is, and the ramp takes at least the cycles the earlier one had
+left (never faster than asked).  A reference ramps the same way.
+
+**Validated before anything moves.**  A schedule is checked when the loop
+starts, before the backend is started: an unknown name (the message lists the
+law's parameters), a value outside its safe range (the message names it), a
+time outside the run; the laws a schedule needs are built then too (an
+observer law's LQR redesign takes milliseconds: never inside a cycle).  A
+channel's ``set`` checks name and range in the caller's thread and raises
+there; the law it needs is built there too (a later ``set`` of an observer
+law's K or D whose law was not built ahead, because changes interleaved, is
+built in the loop: a late cycle).
+
+**Every change is in the flight log's events**: ``parameter requested``,
+``parameter started``, ``parameter finished`` and ``parameter refused``, each
+with ``cycle``, ``t``, ``name``, ``old`` and ``new`` (and ``ramp_s``,
+``source``, ``reason``).
+
+Grammar of one change (``--set`` and :meth:`Schedule.parse`)::
+
+    NAME=VALUE@TIME[s][~RAMP[s]]        e.g.  K=60@2.0s   K=60@2s~0.5s   reference=9@3s~1s
+
+Schedule file (CSV, :meth:`Schedule.read`): a header ``time_s,name,value`` or
+``time_s,name,value,ramp_s``, then one change per line; blank lines and lines
+starting with ``#`` are skipped; an empty ramp_s is the default ramp::
+
+    # forcekit parameter schedule
+    time_s,name,value,ramp_s
+    2.0,K,60,0.5
+    4.0,reference,9.5,
+
+References
+----------
+Henriksson 2000, sec. 3.2 (outputs L1-L5 of the Simulink template: parameters
+changed while the controller runs); K. J. Astrom and T. Hagglund, *Advanced
+PID Control*, 2006, sec. 13.5 (bumpless parameter changes).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._core.errors import ParameterError
+from ..control import Tunable
+
+__all__ = ["ParameterChannel", "Schedule", "Change", "DEFAULT_RAMP_PERIODS", "run_time_parameters",
+           "parse_change"]
+
+#: Periods a change ramps over when no ramp is given.
+DEFAULT_RAMP_PERIODS = 5
+REFERENCE = "reference"
+_GRAMMAR = "NAME=VALUE@TIME[~RAMP], times in s, e.g. K=60@2.0s or K=60@2s~0.5s"
+_HEADER = ("time_s", "name", "value")
+
+
+@dataclass(frozen=True)
+class Change:
+    """One change of a run-time parameter.
+
+    Attributes
+    ----------
+    name : str
+        A tunable parameter of the law, or ``"reference"``.
+    value : float
+        The new value (in the parameter's unit).
+    time : float
+        Loop time (s) at which it is due (0 for a channel's, which is due at once).
+    ramp_s : float or None
+        Ramp time (s); None for :data:`DEFAULT_RAMP_PERIODS` periods.
+    source : str
+        Where it came from, for messages (``"--set 'K=60@2s'"``, ``"plan.csv line 3"``).
+    """
+
+    name: str
+    value: float
+    time: float = 0.0
+    ramp_s: float | None = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        where = self.source or "change"
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"{where}: name = {self.name!r}: expected a parameter name")
+        object.__setattr__(self, "value", _number(where, "value", self.value, allow_inf=True))
+        object.__setattr__(self, "time", _number(where, "time", self.time))
+        if self.ramp_s is not None:
+            ramp = _number(where, "ramp", self.ramp_s)
+            if ramp < 0:
+                raise ParameterError(f"{where}: ramp = {ramp!r} s: expected a ramp time >= 0 s")
+            object.__setattr__(self, "ramp_s", ramp)
+
+    @property
+    def text(self) -> str:
+        """The change in the ``--set`` grammar."""
+        ramp = "" if self.ramp_s is None else f"~{self.ramp_s:g}s"
+        return f"{self.name}={self.value:g}@{self.time:g}s{ramp}"
+
+    def where(self) -> str:
+        return self.source or repr(self.text)
+
+
+def _number(where: str, what: str, value: Any, allow_inf: bool = False) -> float:
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            value = float(text)
+        except ValueError:
+            raise ParameterError(f"{where}: {what} = {value!r}: expected a number") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{where}: {what} = {value!r}: expected a number")
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise ParameterError(f"{where}: {what} = {value!r}: expected a finite number")
+    return value
+
+
+def _seconds(text: str) -> str:
+    text = text.strip()
+    return text[:-1] if text.endswith("s") and not text.endswith("inf") else text
+
+
+def parse_change(text: str, source: str | None = None) -> Change:
+    """One change from the ``--set`` grammar ``NAME=VALUE@TIME[s][~RAMP[s]]``.
+
+    Raises
+    ------
+    ParameterError
+        Text that does not follow the grammar (the message shows it and an example).
+    """
+    where = source or f"--set {text!r}"
+    if not isinstance(text, str):
+        raise ParameterError(f"{where}: expected text {_GRAMMAR}")
+    name, eq, rest = text.partition("=")
+    value, at, when = rest.partition("@")
+    when, tilde, ramp = when.partition("~")
+    name = name.strip()
+    if not (eq and at and name.isidentifier() and value.strip() and when.strip()) \
+            or (tilde and not ramp.strip()):
+        raise ParameterError(f"{where}: expected {_GRAMMAR}")
+    return Change(name, value.strip(), _seconds(when), _seconds(ramp) if tilde else None, where)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """A time-ordered list of :class:`Change` (ties keep their given order).
+
+    >>> Schedule.parse(["K=60@2.0s", "K=5@4s~1s"])      # doctest: +SKIP
+    """
+
+    changes: tuple[Change, ...] = ()
+
+    def __post_init__(self) -> None:
+        changes = tuple(self.changes)
+        for c in changes:
+            if not isinstance(c, Change):
+                raise ParameterError(f"Schedule.changes: {c!r}: expected a Change")
+        object.__setattr__(self, "changes", tuple(sorted(changes, key=lambda c: c.time)))
+
+    @classmethod
+    def parse(cls, texts: str | Sequence[str]) -> Schedule:
+        """Changes in the ``--set`` grammar (one text or a list)."""
+        texts = [texts] if isinstance(texts, str) else list(texts)
+        return cls(tuple(parse_change(t) for t in texts))
+
+    @classmethod
+    def read(cls, path: str | Path) -> Schedule:
+        """A schedule file (CSV; see the module docstring).
+
+        Raises
+        ------
+        ParameterError
+            A file that does not exist or does not parse (the message names the line).
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"schedule {str(path)!r}: cannot be read ({exc}); expected a CSV "
+                                 f"file with the header {','.join(_HEADER)}[,ramp_s]") from None
+        return cls.from_csv(text, str(path))
+
+    @classmethod
+    def from_csv(cls, text: str, name: str = "schedule") -> Schedule:
+        """A schedule from CSV text (see :meth:`read`)."""
+        header, changes = None, []
+        for number, row in _csv_rows(text, name):
+            where = f"schedule {name!r} line {number}"
+            if header is None:
+                header = tuple(cell.strip() for cell in row)
+                if header not in (_HEADER, _HEADER + ("ramp_s",)):
+                    raise ParameterError(f"{where}: {','.join(row)!r}: expected the header "
+                                         f"{','.join(_HEADER)} or {','.join(_HEADER)},ramp_s")
+                continue
+            if len(row) != len(header):
+                raise ParameterError(f"{where}: {','.join(row)!r}: expected {len(header)} fields "
+                                     f"({','.join(header)})")
+            fields = dict(zip(header, (cell.strip() for cell in row)))
+            ramp = fields.get("ramp_s") or None
+            changes.append(Change(fields["name"], fields["value"], fields["time_s"], ramp, where))
+        if header is None:
+            raise ParameterError(f"schedule {name!r}: empty; expected the header "
+                                 f"{','.join(_HEADER)}[,ramp_s] and one change per line")
+        return cls(tuple(changes))
+
+    def __add__(self, other: Schedule) -> Schedule:
+        if not isinstance(other, Schedule):
+            return NotImplemented
+        return Schedule(self.changes + other.changes)
+
+    def __len__(self) -> int:
+        return len(self.changes)
+
+    def check(self, tunables: Mapping[str, Tunable], duration: float, owner: str = "the law",
+              Ts: float | None = None) -> None:
+        """Every change a known parameter, in its safe range, due within the run.
+
+        ``duration`` (s) is the run's; with ``Ts`` the last time is that of the
+        last cycle that steps the controller.
+        """
+        last = duration if Ts is None else max(0.0, (round(duration / Ts) - 1) * Ts)
+        for c in self.changes:
+            _check_value(c, tunables, owner)
+            if not 0.0 <= c.time <= last + 1e-9 * max(1.0, last):
+                raise ParameterError(f"{c.where()}: time {c.time:g} s is outside the run: expected "
+                                     f"0 <= time <= {last:g} s (the last cycle of the "
+                                     f"{duration:g} s run)")
+
+
+def _csv_rows(text: str, name: str):
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        try:
+            row = next(csv.reader(io.StringIO(line), strict=True))
+        except csv.Error as exc:
+            raise ParameterError(f"schedule {name!r} line {number}: {line!r}: {exc}") from None
+        yield number, row
+
+
+def _check_value(change: Change, tunables: Mapping[str, Tunable], owner: str) -> float:
+    t = tunables.get(change.name)
+    if t is None:
+        names = ", ".join(f"{x.name} ({x.unit})" if x.unit else x.name for x in tunables.values())
+        raise ParameterError(f"{change.where()}: {owner} has no run-time parameter {change.name!r}: "
+                             f"expected one of {names}")
+    try:
+        return t.check(change.value, owner)
+    except ParameterError as exc:
+        raise ParameterError(f"{change.where()}: {exc}") from None
+
+
+def run_time_parameters(controller, limits=None, reference: float = math.nan) -> dict[str, Tunable]:
+    """What may change while ``controller`` runs: its :meth:`tunable` ones and ``reference``.
+
+    The reference's safe range is the supervisor's: inside the position window
+    (rad) or below the force limit (N, either sign) of ``limits``
+    (:class:`~forcekit.runtime.SafetyLimits`); a finite number without limits.
+    """
+    tunables = dict(getattr(controller, "tunable", dict)())
+    unit = getattr(controller, "reference_unit", "rad")
+    if unit == "N":
+        bound = math.inf if limits is None else float(limits.force)
+        lo, hi, why = -bound, bound, "the force reference level; inside the supervisor's force limit"
+    else:
+        lo, hi = (-math.inf, math.inf) if limits is None else limits.position
+        why = "the position reference level; inside the supervisor's position window"
+    tunables[REFERENCE] = Tunable(REFERENCE, unit, reference, lo, hi, why, low_open=True, high_open=True)
+    return tunables
+
+
+# --- the loop's side ------------------------------------------------------------------------
+
+class ParameterChannel:
+    """Changes from any thread to a running loop, applied at its next cycle boundary.
+
+    >>> channel = ParameterChannel()
+    >>> # thread A: run_loop(law, joint, duration=10, parameters=channel)
+    >>> # thread B: channel.set("K", 60.0, ramp_s=0.5)          # doctest: +SKIP
+
+    :meth:`set` is thread-safe (a lock guards the queue of changes).  While a
+    run uses the channel, ``set`` checks the name and the value against the
+    law's safe ranges and raises :class:`~forcekit.ParameterError` at once (the
+    refusal is logged too); before a run, changes wait and are checked when
+    the run starts them.  One run at a time uses a channel.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pending: list = []
+        self._tuner: _Tuner | None = None
+
+    def set(self, name: str, value: float, ramp_s: float | None = None) -> None:
+        """Ask for ``name = value``, ramped over ``ramp_s`` seconds (None: the default ramp)."""
+        try:
+            change = Change(name, value, 0.0, ramp_s, f"channel {name}={value!r}")
+        except ParameterError as exc:
+            with self._lock:
+                self._pending.append(("refused", name, value, str(exc), time.time()))
+            raise
+        with self._lock:
+            tuner = self._tuner
+            if tuner is not None:
+                try:
+                    _check_value(change, tuner.tunables, tuner.owner)
+                    if name != REFERENCE:      # build the law here, not in the loop
+                        values = dict(tuner.values)
+                        for queued in self._pending:
+                            if isinstance(queued, Change) and queued.name != REFERENCE:
+                                values[queued.name] = queued.value
+                        values[name] = change.value
+                        tuner.law_for(values)
+                except ParameterError as exc:
+                    self._pending.append(("refused", name, value, str(exc), time.time()))
+                    raise
+            self._pending.append(change)
+
+    def tunable(self) -> dict[str, Tunable]:
+        """The parameters of the law of the run using the channel (empty with no run)."""
+        tuner = self._tuner
+        return {} if tuner is None else dict(tuner.tunables)
+
+    @property
+    def running(self) -> bool:
+        """True while a run uses the channel."""
+        return self._tuner is not None
+
+    def _bind(self, tuner: _Tuner | None) -> None:
+        with self._lock:
+            self._tuner = tuner
+
+    def _take(self) -> list:
+        with self._lock:
+            taken, self._pending = self._pending, []
+        return taken
+
+
+class _Blend:
+    """The law stepped with packed parameters between two of its values (a ramp's cycle)."""
+
+    __slots__ = ("law", "p")
+
+    def __init__(self, law, p: np.ndarray) -> None:
+        self.law, self.p = law, p
+
+    @property
+    def Ts(self) -> float:
+        return self.law.Ts
+
+    def initial_state(self, position0, reference0):
+        return self.law.initial_state(position0, reference0)
+
+    def step(self, state, m):
+        return self.law.step_packed(self.p, state, m)
+
+
+class _Ramp:
+    """A linear move from ``start`` to ``start + delta`` over ``cycles`` cycles from ``first``."""
+
+    __slots__ = ("first", "cycles", "start", "delta", "changes", "now")
+
+    def __init__(self, first: int, cycles: int, start, end, changes: list) -> None:
+        self.first, self.cycles, self.changes = first, cycles, changes
+        start = np.array(start, dtype=float, ndmin=1)
+        end = np.array(end, dtype=float, ndmin=1)
+        with np.errstate(invalid="ignore"):
+            # entries that do not change stay exactly (also an inf: inf - inf is no step)
+            self.start, self.delta = start, np.where(start == end, 0.0, end - start)
+        self.now = start.copy()
+
+    def left(self, k: int) -> int:
+        return self.cycles - (k - self.first)
+
+    def advance(self, k: int) -> bool:
+        """The value for cycle ``k`` in :attr:`now`; True on the ramp's last cycle."""
+        f = min(1.0, (k - self.first + 1) / self.cycles)
+        np.multiply(self.delta, f, out=self.now)
+        self.now += self.start
+        return f >= 1.0
+
+
+class _Tuner:
+    """The loop's side: takes the due changes at each cycle boundary and ramps them."""
+
+    def __init__(self, controller, changes: Schedule, channel: ParameterChannel | None, *,
+                 duration: float, Ts: float, limits, reference_signal) -> None:
+        self.base = controller
+        self.owner = type(controller).__name__
+        self.Ts = Ts
+        self.tunables = run_time_parameters(controller, limits, float(reference_signal.value(0.0)))
+        changes.check(self.tunables, duration, self.owner, Ts)
+        own = {n: t.value for n, t in self.tunables.items() if n != REFERENCE}
+        self.base_values = dict(own)
+        self.values = dict(own)              # the law's parameters now (targets of any ramp)
+        self.reference = math.nan            # the reference level once set (nan: the signal's)
+        self._laws: dict = {(): controller}
+        self._laws_lock = threading.Lock()
+        # every law the schedule leads to, built now (an LQR redesign is no thing for a cycle)
+        values = dict(own)
+        for c in changes.changes:
+            if c.name != REFERENCE:
+                values[c.name] = c.value
+                try:
+                    self.law_for(values)
+                except ParameterError as exc:
+                    raise ParameterError(f"{c.where()}: {exc}") from None
+        self.pending = list(changes.changes)
+        self.channel = channel
+        self.law = controller                # the target law
+        self.active = controller             # what the loop steps this cycle
+        self.law_ramp: _Ramp | None = None
+        self.ref_ramp: _Ramp | None = None
+        self.r_last = math.nan
+        self.can_blend = hasattr(controller, "step_packed") and hasattr(controller, "parameters")
+        if channel is not None and channel.running:
+            raise ParameterError("parameters: the ParameterChannel is in use by another run; "
+                                 "expected one run per channel at a time")
+        self._bound = False                  # the channel is bound at the first cycle
+
+    def describe(self) -> dict:
+        return {"schedule": [c.text for c in self.pending], "channel": self.channel is not None,
+                "tunable": {n: t.unit for n, t in self.tunables.items()}}
+
+    def law_for(self, values: Mapping[str, float]):
+        """The law with these parameter values (built once, then kept)."""
+        diff = tuple(sorted((n, v) for n, v in values.items() if v != self.base_values[n]))
+        law = self._laws.get(diff)
+        if law is None:
+            law = self.base.with_parameters(**dict(diff))
+            with self._laws_lock:
+                self._laws[diff] = law
+        return law
+
+    def close(self) -> None:
+        if self.channel is not None and self.channel._tuner is self:
+            self.channel._bind(None)
+
+    # --- per cycle -------------------------------------------------------------------------
+    def boundary(self, k: int, t: float, r: float, recorder):
+        """(the law to step at cycle ``k``, its reference): starts what is due, advances ramps."""
+        due = None
+        pending = self.pending
+        if pending and pending[0].time <= t + 1e-9 * self.Ts:
+            due = []
+            while pending and pending[0].time <= t + 1e-9 * self.Ts:
+                due.append((pending.pop(0), "schedule"))
+        channel = self.channel
+        if channel is not None and not self._bound:
+            channel._bind(self)
+            self._bound = True
+        if channel is not None and channel._pending:
+            due = (due or []) + [(x, "channel") for x in channel._take()]
+        if due:
+            self._start(due, k, t, r, recorder)
+        if self.law_ramp is not None:
+            ramp = self.law_ramp
+            if ramp.advance(k):
+                self.law_ramp, self.active = None, self.law
+                self._finished(ramp, k, t, recorder)
+        if self.ref_ramp is not None:
+            ramp = self.ref_ramp
+            done = ramp.advance(k)
+            r = float(ramp.now[0])
+            if done:
+                self.ref_ramp = None
+                self._finished(ramp, k, t, recorder)
+        elif not math.isnan(self.reference):
+            r = self.reference
+        self.r_last = r
+        return self.active, r
+
+    def _event(self, recorder, kind: str, **fields) -> None:
+        if recorder is not None:
+            recorder.event(f"parameter {kind}", wait=False, **fields)
+
+    def _cycles(self, ramp_s: float | None) -> int:
+        if ramp_s is None:
+            return DEFAULT_RAMP_PERIODS
+        return max(1, round(ramp_s / self.Ts))
+
+    def _start(self, due, k: int, t: float, r: float, recorder) -> None:
+        law_changes, ref_changes = [], []
+        for item, source in due:
+            if isinstance(item, tuple):           # refused by the channel, in the caller's thread
+                _, name, value, reason, wall = item
+                self._event(recorder, "refused", cycle=k, t=t, name=name, new=_jsonable(value),
+                            source=source, reason=reason, requested_wall_time=wall)
+                continue
+            c = item
+            self._event(recorder, "requested", cycle=k, t=t, name=c.name, new=_jsonable(c.value),
+                        ramp_s=c.ramp_s, source=source, due=c.time)
+            try:
+                _check_value(c, self.tunables, self.owner)
+                if c.name != REFERENCE:
+                    values = dict(self.values, **{c.name: c.value})
+                    self.law_for(values)          # built ahead, or now (a late cycle)
+            except ParameterError as exc:
+                self._event(recorder, "refused", cycle=k, t=t, name=c.name, new=_jsonable(c.value),
+                            source=source, reason=str(exc))
+                continue
+            if c.name == REFERENCE:
+                ref_changes.append(c)
+            else:
+                law_changes.append((c, self.values[c.name]))
+                self.values[c.name] = c.value
+        if law_changes:
+            self._start_law(law_changes, k, t, recorder)
+        if ref_changes:
+            self._start_reference(ref_changes, k, t, r, recorder)
+
+    def _start_law(self, changes, k: int, t: float, recorder) -> None:
+        target = self.law_for(self.values)
+        cycles = max(self._cycles(c.ramp_s) for c, _ in changes) if self.can_blend else 1
+        old_ramp = self.law_ramp
+        carried = []
+        if old_ramp is not None:
+            cycles = max(cycles, old_ramp.left(k))
+            carried = old_ramp.changes
+            start = old_ramp.now.copy()               # where the ramp got to (the last cycle's)
+        else:
+            start = self.law.parameters() if self.can_blend else None
+        for c, old in changes:
+            self._event(recorder, "started", cycle=k, t=t, name=c.name, old=_jsonable(old),
+                        new=_jsonable(c.value),
+                        ramp_s=cycles * self.Ts if self.can_blend else 0.0, cycles=cycles)
+        self.law = target
+        entries = carried + [(c.name, old, c.value) for c, old in changes]
+        if cycles <= 1 or not self.can_blend:
+            self.law_ramp, self.active = None, target
+            self._finished(_Ramp(k, 1, 0.0, 0.0, entries), k, t, recorder)
+            return
+        ramp = _Ramp(k, cycles, start, target.parameters(), entries)
+        self.law_ramp = ramp
+        self.active = _Blend(target, ramp.now)
+
+    def _start_reference(self, changes, k: int, t: float, r: float, recorder) -> None:
+        c = changes[-1]                            # the last one asked wins
+        old_ramp = self.ref_ramp
+        start = self.r_last if (old_ramp is not None or not math.isnan(self.reference)) else r
+        if math.isnan(start):
+            start = r
+        cycles = max(self._cycles(x.ramp_s) for x in changes)
+        carried = []
+        if old_ramp is not None:
+            cycles = max(cycles, old_ramp.left(k))
+            carried = old_ramp.changes
+        old = self.reference if not math.isnan(self.reference) else start
+        for x in changes:
+            self._event(recorder, "started", cycle=k, t=t, name=REFERENCE, old=_jsonable(old),
+                        new=_jsonable(x.value),
+                        ramp_s=cycles * self.Ts, cycles=cycles)
+        self.reference = c.value
+        self.ref_ramp = _Ramp(k, cycles, start, c.value, carried + [(REFERENCE, old, c.value)])
+
+    def _finished(self, ramp: _Ramp, k: int, t: float, recorder) -> None:
+        for name, old, new in ramp.changes:
+            self._event(recorder, "finished", cycle=k, t=t, name=name, old=_jsonable(old),
+                        new=_jsonable(new))
+
+
+def _jsonable(value):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value) if math.isfinite(float(value)) else str(value)
+    return repr(value)
+
+
+def prepare(parameters, controller, *, duration: float, Ts: float, limits, references,
+            n_joints: int) -> _Tuner | None:
+    """The loop's tuner for ``parameters`` (None, a Schedule, a ParameterChannel, or a list of them)."""
+    if parameters is None:
+        return None
+    items = list(parameters) if isinstance(parameters, (list, tuple)) else [parameters]
+    schedule, channel = Schedule(), None
+    for item in items:
+        if isinstance(item, Schedule):
+            schedule = schedule + item
+        elif isinstance(item, Change):
+            schedule = schedule + Schedule((item,))
+        elif isinstance(item, ParameterChannel) and channel is None:
+            channel = item
+        else:
+            raise ParameterError(f"parameters = {item!r}: expected a Schedule, a ParameterChannel "
+                                 "(at most one), or a list of them")
+    if n_joints != 1:
+        raise ParameterError(f"parameters: run-time parameters are for one joint; the backend has "
+                             f"{n_joints}")
+    return _Tuner(controller, schedule, channel, duration=duration, Ts=Ts, limits=limits,
+                  reference_signal=references[0])
+
