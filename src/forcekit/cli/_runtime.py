@@ -110,6 +110,14 @@ def run_command(
     missed: Annotated[int, typer.Option("--missed-deadlines", help="Tolerated consecutive periods missed by overruns.")] = 5,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     overwrite: OverwriteOption = False,
+    set_: Annotated[Optional[list[str]], typer.Option(
+        "--set", metavar="NAME=VALUE@TIME[~RAMP]",
+        help="Change a run-time parameter (the law's gains, e.g. K, or the reference level) at a "
+             "loop time, ramped (default a few periods): K=60@2.0s, K=60@2s~0.5s. Repeatable.")] = None,
+    schedule_file: Annotated[Optional[Path], typer.Option(
+        "--schedule", metavar="FILE",
+        help="A CSV schedule of run-time parameter changes: header time_s,name,value[,ramp_s], "
+             "one change per line.")] = None,
 ) -> None:
     """Run a scenario's controller in the fixed-rate loop against the simulated joint.
 
@@ -118,7 +126,7 @@ def run_command(
     3 when the flight log could not be written (disk full, I/O error: the robot is
     stopped and the fault recorded).  A limit switched off (none) is warned about.
     """
-    from ..runtime import SafetyLimits, SimulatedJoint, run_loop
+    from ..runtime import SafetyLimits, Schedule, SimulatedJoint, run_loop
     from ..studies import load_scenario, require_command
     from ..simulation import sample_count
 
@@ -147,12 +155,18 @@ def run_command(
             _warn_off("--force-limit", "no protective stop on the measured contact force")
         joint = SimulatedJoint(sc.model, **sc.world(spec))
         T = spec.duration if duration is None else duration
+        # run-time parameters: --set and --schedule, checked (by run_loop) before anything moves
+        parameters = Schedule.parse(set_ or [])
+        if schedule_file is not None:
+            parameters = parameters + Schedule.read(schedule_file)
+        parameters = parameters if len(parameters) else None
         bar, advance = _progress_bar(sample_count(T, spec.controller.Ts), sys.stderr.isatty())
         try:
             with bar:
                 report = run_loop(spec.controller, joint, duration=T, reference=spec.reference,
                                   limits=limits, log=log, clock=clock, progress=advance,
-                                  meta={"scenario": sc.name, "run": spec.label})
+                                  meta={"scenario": sc.name, "run": spec.label},
+                                  parameters=parameters)
         except OSError as exc:
             if exc.errno not in _IO_ERRNOS:
                 raise
