@@ -273,7 +273,8 @@ def _csv_rows(text: str, name: str):
         try:
             row = next(csv.reader(io.StringIO(line), strict=True))
         except csv.Error as exc:
-            raise ParameterError(f"schedule {name!r} line {number}: {line!r}: {exc}") from None
+            raise ParameterError(f"schedule {name!r} line {number}: {line!r}: {exc}; expected "
+                                 f"comma-separated fields {','.join(_HEADER)}[,ramp_s]") from None
         yield number, row
 
 
@@ -380,7 +381,11 @@ class _Blend:
     __slots__ = ("law", "p")
 
     def __init__(self, law, p: np.ndarray) -> None:
-        self.law, self.p = law, p
+        # a read-only view of the ramp's buffer: the compiled kernel's signature for a law's
+        # own (read-only) packed parameters, so no second compilation
+        view = p.view()
+        view.setflags(write=False)
+        self.law, self.p = law, view
 
     @property
     def Ts(self) -> float:
