@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -215,6 +216,32 @@ def test_channel_from_another_thread_applies_at_the_next_cycle_boundary(tmp_path
     assert rep.command[101] != base.command[101]
     started = [e for e in _events(path) if e["event"] == "parameter started"]
     assert [(e["cycle"], e["name"], e["old"], e["new"]) for e in started] == [(101, "K", 5.0, 10.0)]
+
+
+def test_channel_set_from_a_thread_while_the_realtime_loop_runs(tmp_path):
+    channel = ParameterChannel()
+    path = tmp_path / "realtime.fklog"
+    done = threading.Event()
+
+    def tune():
+        deadline = time.monotonic() + 5.0
+        while not channel.running and time.monotonic() < deadline:
+            time.sleep(0.002)
+        try:
+            channel.set("K", 10.0, ramp_s=0.02)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=tune, daemon=True)
+    thread.start()
+    try:
+        rep = run_loop(_law(), _pushed(), duration=0.4, log=path, parameters=channel)
+    finally:
+        thread.join(timeout=5)
+    assert done.is_set() and not thread.is_alive()
+    assert rep.completed, rep.fault
+    started = [e for e in _events(path) if e["event"] == "parameter started"]
+    assert len(started) == 1 and started[0]["new"] == 10.0 and 0 <= started[0]["cycle"] < rep.cycles
 
 
 def test_channel_refuses_a_bad_change_in_the_caller_s_thread_and_logs_it(tmp_path):
