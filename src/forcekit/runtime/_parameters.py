@@ -25,11 +25,14 @@ kernel's packed parameters move from the old law's to the new law's in ``m``
 equal steps, so the torque changes by about ``1/m`` of the change's effect
 per cycle.  The ramp is linear in the packed parameters: in K, D and Kc; in
 1/Ti (so a change from P to PI control, Ti = inf to a finite Ti, fades the
-integral in); for the observer laws in L, c, lr and N, each end a full LQR
+integral in; back to Ti = inf freezes the integral term where it is); for the observer laws in L, c, lr and N, each end a full LQR
 design, the laws in between blends of the two (near either design, not
 themselves LQR designs).  A change that arrives during a ramp starts from
 where the ramp is, and the ramp takes at least the cycles the earlier one had
-left (never faster than asked).  A reference ramps the same way.
+left (never faster than asked).  A reference ramps the same way.  A law
+without packed kernel parameters (a user's object with only ``step``) changes
+at the boundary without a ramp.  Run-time parameters are for one joint (a
+run of several is refused).
 
 **Validated before anything moves.**  A schedule is checked when the loop
 starts, before the backend is started: an unknown name (the message lists the
@@ -43,8 +46,10 @@ built in the loop: a late cycle).
 
 **Every change is in the flight log's events**: ``parameter requested``,
 ``parameter started``, ``parameter finished`` and ``parameter refused``, each
-with ``cycle``, ``t``, ``name``, ``old`` and ``new`` (and ``ramp_s``,
-``source``, ``reason``).
+with ``cycle``, ``t``, ``name`` and ``new``; ``started`` and ``finished``
+with ``old`` (the value before the change) too, ``requested`` with
+``ramp_s``, ``source`` and ``due``, ``started`` with the ramp's ``ramp_s``
+and ``cycles``, ``refused`` with the ``reason``.
 
 The grammar of ``--set`` and the schedule file: :mod:`._schedule`.
 
@@ -52,9 +57,8 @@ References
 ----------
 Henriksson 2000, sec. 3.2 (outputs L1-L5 of the Simulink template: parameters
 changed while the controller runs); K. J. Astrom and T. Hagglund, *Advanced
-PID Control*, 2006, sec. 13.5 (bumpless parameter changes).
+PID Control*, ISA, 2006 (bumpless parameter changes of a running controller).
 """
-
 
 from __future__ import annotations
 
