@@ -23,6 +23,8 @@ from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._parameters import (DEFAULT_RAMP_PERIODS, Change, ParameterChannel, Schedule, parse_change,
+                          run_time_parameters)
 from ._protocol import (PROTOCOL_VERSION, Bye, Hello, LinkError, MalformedPacket, Mode, Order,
                         PeerUnreachable, RobotLost, RobotStopped, State, Status, decode, encode)
 from ._robot import RobotServer
@@ -32,7 +34,8 @@ from ._udp import UdpBackend
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log",
+           "FlightLog", "read_log", "ParameterChannel", "Schedule", "Change", "parse_change",
+           "run_time_parameters", "DEFAULT_RAMP_PERIODS",
            "RobotServer", "UdpBackend", "PROTOCOL_VERSION", "Hello", "State", "Order", "Bye",
            "Mode", "Status", "encode", "decode", "MalformedPacket", "LinkError", "PeerUnreachable",
            "RobotLost", "RobotStopped"]
