@@ -10,6 +10,7 @@ a flight log that survives a crash (:func:`read_log`).
 
 from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
+from ._inject import FAULT_KINDS, InjectedFault, SensorFaults, parse_fault, parse_faults
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
@@ -17,4 +18,5 @@ from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log"]
+           "FlightLog", "read_log", "SensorFaults", "InjectedFault", "FAULT_KINDS", "parse_fault",
+           "parse_faults"]
