@@ -13,10 +13,11 @@ from ._group import JointGroup
 from ._inject import FAULT_KINDS, InjectedFault, SensorFaults, parse_fault, parse_faults
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._relay import Impairment, LossyRelay
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
            "FlightLog", "read_log", "SensorFaults", "InjectedFault", "FAULT_KINDS", "parse_fault",
-           "parse_faults"]
+           "parse_faults", "LossyRelay", "Impairment"]
