@@ -245,3 +245,16 @@ def test_bad_addresses_and_impairments_are_refused():
         Impairment("delay", 1.0)                            # a delay needs its value
     with pytest.raises(ParameterError, match="start"):
         Impairment("drop", -1.0)
+
+
+def test_junk_goes_ahead_of_the_intact_datagram(ends):
+    robot, controller = ends
+    with LossyRelay(robot.getsockname(), junk=1.0, seed=5) as relay:
+        _to_robot(relay, controller, [_order(k) for k in range(20)])
+        got = _receive(robot, 40)
+        assert relay.counts["to_robot"]["junk"] == 20
+        assert relay.counts["to_robot"]["forwarded"] == 40
+    assert got[1::2] == [_order(k) for k in range(20)]       # every real one, intact, in order
+    for data in got[0::2]:
+        with pytest.raises(MalformedPacket):
+            decode(data)

@@ -15,9 +15,12 @@ impairs them on the way, in a thread of its own::
                kind, mode, joint count or flags) or its tail cut, so a receiver's
                checks must catch it (a wrong reading inside a valid packet is a
                sensor fault: see SensorFaults)
+    junk       a malformed copy of it (spoilt as by corrupt) leaves just before
+               it, and it goes on intact: garbage on the line that a receiver
+               must drop without losing the real packet
 
 Random impairments have a probability each (``drop``, ``reorder``,
-``duplicate``, ``corrupt``; ``delay_s`` delays every datagram) and act on the
+``duplicate``, ``corrupt``, ``junk``; ``delay_s`` delays every datagram) and act on the
 ``direction`` given ('both', 'to_robot', 'to_controller').  The decisions are
 seeded and drawn per datagram of each direction, a fixed number of draws each,
 so the n-th datagram of a direction meets the same fate in every run with the
@@ -58,18 +61,18 @@ from ._protocol import HEADER_SIZE, MAGIC, Kind, packet_dtype
 __all__ = ["LossyRelay", "Impairment", "IMPAIRMENTS", "DIRECTIONS"]
 
 #: What a relay can do to a datagram.
-IMPAIRMENTS = ("drop", "delay", "reorder", "duplicate", "corrupt")
+IMPAIRMENTS = ("drop", "delay", "reorder", "duplicate", "corrupt", "junk")
 DIRECTIONS = ("both", "to_robot", "to_controller")
 _CLOCKS = ("time", "cycle", "wall")
 _COUNTS = ("received", "forwarded", "dropped", "delayed", "reordered", "duplicated", "corrupted",
-           "send_errors")
+           "junk", "send_errors")
 _HEADER = packet_dtype(Kind.BYE)        # a BYE is the bare header
 _CORRUPTIBLE = 12                       # header bytes 0-11: inverting any makes it malformed
 _POLL = 0.005                           # longest wait of the thread between checks (s)
 _MAX_DATAGRAM = 65535
 _HISTORY = 100_000                      # decisions kept per direction (the latest)
 _COUNTED = {"drop": "dropped", "delay": "delayed", "reorder": "reordered", "duplicate": "duplicated",
-            "corrupt": "corrupted"}
+            "corrupt": "corrupted", "junk": "junk"}
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ class Impairment:
 
     Parameters
     ----------
-    action : {'drop', 'delay', 'reorder', 'duplicate', 'corrupt'}
+    action : {'drop', 'delay', 'reorder', 'duplicate', 'corrupt', 'junk'}
     start : float
         Start of the window, on ``clock``.
     duration : float
@@ -176,7 +179,7 @@ class LossyRelay:
     ----------
     robot_address : (str, int)
         Where the robot listens.
-    drop, reorder, duplicate, corrupt : float
+    drop, reorder, duplicate, corrupt, junk : float
         Probabilities of each random impairment, per datagram (0 ... 1).
     delay_s : float
         Extra delay of every datagram (s).
@@ -199,12 +202,13 @@ class LossyRelay:
     """
 
     def __init__(self, robot_address, *, drop: float = 0.0, delay_s: float = 0.0,
-                 reorder: float = 0.0, duplicate: float = 0.0, corrupt: float = 0.0,
+                 reorder: float = 0.0, duplicate: float = 0.0, corrupt: float = 0.0, junk: float = 0.0,
                  seed: int = 0, direction: str = "both", schedule=(), hold_s: float = 0.02) -> None:
         self.robot_address = _address(robot_address)
         self.drop, self.reorder = _probability("drop", drop), _probability("reorder", reorder)
         self.duplicate = _probability("duplicate", duplicate)
         self.corrupt = _probability("corrupt", corrupt)
+        self.junk = _probability("junk", junk)
         for name, x in (("delay_s", delay_s), ("hold_s", hold_s)):
             if isinstance(x, bool) or not isinstance(x, int | float) or not (math.isfinite(x) and x >= 0):
                 raise ParameterError(f"LossyRelay {name} = {x!r}: expected a finite number of s >= 0")
@@ -248,8 +252,8 @@ class LossyRelay:
     @property
     def counts(self) -> dict[str, dict[str, int]]:
         """What the relay did, per direction ('to_robot', 'to_controller'): datagrams
-        received, forwarded (duplicates included), dropped, delayed, reordered,
-        duplicated, corrupted, and send errors."""
+        received, forwarded (duplicates and junk included), dropped, delayed, reordered,
+        duplicated, corrupted, junk sent, and send errors."""
         with self._lock:
             return {d: dict(c) for d, c in self._counts.items()}
 
@@ -304,7 +308,7 @@ class LossyRelay:
             direction = "to_robot"
             self.controller_address = tuple(source)
         # a fixed number of draws per datagram: its fate depends on its index only
-        draw = self._rng[direction].random(6)
+        draw = self._rng[direction].random(7)
         stamp, cycle = _stamp(data)
         active = [s for s in self.schedule if s.covers(direction, stamp, cycle, now - self._wall0)]
         actions, delay = self._decide(direction, draw, active)
@@ -316,8 +320,10 @@ class LossyRelay:
         self.decisions[direction].append(actions)
         if "drop" in actions:
             return
+        if "junk" in actions:
+            self._emit(direction, _spoil(data, draw[5], draw[6]), now + delay)
         if "corrupt" in actions:
-            data = _spoil(data, draw[4], draw[5])
+            data = _spoil(data, draw[5], draw[6])
         if "reorder" in actions and self._held[direction] is None:
             self._held[direction] = (now + self.hold_s + delay, data)
             if "duplicate" in actions:
@@ -330,7 +336,7 @@ class LossyRelay:
         """The actions on one datagram, and its delay (s)."""
         random_here = self.direction in ("both", direction)
         scheduled = {s.action for s in active}
-        actions = tuple(action for i, action in enumerate(("drop", "reorder", "duplicate", "corrupt"))
+        actions = tuple(action for i, action in enumerate(("drop", "reorder", "duplicate", "corrupt", "junk"))
                         if action in scheduled or (random_here and draw[i] < getattr(self, action)))
         if "drop" in actions:
             return ("drop",), 0.0
