@@ -74,7 +74,7 @@ from ..signals import Signal, as_signal
 from ..simulation import sample_count
 from ._backend import RobotBackend
 from ._log import FlightRecorder
-from ._safety import Fault, SafetyLimits, Supervisor
+from ._safety import FAULT_CODES, Fault, SafetyLimits, Supervisor
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "Clock", "KEEP_ROWS", "log_columns"]
 
@@ -376,7 +376,10 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     elapsed and counts them (a cycle less than a period late runs at once).  Every stop commands zero torque, then calls
     ``backend.stop()``; exceptions of the backend, the controller and the log
     make a protective stop with the exception in the fault's message (faults
-    "backend error", "controller error", "log error"), as does Ctrl-C.
+    "backend error", "controller error", "log error"), as does Ctrl-C; a backend's
+    exception that names its fault kind (a ``fault_kind`` attribute, one of
+    :data:`~forcekit.runtime.FAULT_CODES`: the UDP link's "robot lost" and "robot
+    stopped") makes a fault of that kind.
     """
     Ts, n = _check(controller, backend, duration, clock, keep_rows)
     limits = SafetyLimits() if limits is None else limits
@@ -533,6 +536,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
         supervisor.stop("interrupted", k, slot * Ts, "interrupted by the user (Ctrl-C)")
     except Exception as exc:
         kind = _PHASE_KIND.get(phase, "backend error")
+        if phase in ("read", "write") and getattr(exc, "fault_kind", None) in FAULT_CODES.values():
+            kind = exc.fault_kind       # the backend names what failed (e.g. "robot lost")
         where = {"read": "backend.read()", "write": "backend.write()", "step": "controller.step()",
                  "reference": "the reference", "warm-up": "the warm-up (before the clock)",
                  "log": "the flight log"}.get(phase, phase)

@@ -139,6 +139,9 @@ class PeerUnreachable(LinkError):
 class RobotLost(LinkError):
     """The robot stopped answering in the middle of a run (its process died, the link broke)."""
 
+    #: The loop's fault kind when a backend call raises it (:data:`~forcekit.runtime.FAULT_CODES`).
+    fault_kind = "robot lost"
+
 
 class RobotStopped(LinkError):
     """The robot reported that it stopped itself (its watchdog fired, or a fault).
@@ -150,6 +153,8 @@ class RobotStopped(LinkError):
     cycle : int
         The robot's cycle in that STATE.
     """
+
+    fault_kind = "robot stopped"
 
     def __init__(self, message: str, status: "Status" = None, cycle: int = -1) -> None:
         super().__init__(message)

@@ -261,7 +261,7 @@ class RobotServer:
         self._sock.settimeout(max(0.0, min(self._next_wake(now) - now, _POLL)))
         try:
             data, address = self._sock.recvfrom(MAX_PACKET + 1)
-        except TimeoutError:
+        except (TimeoutError, BlockingIOError):   # a timeout of 0 (a deadline already past)
             data = None
         except ConnectionError:        # an ICMP error of an earlier send (the peer is gone)
             data = None
@@ -350,6 +350,7 @@ class RobotServer:
         self._last_command = self._last_heard = now
         self._next_step, self._over, self._stopped = None, False, False
         self._position = self._force = np.full(n, np.nan)
+        self._measured: int | None = None       # the cycle of the last fresh measurement
         self._wrench = np.full(6, np.nan) if self._layout.wrench else None
         try:
             if hello.mode is not Mode.TORQUE:
@@ -448,17 +449,25 @@ class RobotServer:
     def _measure_and_send(self, ack: int) -> None:
         m, lay = self._m, self._layout
         m[:] = np.nan
+        fresh = True
         try:
-            self.backend.read(m)
+            fresh = self.backend.read(m) is not False
         except Exception as exc:                  # noqa: BLE001
             self._fault(f"{type(exc).__name__} reading cycle {self.cycle}: {exc}")
+        if not fresh and self._measured is not None:
+            # no fresh measurement (a sensor dropout): the last one again, as of its own cycle,
+            # which the controller's backend takes as stale (not advanced)
+            self._send_state(ack=ack, cycle=self._measured)
+            return
+        self._measured = self.cycle
         self._position = m[lay.position].copy()
         self._force = m[lay.force].copy()
         self._wrench = m[lay.wrench_slice].copy() if lay.wrench else None
         self._send_state(ack=ack)
 
-    def _send_state(self, ack: int) -> None:
-        self._state_bytes = encode(State(sequence=self.cycle, time=self.cycle * self._hello.Ts,
+    def _send_state(self, ack: int, cycle: int | None = None) -> None:
+        cycle = self.cycle if cycle is None else cycle
+        self._state_bytes = encode(State(sequence=cycle, time=cycle * self._hello.Ts,
                                          position=self._position, force=self._force, ack=ack,
                                          status=self.status, wrench=self._wrench))
         self._send(self._state_bytes)

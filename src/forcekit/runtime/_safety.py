@@ -62,6 +62,8 @@ FAULT_CODES = {
     11: "read blocked",
     12: "write blocked",
     13: "log error",
+    14: "robot lost",
+    15: "robot stopped",
 }
 #: Codes of the log's ``dropout`` column: what was wrong with the cycle's measurement.
 DROPOUT_CODES = {0: "fresh", 1: "stale (no fresh reading)", 2: "non-finite reading"}
