@@ -24,7 +24,7 @@ Ts = 0.005
 DURATION = 0.5                 # 100 cycles
 AT, AT_K = 0.2, 40             # faults start at cycle 40
 REALTIME = 0.3                 # the realtime runs that complete: 60 cycles
-LOOP_LOCKED = "simulated"      # the loop does not wait; the locked backend waits for each answer
+LOOP_LOCKED = "locked"         # the loop does not wait; the locked backend waits for each answer
 #: what each sensor fault needs to be detectable: a torque limit (stuck encoder), a force
 #: limit (overload), a velocity limit (spike); the stale watchdog is on by default
 LIMITS = SafetyLimits(torque=0.6, force=50.0, velocity=30.0)
@@ -393,3 +393,56 @@ def test_a_silent_controller_leaves_a_locked_robot_braked(fig54, tmp_path):
         assert robot.status is Status.WATCHDOG and "no valid command" in robot.reason
     assert rep.fault.kind in ("robot lost", "robot stopped")
     assert len(joint.torques) == AT_K                    # not one period more
+
+
+# --- forcekit robot-sim --fault ------------------------------------------------------------------
+
+def test_robot_sim_injects_the_faults_of_its_command_line(fig54, tmp_path, capsys):
+    # the command itself, in a thread (its address read from its first line on stderr)
+    import json
+    import threading
+
+    import typer
+
+    from forcekit.cli._robot import robot_sim_command
+
+    exits = []
+
+    def serve():
+        try:
+            robot_sim_command("fig5.4", port=0, clock="locked", as_json=True,
+                              fault=["overload@0.2:120", "spike@0.3:0.5"])
+        except typer.Exit as exc:
+            exits.append(exc.exit_code)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    err, out, deadline = "", "", time.monotonic() + 30
+    while "listening on udp://" not in err and time.monotonic() < deadline and thread.is_alive():
+        time.sleep(0.01)
+        captured = capsys.readouterr()
+        err, out = err + captured.err, out + captured.out
+    url = err.split("listening on ", 1)[1].split()[0]
+    path = tmp_path / "cli.fklog"
+    rep = _run(fig54, UdpBackend(url, clock="locked"), path)
+    thread.join(5.0)
+    assert not thread.is_alive() and exits == [0]        # the run ended (the controller's BYE)
+    out += capsys.readouterr().out
+    doc = json.loads(out)
+    assert [f["kind"] for f in doc["faults"]] == ["overload", "spike"]
+    assert doc["faults"][0]["value"] == 120.0
+    assert rep.fault.kind == "force limit" and rep.fault.cycle == AT_K
+    assert rep.force[-1] == 120.0
+    _every_row(rep, path)
+
+
+@pytest.mark.parametrize("spec, named", [("boom@1", "'boom'"), ("spike@1", "needs its value"),
+                                         ("nan@later", "'later'")])
+def test_robot_sim_refuses_a_bad_fault_spelling(spec, named):
+    from typer.testing import CliRunner
+
+    from forcekit.cli import app
+
+    r = CliRunner().invoke(app, ["robot-sim", "fig5.4", "--clock", "locked", "--fault", spec])
+    assert r.exit_code == 2, r.output
+    assert repr(spec) in r.stderr and named in r.stderr and "listening" not in r.output

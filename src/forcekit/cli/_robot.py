@@ -70,6 +70,11 @@ def robot_sim_command(
         "--watchdog", metavar="S",
         help="Brake after this many seconds without a valid command (default: 10 periods, "
              "at least 20 ms realtime, 0.5 s locked).")] = None,
+    fault: Annotated[Optional[list[str]], typer.Option(
+        "--fault", metavar="SPEC",
+        help="A sensor fault to inject, repeatable: KIND@TIME[:VALUE][/DURATION][#JOINT] with "
+             "KIND dropout, nan, spike, stuck or overload, e.g. nan@2.0, spike@1.5:0.5 (rad), "
+             "overload@1:120 (N), dropout@1s/50ms.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout at the end.")] = False,
 ) -> None:
     """Serve a scenario's simulated joint over UDP: a robot process for ``forcekit run --backend``.
@@ -81,12 +86,13 @@ def robot_sim_command(
     (its last cycle or the controller's BYE), 1 when the robot stopped itself
     (watchdog, fault) or was interrupted mid-run, 2 on bad input (a port in use, ...).
     """
-    from ..runtime import RobotServer, SimulatedJoint, Status
+    from ..runtime import RobotServer, SensorFaults, SimulatedJoint, Status, parse_faults
     from ..studies import load_scenario, require_command
 
     with _errors_exit_2(), flags_named(_ROBOT_FLAGS):
         if clock not in ("realtime", "locked"):
             raise ParameterError(f"--clock = {clock!r}: expected realtime or locked")
+        faults = parse_faults(fault or ())       # bad spellings refused before anything binds
         sc = load_scenario(scenario)
         require_command(sc, "run", scenario)   # what `run` drives, the robot serves
         runs = {r.label: r for r in getattr(sc, "runs", ())}
@@ -99,8 +105,8 @@ def robot_sim_command(
         # its compiled code loaded now, so that a HELLO is answered at once
         joint.start(float(spec.controller.Ts), 1)
         joint.warm_up()
-        server = RobotServer(joint, host=host, port=port, peer=peer, clock=clock,
-                             watchdog=watchdog, runs=1)
+        server = RobotServer(SensorFaults(joint, faults) if faults else joint, host=host, port=port,
+                             peer=peer, clock=clock, watchdog=watchdog, runs=1)
     handler = _StderrEvents()
     logger = logging.getLogger("forcekit.runtime.robot")
     logger.addHandler(handler)
@@ -120,7 +126,8 @@ def robot_sim_command(
     finally:
         server.close()                   # brakes a run still on, closes the socket
         logger.removeHandler(handler)
-    doc = dict(server.report(), scenario=sc.name, run=spec.label, interrupted=interrupted)
+    doc = dict(server.report(), scenario=sc.name, run=spec.label, interrupted=interrupted,
+               faults=[f.to_dict() for f in faults])
     if as_json:
         typer.echo(json.dumps(_plain(doc), allow_nan=False))
     else:
