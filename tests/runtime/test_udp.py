@@ -123,7 +123,7 @@ def test_the_robots_watchdog_stops_the_loop_with_its_reason(fig54):
         assert "no valid command" in robot.reason and "watchdog 50 ms" in robot.reason
         assert robot.cycle == 50                # it stopped advancing at the stall
     assert not report.completed
-    assert report.fault.kind == "backend error" and report.fault.cycle == 51
+    assert report.fault.kind == "robot stopped" and report.fault.cycle == 51
     assert "RobotStopped" in report.fault.message and "watchdog" in report.fault.message
 
 
@@ -272,7 +272,7 @@ def test_a_killed_robot_process_stops_the_loop_naming_the_lost_robot(fig54, tmp_
     assert killed_at, f"the robot was never killed: {report.fault}"
     fault = report.fault
     assert fault is not None and not report.completed
-    assert fault.kind == "backend error", fault
+    assert fault.kind == "robot lost", fault
     assert "lost the robot at udp://127.0.0.1" in fault.message
     killed = int(np.flatnonzero(report.t == killed_at[0])[0])     # the cycle of the kill
     assert killed < fault.cycle <= killed + limits.stale_cycles + 1
@@ -281,4 +281,4 @@ def test_a_killed_robot_process_stops_the_loop_naming_the_lost_robot(fig54, tmp_
     assert flight.complete and flight.rows == len(report.t) == fault.cycle
     for name in ("t", "position", "force", "torque"):
         assert np.array_equal(flight.columns[name], getattr(report, name), equal_nan=True), name
-    assert flight.summary()["fault"]["fault"]["kind"] == "backend error"
+    assert flight.summary()["fault"]["fault"]["kind"] == "robot lost"
