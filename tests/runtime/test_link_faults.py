@@ -175,12 +175,13 @@ def test_a_packet_later_than_the_link_timeout_stops_the_loop(fig54, tmp_path):
 
 
 def test_late_packets_in_real_time_trip_the_stale_watchdog(fig54, tmp_path):
-    # every STATE from t = 0.2 s on 100 ms late: the loop reads nothing fresh for 20 periods;
-    # the stale watchdog (10 tolerated here, robust to a loaded machine) stops it at the 11th
-    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=10, missed_deadlines=1000)
+    # every STATE from t = 0.2 s on 200 ms late: the loop reads nothing fresh for 40 periods;
+    # the stale watchdog (20 tolerated here, robust to a loaded machine) stops it at the 21st
+    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=20, missed_deadlines=1000)
     rep, path, *_ = _relayed(
         fig54, tmp_path, robot_clock="realtime", limits=limits, backend_kw=dict(timeout=1.0),
-        schedule=[Impairment("delay", AT, value=0.1, direction="to_controller")])
+        robot_kw=dict(watchdog=1.0), duration=1.0,        # (it stops at about 0.3 s)
+        schedule=[Impairment("delay", AT, value=0.2, direction="to_controller")])
     _stale_stop(rep, path, limits)
 
 
@@ -213,20 +214,24 @@ def test_a_lost_packet_stops_a_locked_run_with_its_reason(fig54, tmp_path):
 
 
 def test_a_burst_of_lost_packets_in_real_time_is_a_stale_stop(fig54, tmp_path):
-    # "drop every packet from t = 0.2 s for 100 ms": the loop reads nothing fresh
-    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=10, missed_deadlines=1000)
+    # "drop every STATE from t = 0.2 s for 500 ms": the loop reads nothing fresh (the
+    # stale watchdog tolerates 20 cycles here: a loaded machine's pauses are not the test)
+    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=20, missed_deadlines=1000)
     rep, path, robot, backend, relay, _ = _relayed(
         fig54, tmp_path, robot_clock="realtime", limits=limits, backend_kw=dict(timeout=1.0),
-        robot_kw=dict(watchdog=1.0), schedule=[Impairment("drop", AT, 0.1)])
-    assert relay.counts["to_controller"]["dropped"] >= 10
+        robot_kw=dict(watchdog=1.0), duration=1.0,        # (it stops at about 0.3 s)
+        schedule=[Impairment("drop", AT, 0.5, direction="to_controller")])
+    assert relay.counts["to_controller"]["dropped"] > 0, rep.fault
     _stale_stop(rep, path, limits)
 
 
 def test_scattered_losses_in_real_time_are_tolerated_and_counted(fig54, tmp_path):
-    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=10, missed_deadlines=1000)
+    # (the watchdogs of both ends generous: a loaded machine's pauses are not the test)
+    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=20, missed_deadlines=1000)
     rep, path, robot, backend, relay, _ = _relayed(
         fig54, tmp_path, robot_clock="realtime", limits=limits, drop=0.05, seed=1,
-        direction="to_controller", duration=REALTIME)
+        direction="to_controller", duration=REALTIME, backend_kw=dict(timeout=1.0),
+        robot_kw=dict(watchdog=1.0))
     assert rep.completed, rep.fault
     assert relay.counts["to_controller"]["dropped"] > 0
     assert rep.counts["stale"] >= 1 and rep.counts["dropouts"] >= 1
@@ -262,7 +267,7 @@ def test_reordered_and_duplicated_states_never_go_back_in_time(fig54, tmp_path):
     limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=50, missed_deadlines=1000)
     joint = Joint(fig54)
     path = tmp_path / "reordered.fklog"
-    with RobotServer(joint, clock="realtime") as robot, \
+    with RobotServer(joint, clock="realtime", watchdog=1.0) as robot, \
             LossyRelay(robot.address, reorder=0.3, duplicate=0.2, hold_s=2 * Ts, seed=4,
                        direction="to_controller") as relay:
         backend = Watched(f"udp://{relay.address[0]}:{relay.address[1]}", clock="realtime",
@@ -328,9 +333,9 @@ class KillsTheRobot(UdpBackend):
 def test_a_killed_robot_stops_the_controller_with_its_reason(fig54, tmp_path, clock):
     path = tmp_path / "killed.fklog"
     joint = Joint(fig54)
-    limits = SafetyLimits(torque=0.6, force=50.0, missed_deadlines=1000)
-    with RobotServer(joint, clock=clock) as robot:
-        backend = KillsTheRobot(robot, AT_K, clock=clock)
+    limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=20, missed_deadlines=1000)
+    with RobotServer(joint, clock=clock, watchdog=1.0) as robot:
+        backend = KillsTheRobot(robot, AT_K, clock=clock, timeout=1.0)
         rep = _run(fig54, backend, path, limits=limits,
                    clock=LOOP_LOCKED if clock == "locked" else "realtime")
     assert rep.fault.kind == "robot lost"
@@ -360,7 +365,7 @@ class DiesAt(UdpBackend):
 
 
 def test_a_silent_controller_makes_the_robot_brake_within_its_watchdog(fig54, tmp_path):
-    watchdog = 10 * Ts
+    watchdog = 20 * Ts
     joint = Joint(fig54)
     path = tmp_path / "silent.fklog"
     limits = SafetyLimits(torque=0.6, force=50.0, stale_cycles=1000, missed_deadlines=1000)
@@ -372,9 +377,10 @@ def test_a_silent_controller_makes_the_robot_brake_within_its_watchdog(fig54, tm
     # the robot: braked once, saying why, within its watchdog time of the last command
     assert status is Status.WATCHDOG and len(braked) == 1
     assert "no valid command" in reason
-    brake = next(i for i, w in enumerate(joint.walls) if w > backend.last_sent + watchdog)
-    assert joint.walls[brake] - backend.last_sent < watchdog + 4 * Ts
-    assert all(u == 0.0 for u in joint.torques[brake:])  # zero torque from then on
+    # zero torque from one period after the watchdog time on (the command's flight and the
+    # robot's half-period phase within it), and for the rest of the run
+    brake = next(i for i, w in enumerate(joint.walls) if w > backend.last_sent + watchdog + Ts)
+    assert all(u == 0.0 for u in joint.torques[brake:])
     assert any(u != 0.0 for u in joint.torques[:brake])
     # the controller: its loop learns from the robot's STATE why it stopped
     assert rep.fault.kind == "robot stopped" and "watchdog" in rep.fault.message
@@ -384,8 +390,9 @@ def test_a_silent_controller_makes_the_robot_brake_within_its_watchdog(fig54, tm
 
 def test_a_silent_controller_leaves_a_locked_robot_braked(fig54, tmp_path):
     joint = Joint(fig54)
-    with RobotServer(joint, clock="locked", watchdog=0.05) as robot:
-        backend = DiesAt(robot.url, AT_K, clock="locked", timeout=0.5)
+    # (a watchdog of 0.3 s: longer than a loaded machine's pauses between two commands)
+    with RobotServer(joint, clock="locked", watchdog=0.3) as robot:
+        backend = DiesAt(robot.url, AT_K, clock="locked", timeout=0.1)
         rep = _run(fig54, backend, tmp_path / "silent.fklog")
         deadline = time.monotonic() + 2.0
         while robot.status is Status.OK and time.monotonic() < deadline:

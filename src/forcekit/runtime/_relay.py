@@ -28,7 +28,8 @@ same ``seed``, whatever the timing.
 
 Scheduled impairments (:class:`Impairment`) act on the datagrams inside a
 window of the packet's own time stamp (``clock='time'``: a STATE's robot time,
-a COMMAND's loop time), of its cycle (``clock='cycle'``: a STATE's sequence, the
+a COMMAND's sender's clock, which for a UdpBackend starts before the loop's
+warm-up: to act on both directions at a loop cycle use ``clock='cycle'``), of its cycle (``clock='cycle'``: a STATE's sequence, the
 STATE a COMMAND answers), or of the wall time since the relay's first datagram
 (``clock='wall'``).  "Drop every packet from t = 1 s for 50 ms" is
 ``Impairment('drop', 1.0, 0.05)``; "delay packets by two periods from cycle
@@ -89,8 +90,8 @@ class Impairment:
     value : float
         For 'delay': the extra delay (s).
     clock : {'time', 'cycle', 'wall'}
-        The packet's time stamp (s), its cycle, or seconds since the relay's first
-        datagram.  HELLO and BYE packets have no cycle and are matched by 'wall' only.
+        The packet's time stamp (s: a STATE's robot time, a COMMAND's sender's
+        clock), its cycle, or seconds since the relay's first datagram.  HELLO and BYE packets have no cycle and are matched by 'wall' only.
     direction : {'both', 'to_robot', 'to_controller'}
     """
 
