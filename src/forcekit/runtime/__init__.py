@@ -5,16 +5,27 @@ calls the same ``step()`` the simulator calls, against a :class:`RobotBackend`
 (the in-process :class:`SimulatedJoint`, several joints as one
 :class:`JointGroup`, or your robot's driver), behind a
 :class:`Supervisor` enforcing :class:`SafetyLimits`, and writes every cycle to
-a flight log that survives a crash (:func:`read_log`).
+a flight log that survives a crash (:func:`read_log`).  Identification
+experiments run through the same loop: :func:`run_excitation` plays an
+excitation as torque or as references of the robot's own servo
+(:class:`ServoJoint`) and records the data set ``forcekit identify`` reads.
 """
+
+from .._core.lazy import lazy_attributes
 
 from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
+from ._servo import SERVO_MODES, ServoJoint
+
+# the excitation runner loads forcekit.identification: on first use
+_LAZY = {name: "._excite" for name in ("run_excitation", "ExcitationRun", "ExcitationLaw",
+                                        "EXCITATION_MODES", "write_dataset")}
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
 
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log"]
+           "FlightLog", "read_log", "ServoJoint", "SERVO_MODES", *_LAZY]

@@ -55,6 +55,11 @@ class RobotBackend(ABC):
     provides_true_state: bool = False
     #: Number of joints: the size of the measurement ``read`` fills and of the torques ``write`` takes.
     n_joints: int = 1
+    #: What ``write`` takes: ``"torque"`` (Nm), or ``"position"`` (rad) / ``"velocity"`` (rad/s)
+    #: references of the robot's own servo (:class:`~forcekit.runtime.ServoJoint`).  The loop
+    #: writes zero before ``stop()`` only to a torque backend: a zero reference is a place to
+    #: go, not a stop (a reference backend's ``stop()`` removes the torque itself).
+    command_mode: str = "torque"
 
     @property
     def layout(self) -> SignalLayout:

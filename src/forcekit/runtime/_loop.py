@@ -605,7 +605,10 @@ def _safe_stop(backend, already: bool, zero=0.0) -> dict[str, str]:
     if already:                      # the I/O watchdog did both while a call hung
         return {}
     errors = {}
-    for name, call in (("zero torque", lambda: backend.write(zero)), ("stop", backend.stop)):
+    calls = (("zero torque", lambda: backend.write(zero)), ("stop", backend.stop))
+    if getattr(backend, "command_mode", "torque") != "torque":
+        calls = calls[1:]            # a zero reference would move the robot: its stop() lets go
+    for name, call in calls:
         try:
             call()
         except Exception as exc:     # noqa: BLE001 - the robot must still be told to stop
