@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import warnings
 
-from . import _scenarios, _design, _certify, _identify, _runtime  # noqa: F401,I001  (register the commands, in this order)
+from . import _scenarios, _design, _certify, _identify, _runtime, _excite  # noqa: F401,I001  (register the commands, in this order)
 from ._base import app
 
 __all__ = ["app", "main"]

@@ -256,10 +256,11 @@ def _from_columns(cls: type[IODataset], path: Path, kind: str, columns: dict[str
         output = meta["outputs"] if output is None else output
         if time is None and Ts is None:
             time = meta.get("time")
-        for key in ("input_names", "output_names", "input_units", "output_units", "name"):
-            if key in meta:
-                kwargs.setdefault(key, tuple(meta[key]) if key != "name" else meta[key])
+        if "name" in meta:
+            kwargs.setdefault("name", meta["name"])
     in_names, out_names = _as_names("input", input), _as_names("output", output)
+    if meta:
+        _labels_from_meta(meta, in_names, out_names, kwargs)
 
     def get(col: str) -> np.ndarray:
         if col not in columns:
@@ -284,6 +285,26 @@ def _from_columns(cls: type[IODataset], path: Path, kind: str, columns: dict[str
     kwargs.setdefault("output_names", out_names)
     kwargs.setdefault("name", path.name)
     return cls.from_arrays(np.column_stack(u) * scale, np.column_stack(y), Ts, t=t, **kwargs)
+
+
+def _labels_from_meta(meta: dict[str, Any], in_names: tuple[str, ...],
+                      out_names: tuple[str, ...], kwargs: dict[str, Any]) -> None:
+    """The labels and units forcekit wrote for the chosen columns (a subset of the file's
+    channels, such as one of several outputs, keeps its own), where the file names them all."""
+    columns = [*meta.get("inputs", ()), *meta.get("outputs", ())]
+    labels: dict[str, dict[str, Any]] = {}
+    names = [*meta.get("input_names", meta.get("inputs", ())),
+             *meta.get("output_names", meta.get("outputs", ()))]
+    units = [*meta.get("input_units", ()), *meta.get("output_units", ())]
+    if len(names) == len(columns):
+        labels["names"] = dict(zip(columns, names))
+    if len(units) == len(columns):
+        labels["units"] = dict(zip(columns, units))
+    for role, chosen in (("input", in_names), ("output", out_names)):
+        for kind in ("names", "units"):
+            table = labels.get(kind, {})
+            if all(c in table for c in chosen):
+                kwargs.setdefault(f"{role}_{kind}", tuple(str(table[c]) for c in chosen))
 
 
 def _as_names(role: str, value: Any) -> tuple[str, ...]:
