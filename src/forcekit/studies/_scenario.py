@@ -10,6 +10,9 @@ file stem, ``fig5.4.toml`` -> ``"fig5.4"``) or anywhere else (loaded by path)::
                   default at rest at 0), dt (internal simulation step, s)
     [model]       preset = "irb2000_joint1", or file = "model.toml" (a model file as
                   written by ``forcekit identify --out``; relative to the scenario)
+    [plant]       optional, as [model]: the joint the runs meet when it is not the
+                  model the observer-based laws are designed on (an identified model
+                  run on the true joint); default [model]
     [contact]     ContactSpring fields: k (N/rad), damping (N s/rad), lever_arm (m,
                   default 0.006: the contact pushes the arm back), or
                   measuring_only = true for a spring the plant does not feel (the
@@ -95,7 +98,7 @@ __all__ = ["Scenario", "RunSpec", "CheckSpec", "ScenarioOutcome", "RunOutcome", 
            "Metric", "METRICS", "STATUSES", "within_tolerance"]
 
 MODEL_PRESETS: dict[str, Callable[[], TwoMassJoint]] = {"irb2000_joint1": irb2000_joint1}
-_TOP_KEYS = {"scenario", "model", "contact", "surface", "reference", "external_force", "controller",
+_TOP_KEYS = {"scenario", "model", "plant", "contact", "surface", "reference", "external_force", "controller",
              "sensors", "friction", "figure", "runs", "checks"}
 _RUN_KEYS = {"label", "controller", "reference", "surface", "contact", "external_force", "duration"}
 _CHECK_KEYS = {"id", "run", "quantity", "thesis", "rtol", "atol", "bound", "minimum", "after", "at",
@@ -392,23 +395,9 @@ class Scenario:
         plot_until = (_number(origin, head, "plot_until", "scenario.plot_until", positive=True)
                       if "plot_until" in head else None)
 
-        model_table = _table(origin, data, "model", "model", required=True)
-        _only_keys(origin, model_table, "model", {"preset", "file"})
-        if "file" in model_table:
-            # a model file (as `forcekit identify --out` writes), relative to the scenario
-            from ..models import load_model
-
-            if "preset" in model_table:
-                raise _fail(origin, "model", dict(model_table), "either preset or file, not both")
-            model_path = Path(_text(origin, model_table, "file", "model.file"))
-            if not model_path.is_absolute() and path is not None:
-                model_path = Path(path).parent / model_path
-            model = load_model(model_path)
-        else:
-            preset = _text(origin, model_table, "preset", "model.preset")
-            if preset not in MODEL_PRESETS:
-                raise _fail(origin, "model.preset", preset, f"one of {', '.join(MODEL_PRESETS)}")
-            model = MODEL_PRESETS[preset]()
+        model = _joint_table(origin, data, "model", path)
+        # the robot the runs meet, when it is not the model the laws are designed on
+        plant = _joint_table(origin, data, "plant", path) if "plant" in data else model
 
         contact_table = _table(origin, data, "contact", "contact")
         base_contact = (_renamed_key(origin, _keyed(contact_table, "contact"), "load_gain", "lever_arm",
@@ -443,7 +432,7 @@ class Scenario:
             if any(r.label == label for r in runs):
                 raise _fail(origin, f"{p}.label", label, "a label no other run has")
             parsed = parse_controller(origin, base_type, base_controller, run.get("controller", {}),
-                                      f"{p}.controller", model)
+                                      f"{p}.controller", model)   # designed on [model]
             contact = None
             if base_contact is not None or "contact" in run:
                 own = _renamed_key(origin, _keyed(_table(origin, run, "contact", f"{p}.contact") or {},
@@ -469,7 +458,7 @@ class Scenario:
                 contact=contact,
                 duration=(_number(origin, run, "duration", f"{p}.duration", positive=True)
                           if "duration" in run else duration),
-                external_force=force, design=parsed.design, model=model,
+                external_force=force, design=parsed.design, model=plant,
             ))
         sensors = _table(origin, data, "sensors", "sensors") or {}
         _only_keys(origin, sensors, "sensors", {"position", "force"})
@@ -490,7 +479,7 @@ class Scenario:
         return cls(
             name=name, title=_text(origin, head, "title", "scenario.title"),
             source=_source(origin, head, path), duration=duration,
-            model=model, runs=tuple(runs),
+            model=plant, runs=tuple(runs),
             checks=_checks(origin, data, runs), plot_until=plot_until, panels=panels,
             figure_title=figure_title, position_sensor=position_sensor, force_sensor=force_sensor,
             x0=x0, dt=dt, path=path, friction=friction,
@@ -551,6 +540,26 @@ class Scenario:
         return FigureSpec(self.name, "runs", {"runs": runs, "panels": self.panels,
                                               "title": self.figure_title or self.title,
                                               "plot_until": self.plot_until})
+
+
+def _joint_table(origin: str, data: Mapping[str, Any], key: str, path: Path | None) -> TwoMassJoint:
+    """The joint of ``[model]`` or ``[plant]``: a preset, or a model file relative to the scenario."""
+    table = _table(origin, data, key, key, required=True)
+    _only_keys(origin, table, key, {"preset", "file"})
+    if "file" in table:
+        # a model file (as `forcekit identify --out` writes), relative to the scenario
+        from ..models import load_model
+
+        if "preset" in table:
+            raise _fail(origin, key, dict(table), "either preset or file, not both")
+        model_path = Path(_text(origin, table, "file", f"{key}.file"))
+        if not model_path.is_absolute() and path is not None:
+            model_path = Path(path).parent / model_path
+        return load_model(model_path)
+    preset = _text(origin, table, "preset", f"{key}.preset")
+    if preset not in MODEL_PRESETS:
+        raise _fail(origin, f"{key}.preset", preset, f"one of {', '.join(MODEL_PRESETS)}")
+    return MODEL_PRESETS[preset]()
 
 
 def _with_world(origin: str, where: str, spec: RunSpec) -> RunSpec:
