@@ -9,6 +9,17 @@ a flight log that survives a crash (:func:`read_log`).  Identification
 experiments run through the same loop: :func:`run_excitation` plays an
 excitation as torque or as references of the robot's own servo
 (:class:`ServoJoint`) and records the data set ``forcekit identify`` reads.
+
+A robot in another process is one more backend: :class:`UdpBackend` talks to a
+:class:`RobotServer` (``forcekit robot-sim``) over the small binary protocol of
+:func:`encode`/:func:`decode` (:class:`Hello`, :class:`State`, :class:`Order`,
+:class:`Bye`), the robot keeping its own watchdog; with ``clock='locked'`` the
+robot advances one period per command and a run is deterministic.
+
+References
+----------
+Franka Robotics, libfranka: the Franka Control Interface (FCI); KUKA Fast
+Research Interface (FRI); ABB Externally Guided Motion (EGM).
 """
 
 from .._core.lazy import lazy_attributes
@@ -17,8 +28,12 @@ from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._protocol import (PROTOCOL_VERSION, Bye, Hello, LinkError, MalformedPacket, Mode, Order,
+                        PeerUnreachable, RobotLost, RobotStopped, State, Status, decode, encode)
+from ._robot import RobotServer
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 from ._servo import SERVO_MODES, ServoJoint
+from ._udp import UdpBackend
 
 # the excitation runner loads forcekit.identification: on first use
 _LAZY = {name: "._excite" for name in ("run_excitation", "ExcitationRun", "ExcitationLaw",
@@ -28,4 +43,7 @@ __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log", "ServoJoint", "SERVO_MODES", *_LAZY]
+           "FlightLog", "read_log",
+           "RobotServer", "UdpBackend", "PROTOCOL_VERSION", "Hello", "State", "Order", "Bye",
+           "Mode", "Status", "encode", "decode", "MalformedPacket", "LinkError", "PeerUnreachable",
+           "RobotLost", "RobotStopped", "ServoJoint", "SERVO_MODES", *_LAZY]
