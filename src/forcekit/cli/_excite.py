@@ -48,7 +48,8 @@ _EXCITE_FLAGS = {"amplitude": "--amplitude", "dominating_frequency": "--frequenc
                  "force": "--force-limit", "position": "--position-limits",
                  "velocity": "--velocity-limit", "kp": "--kp", "kv": "--kv", "ki": "--ki",
                  "velocity_filter": "--velocity-filter", "stale_cycles": "--stale-cycles",
-                 "missed_deadlines": "--missed-deadlines", "clock": "--clock", "limit": "--torque-limit"}
+                 "missed_deadlines": "--missed-deadlines", "clock": "--clock", "limit": "--torque-limit",
+                 "backend": "--backend"}
 
 
 def build_excitation(signal: str, duration: float, Ts: float, given: dict[str, Any]):
@@ -78,17 +79,22 @@ def build_excitation(signal: str, duration: float, Ts: float, given: dict[str, A
         return getattr(ident, signal)(duration, Ts, **kwargs)
 
 
-def excitation_backend(target: str, run: str | None):
-    """(the in-process robot of ``SCENARIO_OR_MODEL``, its default torque limit (Nm), a label).
+def excitation_backend(target: str, run: str | None, url: str | None = None,
+                       clock: str = "simulated"):
+    """(the robot, its default torque limit (Nm), a label) for ``SCENARIO_OR_MODEL``.
 
-    A registered scenario or a scenario file: the simulated joint of its run
-    ``run`` (default the first), the world ``forcekit run`` would meet; a model
-    file (``forcekit identify --out``, ``forcekit.models.save_model``): that
-    joint alone, free.
+    Without ``url`` the robot is in process: for a registered scenario or a
+    scenario file the simulated joint of its run ``run`` (default the first),
+    the world ``forcekit run`` would meet; for a model file (``forcekit identify
+    --out``, ``forcekit.models.save_model``) that joint alone, free.  With
+    ``url`` (``udp://HOST:PORT``) it is the robot there (``forcekit robot-sim``
+    serving that world), as ``forcekit run --backend`` builds it; the target
+    then gives the default torque limit and the label.
     """
     from .._core.io import read_toml
     from ..runtime import SimulatedJoint
     from ..studies import load_scenario
+    from ._robot import run_backend
 
     path = Path(target)
     if path.suffix.lower() == ".toml" and path.is_file():
@@ -98,7 +104,11 @@ def excitation_backend(target: str, run: str | None):
 
             if run is not None:
                 raise ParameterError(f"--run = {run!r}: {target} is a model file, which has no runs")
-            return SimulatedJoint(load_model(path)), math.inf, f"model {path.name}"
+            model = load_model(path)
+            where = f"model {path.name}" + (f" at {url}" if url is not None else "")
+            if url is None and clock != "locked":
+                return SimulatedJoint(model), math.inf, where
+            return run_backend(url, clock, None, None), math.inf, where
     sc = load_scenario(target)
     runs = {r.label: r for r in getattr(sc, "runs", ())}
     if not runs:
@@ -108,7 +118,8 @@ def excitation_backend(target: str, run: str | None):
         raise ParameterError(f"--run = {run!r}: expected one of {', '.join(map(repr, runs))}")
     spec = runs[run] if run is not None else next(iter(runs.values()))
     torque_limit = float(getattr(spec.controller, "torque_limit", math.inf))
-    return SimulatedJoint(sc.model, **sc.world(spec)), torque_limit, f"{sc.name} / {spec.label}"
+    where = f"{sc.name} / {spec.label}" + (f" at {url}" if url is not None else "")
+    return run_backend(url, clock, sc, spec), torque_limit, where
 
 
 @app.command("excite")
@@ -152,8 +163,13 @@ def excite_command(
     Ts: Annotated[float, typer.Option("--Ts", help="Period (s) of the loop and the data.")] = 0.005,
     run: Annotated[Optional[str], typer.Option("--run", help="The scenario run whose world is used.")] = None,
     clock: Annotated[str, typer.Option(
-        "--clock", metavar="{realtime,simulated}",
-        help="Keep the wall-clock schedule, or step as fast as possible.")] = "realtime",
+        "--clock", metavar="{realtime,simulated,locked}",
+        help="realtime: keep the wall-clock schedule; simulated: step the in-process joint as fast "
+             "as possible; locked: a --backend robot advancing one period per command.")] = "realtime",
+    backend: Annotated[Optional[str], typer.Option(
+        "--backend", metavar="udp://HOST:PORT",
+        help="The robot over UDP (forcekit robot-sim serving SCENARIO_OR_MODEL's world) instead "
+             "of the in-process joint; references then use the servo on this side of the link.")] = None,
     log: Annotated[Optional[Path], typer.Option(
         "--log", callback=_new_log_option, help="Also write a flight log (a new file).")] = None,
     torque: Annotated[Optional[str], typer.Option(
@@ -186,8 +202,8 @@ def excite_command(
     with _errors_exit_2(), flags_named(_EXCITE_FLAGS):
         if as_ not in _UNIT:
             raise ParameterError(f"--as = {as_!r}: expected torque, position or velocity")
-        if clock not in ("realtime", "simulated"):
-            raise ParameterError(f"--clock = {clock!r}: expected realtime or simulated")
+        if clock not in ("realtime", "simulated", "locked"):
+            raise ParameterError(f"--clock = {clock!r}: expected realtime, simulated or locked")
         excitation = build_excitation(signal, duration, Ts, {
             "--amplitude": amplitude, "--frequency": frequency, "--clock-period": clock_period,
             "--offset": offset, "--method": method, "--seed": seed, "--start": start,
@@ -199,14 +215,14 @@ def excite_command(
                                  "expected --as position or velocity")
         force_limit = _limit("--force-limit", force, DEFAULT_FORCE_LIMIT)
         torque_given = _limit("--torque-limit", torque, math.nan)
-        backend, default_torque, where = excitation_backend(target, run)
+        robot, default_torque, where = excitation_backend(target, run, backend, clock)
         limits = SafetyLimits(torque=default_torque if math.isnan(torque_given) else torque_given,
                               torque_rate=torque_rate, force=force_limit,
                               position=_limits_range(position), velocity=velocity)
         if not math.isfinite(limits.torque):
             _warn_off("--torque-limit", "the torque is not saturated"
                       + (" by the supervisor" if as_ == "torque" else " by the servo"))
-        result = run_excitation(backend, excitation, as_=as_, limits=limits, clock=clock, log=log,
+        result = run_excitation(robot, excitation, as_=as_, limits=limits, clock=clock, log=log,
                                 out=out, overwrite=overwrite, servo=gains or None,
                                 meta={"target": where})
     doc = result.to_dict()
