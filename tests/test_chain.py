@@ -141,9 +141,9 @@ class Chain:
 
 def run_chain(chain: Chain, clock: list[str]) -> Chain:
     """excite -> identify -> design -> certify (x2) -> run (both runs of chain-run.toml)."""
-    chain("excite", "excite", "chain-robot.toml", *EXCITE, *clock, "--out", "data.csv")
-    chain("identify", "identify", "data.csv", "--structure", "two-mass", "--output", "position",
-          "--out", "chain-ident")
+    chain("excite", "excite", "chain-robot.toml", *EXCITE, *clock, "--out", "excitation")
+    chain("identify", "identify", "excitation/data.csv", "--structure", "two-mass",
+          "--output", "position", "--out", "chain-ident")
     chain("design", "design", "impedance", *DESIGN)
     chain("separation", "certify", "separation", *DESIGN)
     chain("popov", "certify", "popov", *DESIGN)
@@ -259,15 +259,15 @@ def test_the_chain_over_the_robot_process(in_process, tmp_path):
     robot = RobotProcess(tmp_path, "chain-robot.toml")
     try:
         chain("excite", "excite", "chain-robot.toml", *EXCITE, "--backend", robot.url,
-              "--clock", "locked", "--out", "data.csv")
+              "--clock", "locked", "--out", "excitation")
         assert robot.wait()["status"] == "ended"
     finally:
         robot.close()
     # the robot process and the in-process joint: the same record, to the last bit
-    same = (tmp_path / "data.csv").read_text().splitlines()[1:]
-    assert same == (in_process.folder / "data.csv").read_text().splitlines()[1:]
-    for key, args in (("identify", ["identify", "data.csv", "--structure", "two-mass", "--output",
-                                    "position", "--out", "chain-ident"]),
+    same = (tmp_path / "excitation" / "data.csv").read_text().splitlines()[1:]
+    assert same == (in_process.folder / "excitation" / "data.csv").read_text().splitlines()[1:]
+    for key, args in (("identify", ["identify", "excitation/data.csv", "--structure", "two-mass",
+                                    "--output", "position", "--out", "chain-ident"]),
                       ("design", ["design", "impedance", *DESIGN]),
                       ("separation", ["certify", "separation", *DESIGN]),
                       ("popov", ["certify", "popov", *DESIGN])):

@@ -102,13 +102,13 @@ def test_one_flag_one_quantity_across_commands():
 def test_out_is_a_folder_in_every_command():
     with_out = {name: _visible_flags(c)["--out"] for name, c in COMMANDS.items()
                 if "--out" in _visible_flags(c)}
-    assert set(with_out) == {"simulate", "reproduce", "map", "identify"}
+    assert set(with_out) == {"simulate", "reproduce", "map", "identify", "excite"}
     for name, param in with_out.items():
         assert param.metavar == "DIR" and "Folder" in param.help, name
 
 
 def test_every_command_that_writes_takes_overwrite():
-    for name in ("simulate", "reproduce", "map", "identify", "run", "log", "certify popov"):
+    for name in ("simulate", "reproduce", "map", "identify", "excite", "run", "log", "certify popov"):
         assert "--overwrite" in _visible_flags(COMMANDS[name]), name
 
 

@@ -17,7 +17,7 @@ from forcekit.identification import (Excitation, IODataset, TwoMassPEM, chirp, m
                                      open_loop_response, prbs, ramp, sinusoid, step)
 from forcekit.models import ContactSpring, TwoMassJoint, irb2000_joint1, save_model
 from forcekit.runtime import (SafetyLimits, ServoJoint, SimulatedJoint, run_excitation, run_loop)
-from forcekit.runtime._excite import ExcitationLaw
+from forcekit.runtime import ExcitationLaw
 from forcekit.signals import Steps
 
 TS = 0.005
@@ -243,30 +243,36 @@ def model_file(joint, tmp_path_factory):
 
 
 def test_forcekit_excite_writes_the_data_and_reports(model_file, tmp_path):
-    out = tmp_path / "d.csv"
+    out = tmp_path / "exp"
     r = invoke("excite", str(model_file), "--signal", "chirp", "--amplitude", "0.3", "--f0", "1",
                "--f1", "20", "--duration", "2", "--clock", "simulated", "--torque-limit", "0.6",
                "--out", str(out), "--json")
     assert r.exit_code == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["status"] == "completed" and doc["samples"] == 400 and doc["signal"] == "chirp"
-    assert doc["data"] == str(out) and doc["torque_range"][1] == pytest.approx(0.3, rel=1e-3)
-    data = load_identification_data(out, output="position")
+    assert doc["data"] == str(out / "data.csv") and doc["torque_range"][1] == pytest.approx(0.3, rel=1e-3)
+    data = load_identification_data(out / "data.csv", output="position")
     assert data.N == 400
+    r = invoke("excite", str(model_file), "--signal", "prbs", "--amplitude", "0.3", "--duration", "1",
+               "--clock", "simulated", "--out", str(out), "--format", "parquet")
+    assert r.exit_code == 0, r.stderr
+    assert load_identification_data(out / "data.parquet", output="force").N == 200
 
 
 def test_forcekit_excite_position_reference_and_protective_stop(model_file, tmp_path):
     r = invoke("excite", str(model_file), "--signal", "sinusoid", "--amplitude", "0.5",
                "--frequency", "1", "--duration", "1", "--as", "position", "--kp", "8",
-               "--clock", "simulated", "--torque-limit", "1", "--out", str(tmp_path / "p.csv"),
+               "--clock", "simulated", "--torque-limit", "1", "--out", str(tmp_path / "p"),
                "--json")
     assert r.exit_code == 0, r.stderr
     assert json.loads(r.stdout)["mode"] == "position"
     r = invoke("excite", str(model_file), "--signal", "step", "--amplitude", "0.6", "--duration", "5",
-               "--position-limits=-1:1", "--clock", "simulated", "--out", str(tmp_path / "s.csv"),
+               "--position-limits=-1:1", "--clock", "simulated", "--out", str(tmp_path / "s"),
                "--json")
     assert r.exit_code == 1, r.stderr
-    assert json.loads(r.stdout)["fault"]["kind"] == "position limit"
+    doc = json.loads(r.stdout)
+    assert doc["fault"]["kind"] == "position limit" and doc["samples"] < 1000
+    assert load_identification_data(tmp_path / "s" / "data.csv", output="position").N == doc["samples"]
 
 
 def _free_udp_port() -> int:
@@ -282,6 +288,7 @@ def _free_udp_port() -> int:
     (["--signal", "prbs", "--amplitude", "-1"], "--amplitude = -1"),
     (["--signal", "prbs", "--amplitude", "0.1", "--as", "force"], "--as = 'force'"),
     (["--signal", "prbs", "--amplitude", "0.1", "--kp", "3"], "servo gains with --as torque"),
+    (["--signal", "prbs", "--amplitude", "0.1", "--format", "xlsx"], "--format = 'xlsx'"),
     (["--signal", "prbs", "--amplitude", "0.1", "--backend", "tcp://x", "--clock", "realtime"],
      "expected udp://HOST:PORT"),
     (["--signal", "prbs", "--amplitude", "0.1", "--clock", "locked"], "--clock locked"),
@@ -289,7 +296,7 @@ def _free_udp_port() -> int:
       "--position-limits=-0.5:0.5"], "outside the position limits"),
 ])
 def test_forcekit_excite_bad_input_exits_2_and_writes_nothing(model_file, tmp_path, args, message):
-    out = tmp_path / "d.csv"
+    out = tmp_path / "exp"
     r = invoke("excite", str(model_file), "--duration", "0.5", "--clock", "simulated",
                "--out", str(out), *args)
     assert r.exit_code == 2, r.stdout
@@ -297,20 +304,26 @@ def test_forcekit_excite_bad_input_exits_2_and_writes_nothing(model_file, tmp_pa
 
 
 def test_forcekit_excite_an_unreachable_robot_exits_2(model_file, tmp_path):
-    out = tmp_path / "d.csv"
+    out = tmp_path / "exp"
     r = invoke("excite", str(model_file), "--signal", "prbs", "--amplitude", "0.1", "--duration",
                "0.5", "--clock", "locked", "--backend", f"udp://127.0.0.1:{_free_udp_port()}",
                "--out", str(out))
     assert r.exit_code == 2 and "unreachable peer" in r.stderr and not out.exists()
 
 
-def test_an_existing_data_file_is_not_replaced_without_overwrite(model_file, tmp_path):
-    out = tmp_path / "d.csv"
-    out.write_text("mine")
+def test_existing_data_is_replaced_only_when_asked_and_only_forcekit_s(model_file, tmp_path):
     args = ("excite", str(model_file), "--signal", "step", "--amplitude", "0.1", "--duration",
-            "0.1", "--clock", "simulated", "--out", str(out))
-    r = invoke(*args)
-    assert r.exit_code == 2 and out.read_text() == "mine"
-    assert invoke(*args, "--overwrite").exit_code == 0
-    assert load_identification_data(out, output="position").N == 20
-    assert math.isfinite(load_identification_data(out, output="force").y[0, 0])
+            "0.1", "--clock", "simulated")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "data.csv").write_text("mine")
+    for extra in ((), ("--overwrite",)):
+        r = invoke(*args, "--out", str(mine), *extra)
+        assert r.exit_code == 2 and "data.csv exists" in r.stderr
+    assert (mine / "data.csv").read_text() == "mine"
+    ours = tmp_path / "ours"
+    assert invoke(*args, "--out", str(ours)).exit_code == 0
+    assert invoke(*args, "--out", str(ours)).exit_code == 2
+    assert invoke(*args, "--out", str(ours), "--overwrite").exit_code == 0
+    assert load_identification_data(ours / "data.csv", output="position").N == 20
+    assert math.isfinite(load_identification_data(ours / "data.csv", output="force").y[0, 0])

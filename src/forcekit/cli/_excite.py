@@ -13,8 +13,7 @@ from rich.table import Table
 
 from .._core.errors import ParameterError
 
-from ._base import (OverwriteOption, _console, _errors_exit_2, _fmt, _plain, app, flags_named,
-                    output_file_option)
+from ._base import OverwriteOption, _console, _errors_exit_2, _fmt, _plain, app, flags_named
 from ._runtime import DEFAULT_FORCE_LIMIT, _limit, _limits_range, _new_log_option, _warn_off
 
 #: The signal options of each generator of forcekit.identification: flag -> keyword.
@@ -38,6 +37,7 @@ _REQUIRED = {"prbs": ("--amplitude",), "step": ("--amplitude",), "ramp": ("--slo
              "sinusoid": ("--amplitude", "--frequency"), "chirp": ("--amplitude", "--f0", "--f1"),
              "multisine": ("--amplitude", "--f-min", "--f-max")}
 _UNIT = {"torque": "Nm", "position": "rad", "velocity": "rad/s"}
+_FORMATS = ("csv", "parquet", "mat")
 # the generators' and the limits' parameter names -> the flags (errors name what was typed)
 _EXCITE_FLAGS = {"amplitude": "--amplitude", "dominating_frequency": "--frequency",
                  "frequency": "--frequency", "clock_period": "--clock-period", "offset": "--offset",
@@ -133,9 +133,10 @@ def excite_command(
         help="The excitation (forcekit.identification's generators).")],
     duration: Annotated[float, typer.Option("--duration", help="Length (s), a whole number of periods.")],
     out: Annotated[Path, typer.Option(
-        "--out", metavar="DATA", callback=output_file_option,
-        help="The data set (.csv, .parquet or .mat): input torque (Nm, applied), outputs position "
-             "(rad) and force (N), time, Ts; read by forcekit identify.")],
+        "--out", metavar="DIR",
+        help="Folder (created) for DIR/data.csv (or .parquet, .mat: --format), the data set "
+             "forcekit identify reads: input torque (Nm, applied), outputs position (rad) and "
+             "force (N), time, Ts.")],
     as_: Annotated[str, typer.Option(
         "--as", metavar="{torque,position,velocity}",
         help="The signal is a motor torque, or a position/velocity reference of the robot's own "
@@ -184,9 +185,14 @@ def excite_command(
         "--position-limits", metavar="LOW:HIGH", help="Allowed motor position window (rad).")] = None,
     velocity: Annotated[float, typer.Option(
         "--velocity-limit", help="Protective stop above this motor speed (rad/s).")] = math.inf,
-    kp: Annotated[Optional[float], typer.Option("--kp", help="Servo position gain (1/s); default 10.")] = None,
-    kv: Annotated[Optional[float], typer.Option("--kv", help="Servo velocity gain (Nm s/rad); default 0.1.")] = None,
-    ki: Annotated[Optional[float], typer.Option("--ki", help="Servo velocity integral gain (Nm/rad); default 0.5.")] = None,
+    kp: Annotated[Optional[float], typer.Option(
+        "--kp", help="Servo position gain (1/s); default 10.")] = None,
+    kv: Annotated[Optional[float], typer.Option(
+        "--kv", help="Servo velocity gain (Nm s/rad); default 0.1.")] = None,
+    ki: Annotated[Optional[float], typer.Option(
+        "--ki", help="Servo velocity integral gain (Nm/rad); default 0.5.")] = None,
+    data_format: Annotated[str, typer.Option(
+        "--format", metavar="{csv,parquet,mat}", help="The data file's type.")] = "csv",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     overwrite: OverwriteOption = False,
 ) -> None:
@@ -197,9 +203,16 @@ def excite_command(
     to the end, 1 after a protective stop (the data up to the stop are written),
     2 on bad input (nothing moved).
     """
-    from ..runtime import SafetyLimits, run_excitation
+    from .._core.io import join_under, output_folder
+    from ..runtime import SafetyLimits, run_excitation, write_dataset
 
     with _errors_exit_2(), flags_named(_EXCITE_FLAGS):
+        if data_format not in _FORMATS:
+            raise ParameterError(f"--format = {data_format!r}: expected csv, parquet or mat")
+        name = f"data.{data_format}"
+        with output_folder(out, overwrite=overwrite, names=(name,)):
+            pass                         # refused now, before anything moves, if it may not be written
+        data_file = join_under(out, name)
         if as_ not in _UNIT:
             raise ParameterError(f"--as = {as_!r}: expected torque, position or velocity")
         if clock not in ("realtime", "simulated", "locked"):
@@ -223,9 +236,10 @@ def excite_command(
             _warn_off("--torque-limit", "the torque is not saturated"
                       + (" by the supervisor" if as_ == "torque" else " by the servo"))
         result = run_excitation(robot, excitation, as_=as_, limits=limits, clock=clock, log=log,
-                                out=out, overwrite=overwrite, servo=gains or None,
-                                meta={"target": where})
-    doc = result.to_dict()
+                                servo=gains or None, meta={"target": where})
+        with output_folder(out, overwrite=overwrite):
+            write_dataset(result.data, data_file)
+    doc = dict(result.to_dict(), data=str(data_file))
     doc["target"] = where
     if as_json:
         typer.echo(json.dumps(_plain(doc), allow_nan=False))
