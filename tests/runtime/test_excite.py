@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import threading
 
 import numpy as np
 import pytest
@@ -124,6 +125,27 @@ def test_the_servo_is_the_drive_limits_and_a_stop_writes_no_reference(joint):
     np.testing.assert_array_equal(servo.references, 2.0)
     # the stop let go: zero torque written to the joint (one period), then its stop()
     assert inner.stopped and inner.states.shape[0] == 201
+
+
+def test_references_over_the_link_give_the_in_process_record(joint):
+    # A robot across UDP (locked clock) takes torques; the servo runs on this side of the
+    # link and the record is the in-process one to the last bit.
+    from forcekit.runtime import RobotServer, UdpBackend
+
+    exc = step(1.0, TS, amplitude=1.0)
+    server = RobotServer(SimulatedJoint(joint), host="127.0.0.1", port=0, clock="locked", runs=1)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        remote = run_excitation(UdpBackend(server.url, clock="locked"), exc, as_="position",
+                                clock="locked", limits=SafetyLimits(torque=1.0))
+    finally:
+        thread.join(5.0)
+        server.close()
+    local = _excite(joint, exc, as_="position", limits=SafetyLimits(torque=1.0))
+    assert remote.completed and server.report()["status"] == "ended"
+    np.testing.assert_array_equal(remote.data.u, local.data.u)
+    np.testing.assert_array_equal(remote.data.y, local.data.y)
 
 
 # --- the data file that `forcekit identify` reads -----------------------------------------------
