@@ -26,10 +26,14 @@ from .._core.lazy import lazy_attributes
 
 from ._backend import RobotBackend, SimulatedJoint
 from ._group import JointGroup
+from ._inject import FAULT_KINDS, InjectedFault, SensorFaults, parse_fault, parse_faults
 from ._log import FlightLog, FlightRecorder, read_log
 from ._loop import LOG_COLUMNS, LOG_UNITS, LoopReport, log_columns, run_loop
+from ._parameters import (DEFAULT_RAMP_PERIODS, Change, ParameterChannel, Schedule, parse_change,
+                          run_time_parameters)
 from ._protocol import (PROTOCOL_VERSION, Bye, Hello, LinkError, MalformedPacket, Mode, Order,
                         PeerUnreachable, RobotLost, RobotStopped, State, Status, decode, encode)
+from ._relay import Impairment, LossyRelay
 from ._robot import RobotServer
 from ._safety import DROPOUT_CODES, FAULT_CODES, Fault, SafetyLimits, Supervisor
 from ._servo import SERVO_MODES, ServoJoint
@@ -43,7 +47,10 @@ __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
 __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", "RobotBackend",
            "SimulatedJoint", "JointGroup",
            "SafetyLimits", "Fault", "Supervisor", "FAULT_CODES", "DROPOUT_CODES", "FlightRecorder",
-           "FlightLog", "read_log",
+           "FlightLog", "read_log", "SensorFaults", "InjectedFault", "FAULT_KINDS", "parse_fault",
+           "parse_faults", "LossyRelay", "Impairment",
+           "ParameterChannel", "Schedule", "Change", "parse_change",
+           "run_time_parameters", "DEFAULT_RAMP_PERIODS",
            "RobotServer", "UdpBackend", "PROTOCOL_VERSION", "Hello", "State", "Order", "Bye",
            "Mode", "Status", "encode", "decode", "MalformedPacket", "LinkError", "PeerUnreachable",
            "RobotLost", "RobotStopped", "ServoJoint", "SERVO_MODES", *_LAZY]

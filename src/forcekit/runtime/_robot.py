@@ -108,7 +108,7 @@ class RobotServer:
         The UDP port; 0 lets the system choose (:attr:`address` tells which).
     peer : str, optional
         ``"HOST[:PORT]"``: the only controller accepted.  Default: the first address
-        that sends a valid HELLO (kept until the server closes).
+        that sends a valid HELLO, the only one accepted until its run is over.
     clock : {'locked', 'realtime'}
         One period per command packet, or one per ``Ts`` of wall time.
     watchdog : float, optional
@@ -219,10 +219,24 @@ class RobotServer:
                 self._serve_once(time.perf_counter())
         except OSError:
             if not self._closed.is_set():       # the socket closed under us by close(): done
+                self._crashed()
                 raise
+        except KeyboardInterrupt:
+            raise                               # Ctrl-C: the run ends below, braking
+        except BaseException:
+            self._crashed()
+            raise
         finally:
             with self._lock:
                 self._finish_run()
+
+    def _crashed(self) -> None:
+        """The serving loop itself failed: the robot stops, and says so."""
+        import traceback
+
+        with self._lock:
+            if not self._over:
+                self._fault("the robot's server failed: " + traceback.format_exc(limit=3))
 
     def close(self) -> None:
         """Stop serving, brake the robot if a run is on, and close the socket."""
@@ -261,7 +275,7 @@ class RobotServer:
         self._sock.settimeout(max(0.0, min(self._next_wake(now) - now, _POLL)))
         try:
             data, address = self._sock.recvfrom(MAX_PACKET + 1)
-        except TimeoutError:
+        except (TimeoutError, BlockingIOError):    # a deadline is due (timeout 0: non-blocking)
             data = None
         except ConnectionError:        # an ICMP error of an earlier send (the peer is gone)
             data = None
@@ -350,6 +364,7 @@ class RobotServer:
         self._last_command = self._last_heard = now
         self._next_step, self._over, self._stopped = None, False, False
         self._position = self._force = np.full(n, np.nan)
+        self._measured: int | None = None       # the cycle of the last fresh measurement
         self._wrench = np.full(6, np.nan) if self._layout.wrench else None
         try:
             if hello.mode is not Mode.TORQUE:
@@ -448,17 +463,25 @@ class RobotServer:
     def _measure_and_send(self, ack: int) -> None:
         m, lay = self._m, self._layout
         m[:] = np.nan
+        fresh = True
         try:
-            self.backend.read(m)
+            fresh = self.backend.read(m) is not False
         except Exception as exc:                  # noqa: BLE001
             self._fault(f"{type(exc).__name__} reading cycle {self.cycle}: {exc}")
+        if not fresh and self._measured is not None:
+            # no fresh measurement (a sensor dropout): the last one again, as of its own cycle,
+            # which the controller's backend takes as stale (not advanced)
+            self._send_state(ack=ack, cycle=self._measured)
+            return
+        self._measured = self.cycle
         self._position = m[lay.position].copy()
         self._force = m[lay.force].copy()
         self._wrench = m[lay.wrench_slice].copy() if lay.wrench else None
         self._send_state(ack=ack)
 
-    def _send_state(self, ack: int) -> None:
-        self._state_bytes = encode(State(sequence=self.cycle, time=self.cycle * self._hello.Ts,
+    def _send_state(self, ack: int, cycle: int | None = None) -> None:
+        cycle = self.cycle if cycle is None else cycle
+        self._state_bytes = encode(State(sequence=cycle, time=cycle * self._hello.Ts,
                                          position=self._position, force=self._force, ack=ack,
                                          status=self.status, wrench=self._wrench))
         self._send(self._state_bytes)
@@ -515,3 +538,5 @@ class RobotServer:
         self._stop_backend()
         self._over = True
         self.runs_done += 1
+        if self._peer_fixed is None:
+            self.peer = None            # a learned peer serves its run; the next HELLO names the next
