@@ -311,3 +311,22 @@ def test_a_robot_serves_one_controller_per_run(fig54):
         second.start(Ts, 5)
         assert second.read(m) and robot.cycle == 0 and robot.status is Status.OK
         second.stop()
+
+
+@pytest.mark.parametrize("mode", ["position", "velocity"])
+def test_a_reference_backend_is_never_sent_a_zero_reference_on_stopping(mode, monkeypatch):
+    # a zero position (or velocity) reference is a place to go, not a stop: only stop() is called
+    from forcekit.runtime._loop import _safe_stop
+
+    backend = UdpBackend("udp://127.0.0.1:9", mode=mode)
+    calls = []
+    monkeypatch.setattr(backend, "write", lambda value: calls.append(("write", value)))
+    monkeypatch.setattr(backend, "stop", lambda: calls.append(("stop",)))
+    assert backend.command_mode == mode
+    assert _safe_stop(backend, False) == {}
+    assert calls == [("stop",)]
+    torque = UdpBackend("udp://127.0.0.1:9")
+    monkeypatch.setattr(torque, "write", lambda value: calls.append(("write", value)))
+    monkeypatch.setattr(torque, "stop", lambda: calls.append(("stop",)))
+    _safe_stop(torque, False)
+    assert calls[1:] == [("write", 0.0), ("stop",)]

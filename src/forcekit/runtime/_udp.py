@@ -110,6 +110,8 @@ class UdpBackend(RobotBackend):
                                           and value > 0):
                 raise ParameterError(f"{name} = {value!r}: expected a time > 0 s")
         self.clock, self.n_joints, self.wrench, self.mode = clock, n_joints, wrench, _MODES[mode]
+        # what write() sends: with references the loop's stop must not write a zero (a place to go)
+        self.command_mode = mode
         self._timeout_given, self.connect_timeout = timeout, float(connect_timeout)
         self._layout = SignalLayout(n_joints, wrench=wrench)
         self.counts = dict.fromkeys(("sent", "received", "malformed", "old", "duplicate"), 0)
