@@ -25,6 +25,12 @@ from ._observer_laws import (
     load_compensation,
 )
 from ._load_observer import LoadObserverDesign, load_observer
+from ._compensation import (
+    Compensated,
+    FrictionCompensation,
+    ResolverCompensation,
+    correct_position,
+)
 
 __all__ = [
     "Controller",
@@ -66,6 +72,10 @@ __all__ = [
     "LoadObserverDesign",
     "load_observer",
     "load_compensation",
+    "Compensated",
+    "ResolverCompensation",
+    "FrictionCompensation",
+    "correct_position",
 ]
 
 from ._tuning import TuningResult, dominant_damping_ratio, tune_weights  # noqa: E402

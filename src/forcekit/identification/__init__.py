@@ -127,3 +127,13 @@ __all__ += [
     "RigidJointIDIM", "RigidJointModel", "EMPSRecord", "load_emps", "simulate_emps",
     "simulate_rigid_closed_loop", "ClosedLoopSimulation",
 ]
+
+# chapter 7: resolver ripple and friction from dedicated runs
+from ._resolver import (  # noqa: E402
+    ResolverRipple,
+    ResolverRippleEstimator,
+    differentiated_velocity,
+    velocity_ripple,
+)
+
+__all__ += ["ResolverRipple", "ResolverRippleEstimator", "differentiated_velocity", "velocity_ripple"]
