@@ -137,3 +137,12 @@ from ._resolver import (  # noqa: E402
 )
 
 __all__ += ["ResolverRipple", "ResolverRippleEstimator", "differentiated_velocity", "velocity_ripple"]
+
+from ._friction_id import (  # noqa: E402
+    ConstantVelocityFriction,
+    CoulombViscous,
+    RampFriction,
+    TorqueRampFriction,
+)
+
+__all__ += ["TorqueRampFriction", "RampFriction", "ConstantVelocityFriction", "CoulombViscous"]
