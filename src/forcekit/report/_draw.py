@@ -37,6 +37,8 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "passivity": ("._passivity_figures", "plot_admittance"),
     "readings": ("._reading_figures", "plot_readings"),
     "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
+    "resolver": ("._chapter7_figures", "plot_resolver"),
+    "friction-identified": ("._chapter7_figures", "plot_friction_identified"),
 }
 
 
