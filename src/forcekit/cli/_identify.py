@@ -25,6 +25,8 @@ _IDENTIFY_STRUCTURES = {
     "armax": None,
     "two-mass": ("._greybox", "TwoMassPEM"),
     "rigid-friction": ("._idim", "RigidJointIDIM"),
+    "resolver": ("._resolver", "ResolverRippleEstimator"),
+    "friction-ramp": ("._friction_id", "TorqueRampFriction"),
 }
 _IDENTIFY_DEFAULT_ORDERS = {"arx": (4, 4, 0, 1), "armax": (4, 2, 2, 1)}   # ARMAX: Appendix B.1
 _TEXT_SUFFIXES = (".dat", ".txt", ".asc", ".tsv")
@@ -187,6 +189,15 @@ _PARAMETER_LABELS = {
         "Fc_pos": "Coulomb friction, moving up Fc+ (u)", "Fc_neg": "Coulomb friction, moving down Fc- (u)",
         "offset": "offset (u)",
     },
+    # sec. 7.1: the output is the measured position of a constant-velocity run
+    "resolver": {"a2": "ripple amplitude a2 of (7.2) (y)", "b2": "ripple phase b2 of (7.2) (rad)"},
+    # sec. 7.2, Fig 7.3: input torque ramp, output measured position
+    "friction-ramp": {
+        "breakaway": "break-away torque (u)", "stick": "torque where it sticks again (u)",
+        "coulomb": "Coulomb friction Fc, LS over the motion (u)",
+        "viscous": "viscous friction Fv (u s/y)", "inertia": "inertia J (u s^2/y)",
+        "stick_predicted": "stick torque predicted, Fc - rate J / Fv (u)",
+    },
 }
 _POLYNOMIAL_LABELS = {"a": "A(q) coefficient of q^-{i} (-)", "b": "B(q) coefficient of q^-{j} (y/u)",
                       "c": "C(q) coefficient of q^-{i} (-)"}
@@ -339,9 +350,11 @@ def identify_command(
     data: Annotated[Path, typer.Argument(metavar="DATA", help=".mat, .csv, .parquet or a text table "
                                                               "(.dat/.txt: whitespace columns).")],
     structure: Annotated[str, typer.Option(
-        "--structure", metavar="{arx,armax,two-mass,rigid-friction}",
+        "--structure", metavar="{arx,armax,two-mass,rigid-friction,resolver,friction-ramp}",
         help="Model structure: A y = B u(t-nk) [+ C e] (MATLAB's orders), the two-mass joint "
-             "(4.5) by grey-box PEM, or a rigid joint with friction by IDIM-LS.")],
+             "(4.5) by grey-box PEM, a rigid joint with friction by IDIM-LS, the resolver ripple "
+             "a2, b2 (7.2) of a constant-velocity run, or the break-away and stick levels of a "
+             "torque ramp (Fig 7.3).")],
     orders: Annotated[Optional[str], typer.Option(
         "--orders", metavar="NA,NB,NC,NK",
         help="arx/armax orders na,nb,nc,nk as MATLAB's (arx: nc = 0, or na,nb,nk); default 4,4,0,1 and "

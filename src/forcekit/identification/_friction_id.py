@@ -109,6 +109,8 @@ class TorqueRampFriction(Estimator):
     Attributes
     ----------
     levels_ : RampFriction
+    params_, std_ : dict
+        The levels of ``levels_`` by name (std NaN: the readings have no noise model).
     moving_ : slice
         The samples used for the least squares.
 
@@ -167,6 +169,9 @@ class TorqueRampFriction(Estimator):
             viscous=float(fv), inertia=float(J),
             stick_predicted=float(fc - rate * J / fv) if fv > 0 else math.nan,
             direction=direction, start_time=float((start - 1) * Ts), stop_time=float(stop * Ts))
+        self.params_ = {n: float(getattr(self.levels_, n))
+                        for n in ("breakaway", "stick", "coulomb", "viscous", "inertia", "stick_predicted")}
+        self.std_ = {n: math.nan for n in self.params_}      # read off thresholds: no variance model
         return self
 
     def score(self, data: Any) -> float:

@@ -134,6 +134,8 @@ class ResolverRippleEstimator(Estimator):
     Attributes
     ----------
     ripple_ : ResolverRipple
+    params_, std_ : dict
+        ``a2``, ``b2`` (``a{k}``, ``b{k}`` per harmonic) and their standard deviations (rad).
     trend_ : ndarray
         The estimated true angle at the samples (rad).
     n_samples_ : int
@@ -207,6 +209,9 @@ class ResolverRippleEstimator(Estimator):
             out.append((k, a, b))
             a_std.append(float(math.sqrt(max(0.0, ga @ C @ ga))))
             b_std.append(float(math.sqrt(max(0.0, gb @ C @ gb))) if a > 0 else math.inf)
+        self.params_ = {f"{n}{k}": float(x) for k, a, b in out for n, x in (("a", a), ("b", b))}
+        self.std_ = {f"{n}{k}": x for (k, _, _), sa, sb in zip(out, a_std, b_std)
+                     for n, x in (("a", sa), ("b", sb))}
         self.trend_ = q
         self.n_samples_ = int(qm.size)
         duration = (qm.size - 1) * Ts
