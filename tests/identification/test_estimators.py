@@ -18,9 +18,11 @@ from scipy import signal
 
 from forcekit import ForcekitError, ParameterError
 from forcekit import identification
-from forcekit.identification import (ARMAX, ARX, Estimator, IODataset, NotFittedError,
-                                     RigidJointIDIM, RigidJointModel, TwoMassPEM,
-                                     open_loop_response, save_polynomial_model, thesis_prbs)
+from forcekit.identification import (ARMAX, ARX, ConstantVelocityFriction, Estimator, IODataset,
+                                     NotFittedError, ResolverRippleEstimator, RigidJointIDIM,
+                                     RigidJointModel, TorqueRampFriction, TwoMassPEM,
+                                     fit_percent_value, open_loop_response, save_polynomial_model,
+                                     thesis_prbs)
 from forcekit.identification._arx import polynomial_model_to_mapping
 from forcekit.models import TwoMassJoint, irb2000_joint1
 
@@ -59,6 +61,46 @@ def _rigid_joint_data() -> IODataset:
     return IODataset(u=force + 0.5 * np.random.default_rng(4).standard_normal(q.size), y=q, Ts=Ts)
 
 
+def _resolver_data() -> np.ndarray:
+    from forcekit.models import PositionSensor
+
+    q = 0.3 + 20.0 * np.arange(400) * 5e-3
+    return PositionSensor(ripple=((2, 3e-3, 0.5),)).measure(q, 1e-4 * np.random.default_rng(5).standard_normal(400))
+
+
+def _resolver_measure(m, qm) -> float:
+    # the documented measure: the trend refined with the fitted ripple, then its fit (%)
+    T = np.vander(np.linspace(-1.0, 1.0, qm.size), m.trend_degree + 1, increasing=True)
+    q = T @ np.linalg.lstsq(T, qm, rcond=None)[0]
+    for _ in range(m.iterations):
+        q = T @ np.linalg.lstsq(T, qm - m.ripple_(q), rcond=None)[0]
+    return fit_percent_value(qm - q, m.ripple_(q))
+
+
+def _ramp_data() -> IODataset:
+    from forcekit.studies._chapter7 import _dataset, torque_ramp_run
+
+    return _dataset(torque_ramp_run())
+
+
+def _ramp_measure(m, d) -> float:
+    from scipy.signal import savgol_filter
+
+    q, u, L = d.y[:, 0], d.u[:, 0], m.levels_
+    v = savgol_filter(q, m.smoothing, 3, deriv=1, delta=d.Ts)
+    a = savgol_filter(q, m.smoothing, 3, deriv=2, delta=d.Ts)
+    sl = m.moving_
+    return fit_percent_value(u[sl], L.direction * L.coulomb + L.viscous * v[sl] + L.inertia * a[sl])
+
+
+def _constant_velocity_runs() -> list[IODataset]:
+    rng = np.random.default_rng(6)
+    t = np.arange(600) * 5e-3
+    return [IODataset(u=0.1 * np.sign(w) + 0.02 * w + 0.01 * rng.standard_normal(t.size),
+                      y=w * t + 1e-4 * rng.standard_normal(t.size), Ts=5e-3)
+            for w in (5.0, 12.0, 20.0, -5.0, -12.0, -20.0)]
+
+
 def _examples() -> dict[type, dict]:
     """class -> data, args, kwargs, another valid setting, an invalid one, its own fit measure."""
     poly = _polynomial_data()
@@ -74,6 +116,15 @@ def _examples() -> dict[type, dict]:
         RigidJointIDIM: dict(data=_rigid_joint_data(), args=(), kwargs={"asymmetric": True},
                              other={"cutoff_hz": 80.0}, bad={"decimate": 0},
                              measure=lambda m, d: m.force_fit_percent()),
+        ResolverRippleEstimator: dict(data=_resolver_data(), args=(), kwargs={"harmonics": (2,)},
+                                      other={"trend_degree": 2}, bad={"iterations": 0},
+                                      measure=_resolver_measure),
+        TorqueRampFriction: dict(data=_ramp_data(), args=(), kwargs={"threshold": 1e-3},
+                                 other={"smoothing": 31}, bad={"smoothing": 4}, measure=_ramp_measure),
+        ConstantVelocityFriction: dict(data=_constant_velocity_runs(), args=(), kwargs={"settle": 0.5},
+                                       other={"settle": 1.0}, bad={"settle": -1.0},
+                                       measure=lambda m, d: fit_percent_value(m.points(d)[1],
+                                                                              m.levels_.torque(m.points(d)[0]))),
     }
 
 
@@ -174,7 +225,7 @@ def test_changing_a_setting_discards_the_fit(cls, examples, fitted):
 def _needs_fit(cls) -> list[str]:
     """Public methods and properties that use the fit (the rest read settings or data)."""
     free = {"fit", "get_params", "set_params", "observation", "orders", "param_names",
-            "structure"}
+            "structure", "points"}
     return [n for n in dir(cls) if not n.startswith("_") and n not in free
             and (callable(getattr(cls, n)) or isinstance(getattr(cls, n), property))]
 
