@@ -104,14 +104,6 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._friction_study", "FrictionStudy",
         "Friction (sec. 7.2): stiction and hysteresis, and why the arm does not return",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Figs 6.4 and 6.7"),
-    "resolver-fig7.1-7.2": (
-        "._chapter7", "ResolverStudy",
-        "Resolver ripple (7.1): a2, b2 estimated, the differentiated position compensated (7.2)",
-        "Henriksson 2000, sec. 7.1, eqs. (7.1)-(7.2), Figs 7.1-7.2"),
-    "friction-fig7.3": (
-        "._chapter7", "FrictionIdentificationStudy",
-        "Friction (sec. 7.2) identified: break-away and stick levels, Coulomb and viscous terms",
-        "Henriksson 2000, sec. 7.2, Fig 7.3, Fig 6.7"),
     "safe-gains": (
         "._safe_gains_study", "SafeGainStudy",
         "Safe gains: (K, D) certified robustly for a range of walls (PI (5.9), observer (6.8))",
@@ -134,6 +126,14 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "Hypothesis, not a fit: Fig 6.9 with the inner loop whose l_r is Fig C.8's 0.09 "
         "(the K = 8 design)",
         "Henriksson 2000, Fig 6.9, Fig C.8, sec. 6.4; eqs. (6.1)-(6.3), (6.10)"),
+    "resolver-fig7.1-7.2": (
+        "._chapter7", "ResolverStudy",
+        "Resolver ripple (7.1): a2, b2 estimated, the differentiated position compensated (7.2)",
+        "Henriksson 2000, sec. 7.1, eqs. (7.1)-(7.2), Figs 7.1-7.2"),
+    "friction-fig7.3": (
+        "._chapter7", "FrictionIdentificationStudy",
+        "Friction (sec. 7.2) identified: break-away and stick levels, Coulomb and viscous terms",
+        "Henriksson 2000, sec. 7.2, Fig 7.3, Fig 6.7"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
