@@ -202,15 +202,15 @@ class ResolverStudy:
         why = ("the thesis prints no a2, b2: the estimate is checked against the simulated "
                "resolver's (a2 = 3 mrad, b2 = 0.5 rad)")
         checks = [
-            _check(RESOLVER, "a2 estimated", "constant velocity", "estimated a2 / simulated a2 - 1",
-                   ea / a2 - 1, None, {"bound": 0.02}, abs(ea / a2 - 1) <= 0.02, src, "fraction",
+            _check(RESOLVER, "a2 estimated", "constant velocity", "|estimated a2 / simulated a2 - 1|",
+                   abs(ea / a2 - 1), None, {"bound": 0.02}, abs(ea / a2 - 1) <= 0.02, src, "fraction",
                    status="consistency", reason=why),
-            _check(RESOLVER, "b2 estimated", "constant velocity", "estimated b2 / simulated b2 - 1",
-                   eb / b2 - 1, None, {"bound": 0.02}, abs(eb / b2 - 1) <= 0.02, src, "fraction",
+            _check(RESOLVER, "b2 estimated", "constant velocity", "|estimated b2 / simulated b2 - 1|",
+                   abs(eb / b2 - 1), None, {"bound": 0.02}, abs(eb / b2 - 1) <= 0.02, src, "fraction",
                    status="consistency", reason=why),
             _check(RESOLVER, "ripple cut by compensation (Fig 7.1 vs 7.2)", "speed sweep",
                    "velocity ripple before / after compensation", before / after, None,
-                   {"minimum": 5.0}, before >= 5.0 * after,
+                   {"min": 5.0}, before >= 5.0 * after,
                    "Henriksson 2000, Fig 7.2: 'The noise is reduced considerably' (no number given)",
                    "ratio", status="consistency",
                    reason="the thesis gives no factor: 5x is this project's requirement"),
@@ -267,15 +267,15 @@ class FrictionIdentificationStudy:
         rel = lambda x, ref: x / ref - 1         # noqa: E731
         checks = [
             _check(FRICTION_ID, "break-away level identified", "torque ramp",
-                   "identified break-away / simulated Fs - 1", rel(levels.breakaway, fr.static), None,
+                   "|identified break-away / simulated Fs - 1|", abs(rel(levels.breakaway, fr.static)), None,
                    {"bound": 0.05}, abs(rel(levels.breakaway, fr.static)) <= 0.05, ramp_src, "fraction",
                    status="consistency", reason=sim),
             _check(FRICTION_ID, "Coulomb level from the ramp identified", "torque ramp",
-                   "identified Fc / simulated Fc - 1", rel(levels.coulomb, fr.coulomb), None,
+                   "|identified Fc / simulated Fc - 1|", abs(rel(levels.coulomb, fr.coulomb)), None,
                    {"bound": 0.05}, abs(rel(levels.coulomb, fr.coulomb)) <= 0.05, stick_src, "fraction",
                    status="consistency", reason=sim),
             _check(FRICTION_ID, "stick reading explained", "torque ramp",
-                   "stick torque / (Fc - rate J / Fv) - 1", rel(levels.stick, levels.stick_predicted), None,
+                   "|stick torque / (Fc - rate J / Fv) - 1|", abs(rel(levels.stick, levels.stick_predicted)), None,
                    {"bound": 0.05}, abs(rel(levels.stick, levels.stick_predicted)) <= 0.05,
                    "the joint coasts below Fc on its inertia while the torque falls", "fraction",
                    status="consistency", reason="the lag of the stick reading behind Fc, predicted "
@@ -289,11 +289,11 @@ class FrictionIdentificationStudy:
         ]
         for d, fc_d, fv_d in (("+", cv.coulomb_pos, cv.viscous_pos), ("-", cv.coulomb_neg, cv.viscous_neg)):
             checks.append(_check(FRICTION_ID, f"Coulomb level ({d} direction)", "constant velocity",
-                                 "identified Fc / simulated Fc - 1", rel(fc_d, fr.coulomb), None, {"bound": 0.05},
+                                 "|identified Fc / simulated Fc - 1|", abs(rel(fc_d, fr.coulomb)), None, {"bound": 0.05},
                                  abs(rel(fc_d, fr.coulomb)) <= 0.05, "Henriksson 2000, sec. 7.2", "fraction",
                                  status="consistency", reason=sim))
             checks.append(_check(FRICTION_ID, f"viscous level ({d} direction)", "constant velocity",
-                                 "identified Fv / simulated (model's + friction's) - 1", rel(fv_d, viscous), None,
+                                 "|identified Fv / simulated (model's + friction's) - 1|", abs(rel(fv_d, viscous)), None,
                                  {"bound": 0.05}, abs(rel(fv_d, viscous)) <= 0.05, "Henriksson 2000, sec. 7.2",
                                  "fraction", status="consistency", reason=sim))
         checks.append(_check(FRICTION_ID, "compensation reduces the stick offset (Fig 6.7)",
