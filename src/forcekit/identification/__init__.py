@@ -127,3 +127,22 @@ __all__ += [
     "RigidJointIDIM", "RigidJointModel", "EMPSRecord", "load_emps", "simulate_emps",
     "simulate_rigid_closed_loop", "ClosedLoopSimulation",
 ]
+
+# chapter 7: resolver ripple and friction from dedicated runs
+from ._resolver import (  # noqa: E402
+    ResolverRipple,
+    ResolverRippleEstimator,
+    differentiated_velocity,
+    velocity_ripple,
+)
+
+__all__ += ["ResolverRipple", "ResolverRippleEstimator", "differentiated_velocity", "velocity_ripple"]
+
+from ._friction_id import (  # noqa: E402
+    ConstantVelocityFriction,
+    CoulombViscous,
+    RampFriction,
+    TorqueRampFriction,
+)
+
+__all__ += ["TorqueRampFriction", "RampFriction", "ConstantVelocityFriction", "CoulombViscous"]
