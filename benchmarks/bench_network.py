@@ -266,13 +266,15 @@ def schedule_table(seconds_by_rate) -> None:
         base = _against(robot, _BASELINE, Ts=Ts, seconds=seconds)
         for name, x in (("run_loop + UdpBackend + log", ours), ("sleep-to-deadline, struct", base)):
             cycles = x["cycles"] + (x["missed"] if x is ours else 0)
-            ratio = f"{x['p99'] / base['p99']:.2f}x" if base["p99"] > 0 else "-"
-            table.add_row(f"{rate} Hz, {seconds:g} s", name, f"{x['median'] * 1e6:.0f}",
-                          f"{x['p99'] * 1e6:.0f}", f"{x['max'] * 1e6:.0f}",
+            ratio = f"{x['p99'] / base['p99']:.3g}x" if base["p99"] > 0 else "-"
+            table.add_row(f"{rate} Hz, {seconds:g} s", name, f"{x['median'] * 1e6:.1f}",
+                          f"{x['p99'] * 1e6:.1f}", f"{x['max'] * 1e6:.0f}",
                           f"{x['missed']} of {cycles} ({100 * x['missed'] / cycles:.2f} %)",
                           f"{x['stale']}", ratio, f"{x['rss']:.0f}")
     console.print(table)
-    console.print("Targets at 1 kHz on an idle machine: p99 < 500 us, misses < 0.1 %. 'no fresh state': "
+    console.print("Targets at 1 kHz on an idle machine: p99 < 500 us, misses < 0.1 %. run_loop sleeps, then "
+                  "spins the last 0.2 ms before each deadline, so its cycles start within microseconds of "
+                  "their slots unless the process was preempted. 'no fresh state': "
                   "cycles whose read found no new STATE (robot and controller keep their own clocks, so "
                   "a phase drift shows here). missed: ours, the periods skipped after overruns; the "
                   "baseline's, the cycles that started more than a period late.")
