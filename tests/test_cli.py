@@ -1,4 +1,10 @@
-"""The command line, run as a separate process: output contracts and exit statuses."""
+"""The command line: output contracts and exit statuses.
+
+Most cases run in-process through Typer's runner (the same app; stdout and
+stderr apart), since each fresh interpreter costs seconds of start-up; the
+cases about the process itself (the entry point, the warnings it shows on
+stderr) run as separate processes (:func:`forcekit_process`).
+"""
 
 from __future__ import annotations
 
@@ -56,12 +62,24 @@ source = "test"
 """
 
 
-def forcekit_cli(*args: str, cwd: Path | None = None,
-                 env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+def forcekit_process(*args: str, env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """``python -m forcekit.cli ARGS`` in a fresh process (the entry point, as a user runs it)."""
     env = {**os.environ, **(env_extra or {})}
     env["PYTHONPATH"] = os.pathsep.join(p for p in (SRC, env.get("PYTHONPATH")) if p)
     return subprocess.run([sys.executable, "-m", "forcekit.cli", *args], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=300)
+                          text=True, env=env, timeout=300)
+
+
+def forcekit_cli(*args: str, env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """``forcekit ARGS`` in-process through Typer's runner: exit status, stdout and stderr apart."""
+    from typer.testing import CliRunner
+
+    from forcekit.cli import app
+
+    r = CliRunner().invoke(app, list(args), env=env_extra, prog_name="forcekit")
+    if r.exception is not None and not isinstance(r.exception, SystemExit):
+        raise r.exception           # a crash is a traceback here, not an exit status
+    return subprocess.CompletedProcess(["forcekit", *args], r.exit_code, r.stdout, r.stderr)
 
 
 def short_scenario(tmp_path: Path, thesis: float = 0.1, check_id: str = "x3") -> Path:
@@ -71,7 +89,7 @@ def short_scenario(tmp_path: Path, thesis: float = 0.1, check_id: str = "x3") ->
 
 
 def test_version():
-    done = forcekit_cli("--version")
+    done = forcekit_process("--version")
     assert done.returncode == 0 and forcekit.__version__ in done.stdout
 
 
@@ -83,7 +101,7 @@ def test_scenarios_json():
 
 
 def test_simulate_fig54_json_contract():
-    done = forcekit_cli("simulate", "fig5.4", "--json")
+    done = forcekit_process("simulate", "fig5.4", "--json")
     assert done.returncode == 0, done.stderr
     doc = json.loads(done.stdout)  # exactly one JSON object on stdout
     assert doc["scenario"] == "fig5.4"
@@ -268,7 +286,7 @@ def test_an_old_spelling_in_a_file_is_warned_about_on_stderr(tmp_path):
     path = tmp_path / "old.toml"
     path.write_text(SHORT.replace("{thesis}", "0.1").replace("{check_id}", "x3")
                     .replace("k = 5.0\n", "k = 5.0\nload_gain = 0.006\n", 1))
-    r = forcekit_cli("simulate", str(path), "--json")
+    r = forcekit_process("simulate", str(path), "--json")
     assert r.returncode == 0, r.stderr
     assert "warning: " in r.stderr and "contact.load_gain is deprecated" in r.stderr
     assert "DeprecationWarning" not in r.stderr          # one line in the CLI's own style
