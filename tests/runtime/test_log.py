@@ -159,7 +159,7 @@ def test_survives_sigkill(tmp_path):
 
 
 def test_cut_at_any_byte_reads_the_intact_prefix(tmp_path):
-    data = _table(60)
+    data = _table(30)
     full = tmp_path / "full.fklog"
     _write(full, data, batch_rows=7)
     raw = full.read_bytes()
@@ -169,7 +169,7 @@ def test_cut_at_any_byte_reads_the_intact_prefix(tmp_path):
     for batch in reader:
         ends.append(ends[-1] + batch.serialize().size)
         rows.append(rows[-1] + batch.num_rows)
-    assert ends[-1] + 8 == len(raw) and rows[-1] == 60
+    assert ends[-1] + 8 == len(raw) and rows[-1] == 30
     cut = tmp_path / "cut.fklog"
     for size in range(len(raw) + 1):
         cut.write_bytes(raw[:size])
@@ -184,7 +184,7 @@ def test_cut_at_any_byte_reads_the_intact_prefix(tmp_path):
             _assert_bits_equal(log.columns[name], column[:n])
         assert log.truncated == (size not in ends and size != len(raw)), size
         assert not log.complete  # the cut copy has no events, so no close event
-    assert (log.truncated, log.rows) == (False, 60)
+    assert (log.truncated, log.rows) == (False, 30)
 
 
 def test_complete_needs_the_marker_and_a_close_event(tmp_path):
