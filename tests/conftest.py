@@ -48,12 +48,31 @@ def pytest_configure(config):
         proc.wait()
 
 
+def _module_fixture_group(item) -> str | None:
+    """The test module's node id if ``item`` uses a fixture of module (or class) scope defined
+    in that module, else None."""
+    info = getattr(item, "_fixtureinfo", None)
+    module = item.nodeid.split("::", 1)[0]
+    for defs in (info.name2fixturedefs.values() if info is not None else ()):
+        for fixturedef in defs:
+            if fixturedef.scope in ("module", "class") and fixturedef.baseid.split("::", 1)[0] == module:
+                return module
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
     """Tests that read a study's outcome run on one worker (``--dist loadgroup``), so each
-    study runs once per test session (:func:`study_outcome`)."""
+    study runs once per test session (:func:`study_outcome`).
+
+    Likewise the tests of a module that share one of its module-scoped fixtures (a
+    subprocess started once, a fit, a certificate) run on one worker: spread over two,
+    each worker would build the fixture again.  The module's other tests stay free.
+    """
     for item in items:
         if "study_outcome" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group(STUDIES_GROUP))
+        elif (group := _module_fixture_group(item)) is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 _OUTCOMES: dict = {}
