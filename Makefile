@@ -10,9 +10,10 @@ OUT    ?= reproduce
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# The venv's own pip (Python >= 3.11 ships one that installs editable pyproject builds);
+# no upgrade of pip and no check for a newer one on every fresh clone.
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[test]"
 	touch $(STAMP)
 
 reproduce: $(STAMP)
