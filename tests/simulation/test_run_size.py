@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-import forcekit
 from forcekit import ParameterError
 from forcekit.control import ImpedanceController
 from forcekit._core import budget as _budget
 from forcekit.simulation import simulate
 
-SRC = str(Path(forcekit.__file__).resolve().parents[1])
 
 
 def test_huge_duration_is_a_parameter_error_naming_the_limit(preset):
@@ -85,10 +79,14 @@ label = "only"
 def test_scenario_with_huge_duration_exits_2(tmp_path):
     path = tmp_path / "long.toml"
     path.write_text(SCENARIO)
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (SRC, env.get("PYTHONPATH")) if p)
-    proc = subprocess.run([sys.executable, "-m", "forcekit.cli", "simulate", str(path)],
-                          capture_output=True, text=True, env=env, timeout=300)
-    assert proc.returncode == 2, proc.stderr
+    # in-process through Typer's runner (the same app as the entry point): a crash, such as a
+    # MemoryError, would be the runner's exception rather than the exit status 2
+    from typer.testing import CliRunner
+
+    from forcekit.cli import app
+
+    proc = CliRunner().invoke(app, ["simulate", str(path)])
+    assert isinstance(proc.exception, SystemExit), proc.exception
+    assert proc.exit_code == 2, proc.stderr
     assert "duration = 1e+09 s" in proc.stderr and "100,000,000 samples" in proc.stderr
     assert "Traceback" not in proc.stderr and "MemoryError" not in proc.stderr
