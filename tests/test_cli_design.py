@@ -1,9 +1,11 @@
 """``forcekit design``: JSON contract, numbers, bad input.
 
-The main cases run as separate processes (``python -m forcekit.cli``), started
-together in one fixture; each costs the interpreter's start-up (about 2 s, most
-of it importing python-control), so the remaining cases and every bad-input case
-run in-process through Typer's runner: the same app, stdout and stderr apart.
+One good and one bad case run as separate processes (``python -m forcekit.cli``),
+started together in one fixture: the entry point's stdout is the one JSON object,
+its exit status 2 and message on stderr.  Each process costs the interpreter's
+start-up (about 2 s, most of it importing python-control), so the remaining
+cases and every bad-input case run in-process through Typer's runner: the same
+app, stdout and stderr apart.
 """
 
 from __future__ import annotations
@@ -54,8 +56,8 @@ BAD = {
     "model-huge-stiffness": (["--model", "{huge}"], "model.physical.k = 1e+300"),
     "model-rigid-friction": (["--model", "{rigid}"], "--structure two-mass"),
 }
-SUBPROCESS_GOOD = ("impedance", "kalman", "model-file")
-SUBPROCESS_BAD = ("observer-not-a-number", "model-missing")
+SUBPROCESS_GOOD = ("impedance",)
+SUBPROCESS_BAD = ("observer-not-a-number",)
 
 
 def _env() -> dict[str, str]:
