@@ -10,10 +10,13 @@ OUT    ?= reproduce
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-# The venv's own pip (Python >= 3.11 ships one that installs editable pyproject builds);
-# no upgrade of pip and no check for a newer one on every fresh clone.
+# uv installs the same packages as pip (the same lower bounds, the same index) in seconds
+# rather than a minute; if uv cannot be had, the venv's own pip does it alone (Python >= 3.11
+# ships one that installs editable pyproject builds).
+PIP := $(BIN)/python -m pip install --quiet --disable-pip-version-check
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[test]"
+	( $(PIP) uv && $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]" ) \
+	  || $(PIP) -e ".[test]"
 	touch $(STAMP)
 
 reproduce: $(STAMP)
