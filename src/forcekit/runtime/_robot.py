@@ -55,6 +55,7 @@ from typing import Literal
 
 import numpy as np
 
+from .._core import validate as v
 from .._core.errors import ParameterError
 from ._backend import RobotBackend
 from ._protocol import (MAX_PACKET, Bye, Hello, LinkError, MalformedPacket, Mode, Order, State,
@@ -147,11 +148,9 @@ class RobotServer:
                                  "(e.g. forcekit.runtime.SimulatedJoint)")
         if clock not in ("locked", "realtime"):
             raise ParameterError(f"clock = {clock!r}: expected 'locked' or 'realtime'")
-        if watchdog is not None and not (isinstance(watchdog, int | float) and math.isfinite(watchdog)
-                                         and watchdog > 0):
-            raise ParameterError(f"watchdog = {watchdog!r}: expected a time > 0 s")
-        if not (isinstance(start_timeout, int | float) and start_timeout > 0):
-            raise ParameterError(f"start_timeout = {start_timeout!r}: expected a time > 0 s")
+        if watchdog is not None:
+            v.positive("watchdog", watchdog)     # a time (s)
+        v.positive("start_timeout", start_timeout)
         if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
             raise ParameterError(f"runs = {runs!r}: expected a whole number >= 1 or None")
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:

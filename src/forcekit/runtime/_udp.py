@@ -33,6 +33,7 @@ from typing import Literal
 
 import numpy as np
 
+from .._core import validate as v
 from .._core.errors import ParameterError
 from ..control import SignalLayout, put_joint
 from ._backend import RobotBackend
@@ -106,9 +107,8 @@ class UdpBackend(RobotBackend):
         if mode not in _MODES:
             raise ParameterError(f"mode = {mode!r}: expected 'torque', 'position' or 'velocity'")
         for name, value in (("timeout", timeout), ("connect_timeout", connect_timeout)):
-            if value is not None and not (isinstance(value, int | float) and math.isfinite(value)
-                                          and value > 0):
-                raise ParameterError(f"{name} = {value!r}: expected a time > 0 s")
+            if value is not None:
+                v.positive(name, value)          # a time (s)
         self.clock, self.n_joints, self.wrench, self.mode = clock, n_joints, wrench, _MODES[mode]
         # what write() sends: with references the loop's stop must not write a zero (a place to go)
         self.command_mode = mode

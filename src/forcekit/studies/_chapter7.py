@@ -50,7 +50,7 @@ from ..identification import (ConstantVelocityFriction, IODataset, ResolverRippl
 from ..models import JointFriction, PositionSensor, irb2000_joint1
 from ..simulation import simulate
 from ._figure_specs import FigureSpec
-from ._friction_study import torque_ramp
+from ._friction_study import TorqueProgram, torque_ramp
 from ._scenario import CheckResult, ScenarioOutcome
 
 __all__ = ["ResolverStudy", "FrictionIdentificationStudy", "TorqueProgram", "VelocityServo",
@@ -73,21 +73,6 @@ def _joint():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # (4.7)'s known inconsistency, reported by ch4
         return irb2000_joint1()
-
-
-class TorqueProgram:
-    """An open-loop torque ``f(t)`` (Nm) as a controller, held over each period."""
-
-    def __init__(self, torque: Callable[[float], float], Ts: float = TS) -> None:
-        self.torque, self.Ts = torque, Ts
-
-    def initial_state(self, q, r):
-        return np.zeros(1)
-
-    def step(self, state, m):
-        t = state[0] * self.Ts
-        state[0] += 1
-        return float(self.torque(t))
 
 
 class VelocityServo:

@@ -48,10 +48,14 @@ def torque_ramp(t: float, peak: float = 0.4, rise: float = 5.0) -> float:
     return peak * min(t / rise, max(0.0, (2 * rise - t) / rise))
 
 
-class _OpenLoop:
-    """The torque program as a controller (5 ms samples, the torque held)."""
+_TS = 0.005   # the thesis' 5 ms period
 
-    Ts = 0.005
+
+class TorqueProgram:
+    """An open-loop torque ``f(t)`` (Nm) as a controller, held over each period of ``Ts`` s."""
+
+    def __init__(self, torque: Callable[[float], float] = torque_ramp, Ts: float = _TS) -> None:
+        self.torque, self.Ts = torque, Ts
 
     def initial_state(self, q, r):
         return np.zeros(1)
@@ -59,7 +63,7 @@ class _OpenLoop:
     def step(self, state, m):
         t = state[0] * self.Ts
         state[0] += 1
-        return torque_ramp(t)
+        return float(self.torque(t))
 
 
 _LEVELS = ("the stick-slip friction of Fig 7.3 (static 0.3 Nm, Coulomb 0.1 Nm) on the motor; the "
@@ -81,13 +85,13 @@ class FrictionStudy:
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         checks, notes = [], []
         sc = load_scenario("fig5.4")
-        ramp = simulate(sc.model, _OpenLoop(), duration=10.0, engine="python",   # a Python law
+        ramp = simulate(sc.model, TorqueProgram(), duration=10.0, engine="python",   # a Python law
                         friction=FIG_7_3_FRICTION)
         moving = ramp.x[:, 1] != 0
         k0 = int(np.argmax(moving))
         k1 = len(moving) - 1 - int(np.argmax(moving[::-1]))
         start, stop = ramp.u[k0 - 1], ramp.u[k1]
-        step = 0.4 / 5.0 * _OpenLoop.Ts
+        step = 0.4 / 5.0 * _TS
         checks.append(_check("breakaway torque (Fig 7.3)", "ramp", "torque at which the joint starts (Nm)",
                              start, 0.3, {"atol": step}, abs(start - 0.3) <= step,
                              "Fig 7.3: 'does not start to move until the input torque exceeds "
