@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+import math
+
 import pytest
 
 import forcekit
@@ -330,3 +332,15 @@ def test_a_reference_backend_is_never_sent_a_zero_reference_on_stopping(mode, mo
     monkeypatch.setattr(torque, "stop", lambda: calls.append(("stop",)))
     _safe_stop(torque, False)
     assert calls[1:] == [("write", 0.0), ("stop",)]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, True, "1"])
+def test_times_that_are_not_positive_numbers_are_refused_by_name(bad, fig54):
+    from forcekit import ParameterError
+
+    for make, name in ((lambda: UdpBackend("udp://127.0.0.1:9", timeout=bad), "timeout"),
+                       (lambda: UdpBackend("udp://127.0.0.1:9", connect_timeout=bad), "connect_timeout"),
+                       (lambda: RobotServer(_joint(fig54), watchdog=bad), "watchdog"),
+                       (lambda: RobotServer(_joint(fig54), start_timeout=bad), "start_timeout")):
+        with pytest.raises(ParameterError, match=f"^{name} = "):
+            make()
