@@ -3,6 +3,7 @@ the robot's watchdog, and killed processes on either side."""
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import re
@@ -14,8 +15,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import math
-
 import pytest
 
 import forcekit
