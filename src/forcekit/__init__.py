@@ -6,6 +6,7 @@ force control, and simulate the sampled-data loop -- reproducing Henriksson,
 """
 
 from ._core.errors import (
+    DescriptionError,
     DivergenceError,
     ForcekitError,
     ModelConsistencyWarning,
@@ -24,6 +25,7 @@ __all__ = [
     "SamplingError",
     "ScenarioError",
     "DivergenceError",
+    "DescriptionError",
     "ModelConsistencyWarning",
     "ModelConversionWarning",
     "NotFittedError",

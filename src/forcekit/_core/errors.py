@@ -14,6 +14,7 @@ __all__ = [
     "SamplingError",
     "ScenarioError",
     "DivergenceError",
+    "DescriptionError",
     "ModelConsistencyWarning",
     "ModelConversionWarning",
     "NotFittedError",
@@ -48,6 +49,23 @@ class DivergenceError(ForcekitError, RuntimeError):
     def __init__(self, message: str, time: float = float("nan")) -> None:
         super().__init__(message)
         self.time = time
+
+
+class DescriptionError(ForcekitError, ValueError):
+    """A robot description (MJCF or URDF) that does not parse or does not compile.
+
+    Attributes
+    ----------
+    path : str or None
+        The file (None for a description given as text).
+    line : int or None
+        The line the parser named, when it named one.
+    """
+
+    def __init__(self, message: str, path: str | None = None, line: int | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+        self.line = line
 
 
 class NotFittedError(ForcekitError, ValueError, AttributeError):

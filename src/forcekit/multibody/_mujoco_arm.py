@@ -1,0 +1,347 @@
+"""An :class:`~forcekit.multibody.Arm` on MuJoCo as a runtime backend.
+
+Each ``write`` holds the joint torques (clipped to the arm's limits, as its motors
+are) over one controller period of whole MuJoCo steps; each ``read`` fills the
+measurement of ``SignalLayout(n, wrench=True, wrench_frame="sensor")`` through the
+one builder: the measured joint angles (the motor side of flexible joints), no
+per-joint force (0.0), the true state ``[phi1, w1, phi2, w2]`` per joint when
+allowed, and the RAW six-axis F/T reading in the sensor frame (MuJoCo's ``force``
+and ``torque`` sensors: the tool's gravity and inertia included, like a real
+sensor).
+
+Sign of the raw reading: MuJoCo's force/torque sensors give the interaction the
+sensor site's body (the tool side, the child) receives from its parent, expressed
+in the sensor frame.  At rest it is therefore the force holding the tool up: the
+negative of the tool's gravity, ``-R^T m g`` (``+m |g|`` upward for the pen), and
+pressing on a board adds the board's reaction, i.e. the NEGATIVE of the wrench the
+tool exerts (``WrenchProcessing`` flips it to "exerted").  See the tests in
+``tests/multibody/test_mujoco_arm.py``.
+
+References
+----------
+E. Todorov, T. Erez, Y. Tassa, "MuJoCo: A physics engine for model-based
+control", IROS 2012; dm_control's ``Physics`` (whole physics steps per control
+step).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._core import validate as v
+from .._core.errors import DivergenceError, ParameterError
+from ..control import SignalLayout, put_joint, put_true_state, put_wrench
+from ..runtime import RobotBackend
+from ..simulation import substeps
+from ._description import FORCE_SENSOR, TIP_GEOM, TORQUE_SENSOR, Arm
+from ._whiteboard import BOARD_GEOM, BOARD_JOINT
+
+__all__ = ["MujocoArm"]
+
+_SERVO_HZ, _SERVO_ZETA = 15.0, 0.8     # the position servo of command_mode="position"
+
+
+class MujocoArm(RobotBackend):
+    """The arm of an :class:`Arm` (and its board), stepped by MuJoCo.
+
+    Parameters
+    ----------
+    arm : Arm
+    q0 : array_like (n,), optional
+        Initial joint angles (rad; the link side); default ``arm.home``.  Flexible
+        joints start at their static equilibrium: the motor side ahead of the link
+        by the spring's deflection under gravity, ``g(q0) / k``.
+    command_mode : {"torque", "position"}
+        What ``write`` takes: joint torques (N m), or joint position references
+        (rad) for the arm's own servo (a PD at the physics rate with gravity
+        feed-forward from the rigid model, 15 Hz, damping ratio 0.8 per joint).
+    divergence_limit : float
+        Any joint speed beyond this (rad/s), or a non-finite state, raises
+        :class:`~forcekit.DivergenceError`.
+    true_state : bool
+        Whether ``read`` fills the true state (simulation only).
+
+    Attributes
+    ----------
+    t, q, link_q, true_velocity, link_velocity, tool_position, normal_force,
+    contact_wrench, sensor_wrench, sensor_rotation, board_displacement, torque
+        Records per cycle read so far (copies; N+1 rows, the torque N): time (s);
+        measured angles (rad); link angles; the measured angles' velocity and the
+        links' (rad/s); the tool site (base frame, m); the pen-board normal contact
+        force (N, >= 0); the wrench the tool exerts on the board, base frame, about
+        the tool site ``[Fx, Fy, Fz, Tx, Ty, Tz]``; the raw sensor wrench (sensor
+        frame); base <- sensor rotations; the board's displacement along its
+        normal (m, + into the board); the torques applied after clipping (N m).
+    """
+
+    provides_true_state = True
+
+    def __init__(self, arm: Arm, *, q0=None, command_mode: str = "torque",
+                 divergence_limit: float = 1e3, true_state: bool = True) -> None:
+        if not isinstance(arm, Arm):
+            raise ParameterError(f"arm = {arm!r}: expected a forcekit.multibody.Arm")
+        if command_mode not in ("torque", "position"):
+            raise ParameterError(f"command_mode = {command_mode!r}: expected 'torque' or 'position'")
+        if not isinstance(true_state, bool):
+            raise ParameterError(f"true_state = {true_state!r}: expected True or False")
+        self.arm = arm
+        self.n_joints = n = arm.n_joints
+        q0 = arm.home if q0 is None else q0
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise ParameterError(f"q0 = {np.asarray(q0).tolist()!r}: expected {n} finite joint angles (rad)")
+        self.q0 = q0
+        self.command_mode = command_mode
+        self.divergence_limit = v.positive("divergence_limit", divergence_limit)
+        self.provides_true_state = true_state
+        self._layout = SignalLayout(n, wrench=True, wrench_frame="sensor")
+        self._limits = np.array(arm.torque_limits)
+        self._push = (np.zeros(3), np.zeros(3))
+        self._data = None
+        self.stopped = False
+
+    @property
+    def layout(self) -> SignalLayout:
+        return self._layout
+
+    # --- set-up -----------------------------------------------------------------------
+    def start(self, Ts: float, n_cycles: int) -> None:
+        import mujoco as mj
+
+        arm = self.arm
+        self._n_sub, _ = substeps(Ts, arm.physics_dt)         # SamplingError unless whole
+        model = arm.model
+        data = mj.MjData(model)
+        self._mj, self._model, self._data, self._Ts = mj, model, data, Ts
+        jid = [arm.joint_id(j) for j in arm.joints]
+        self._lq = np.array([model.jnt_qposadr[i] for i in jid])
+        self._lv = np.array([model.jnt_dofadr[i] for i in jid])
+        if arm.motor_joints is not None:
+            mid = [arm.joint_id(j) for j in arm.motor_joints]
+            self._mq = np.array([model.jnt_qposadr[i] for i in mid])
+            self._mv = np.array([model.jnt_dofadr[i] for i in mid])
+        else:
+            self._mq, self._mv = self._lq, self._lv
+        self._act = np.array([mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, a) for a in arm.actuators])
+        if np.any(self._act < 0):
+            raise ParameterError(f"arm {arm.name!r}: expected forcekit's motors {arm.actuators}")
+        self._site = arm.site_id(arm.tool_site)
+        self._site_body = int(model.site_bodyid[self._site])
+        self._sensor = arm.site_id(arm.sensor_site)
+        fs = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SENSOR, FORCE_SENSOR)
+        ts = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SENSOR, TORQUE_SENSOR)
+        self._fadr, self._tadr = int(model.sensor_adr[fs]), int(model.sensor_adr[ts])
+        self._tip = mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, TIP_GEOM)
+        self._plate = mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, BOARD_GEOM) if arm.board else -1
+        bj = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, BOARD_JOINT) if arm.board else -1
+        self._board_q = int(model.jnt_qposadr[bj]) if bj >= 0 else -1
+        self._kin = arm.kinematics()
+        self._set_initial(data)
+        # the first reading is of the arm held still (brakes on): the motors' holding torques
+        # for the forward pass only; write() sets the law's before the first step
+        data.ctrl[self._act] = np.clip(self._kin.update(self.q0).gravity, -self._limits, self._limits)
+        mj.mj_forward(model, data)
+        self._buf = np.zeros(6)
+        n, nj = n_cycles + 1, self.n_joints
+        self._Q, self._LQ = np.empty((n, nj)), np.empty((n, nj))
+        self._W1, self._W2 = np.empty((n, nj)), np.empty((n, nj))
+        self._X, self._FN, self._CW = np.empty((n, 3)), np.empty(n), np.empty((n, 6))
+        self._SW, self._SR, self._B = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty(n)
+        self._U = np.empty((n_cycles, nj))
+        self._k, self._n_cycles = 0, n_cycles
+        if self.command_mode == "position":
+            kin = self._kin.update(self.q0)
+            Mii = np.diag(kin.mass_matrix).copy()
+            wn = 2 * math.pi * _SERVO_HZ
+            self._kp, self._kv = Mii * wn * wn, 2 * _SERVO_ZETA * Mii * wn
+        self._record()
+        self.stopped = False
+
+    def _set_initial(self, data) -> None:
+        model = self._model
+        data.qpos[self._lq] = self.q0
+        if self.arm.motor_joints is not None:
+            # motors ahead of the links by the spring's static deflection: link equilibrium
+            # -k (phi2 - phi1) - g = 0 for the spring tendon L = phi2 - phi1
+            g = self._kin.update(self.q0).gravity
+            k = np.array([self._spring(j) for j in self.arm.joints])
+            data.qpos[self._mq] = self.q0 + g / k
+
+    def _spring(self, joint: str) -> float:
+        mj, m = self._mj, self._model
+        t = mj.mj_name2id(m, mj.mjtObj.mjOBJ_TENDON, joint + "_spring")
+        if t < 0:
+            raise ParameterError(f"arm {self.arm.name!r}: flexible joint {joint!r} has no spring tendon "
+                                 f"{joint + '_spring'!r}")
+        return float(m.tendon_stiffness[t])
+
+    def _started(self):
+        if self._data is None:
+            raise ParameterError("MujocoArm: start(Ts, n_cycles) must come before read/write")
+        return self._data
+
+    # --- the world's signals ----------------------------------------------------------
+    def _record(self) -> None:
+        """The signals of the state reached (cycle k); data holds a full forward pass."""
+        mj, model, data, k = self._mj, self._model, self._data, self._k
+        self._Q[k] = data.qpos[self._mq]
+        self._LQ[k] = data.qpos[self._lq]
+        self._W1[k] = data.qvel[self._mv]
+        self._W2[k] = data.qvel[self._lv]
+        site = data.site_xpos[self._site]
+        self._X[k] = site
+        self._SW[k, :3] = data.sensordata[self._fadr:self._fadr + 3]
+        self._SW[k, 3:] = data.sensordata[self._tadr:self._tadr + 3]
+        self._SR[k] = data.site_xmat[self._sensor].reshape(3, 3)
+        normal, wrench = 0.0, np.zeros(6)
+        if self._plate >= 0:
+            for i in range(data.ncon):
+                c = data.contact[i]
+                g1, g2 = int(c.geom1), int(c.geom2)
+                if {g1, g2} != {self._tip, self._plate}:
+                    continue
+                mj.mj_contactForce(model, data, i, self._buf)
+                normal += self._buf[0]
+                f = c.frame.reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
+                f = f if g2 == self._plate else -f            # on the board: the tool exerts it
+                wrench[:3] += f
+                wrench[3:] += np.cross(c.pos - site, f)
+        self._FN[k], self._CW[k] = normal, wrench
+        self._B[k] = data.qpos[self._board_q] if self._board_q >= 0 else 0.0
+
+    def read(self, m: np.ndarray) -> bool:
+        self._started()
+        k, n = self._k, self.n_joints
+        allowed = self.provides_true_state
+        x = np.empty(4)
+        for j in range(n):
+            put_joint(m, n, j, self._Q[k, j], 0.0, math.nan)    # the reference is the loop's
+            x[0], x[1], x[2], x[3] = self._Q[k, j], self._W1[k, j], self._LQ[k, j], self._W2[k, j]
+            put_true_state(m, n, j, x, allowed)
+        put_wrench(m, n, self._SW[k])
+        return True
+
+    # --- commands ---------------------------------------------------------------------
+    def apply_force(self, force_N, torque_Nm=(0.0, 0.0, 0.0)) -> None:
+        """Push the tool at the tool site with ``force_N`` (3,) and ``torque_Nm`` (3,) (base
+        frame), held until changed (zeros release it)."""
+        f = np.asarray(force_N, dtype=float)
+        t = np.asarray(torque_Nm, dtype=float)
+        if f.shape != (3,) or t.shape != (3,) or not (np.all(np.isfinite(f)) and np.all(np.isfinite(t))):
+            raise ParameterError(f"apply_force({np.asarray(force_N).tolist()!r}, "
+                                 f"{np.asarray(torque_Nm).tolist()!r}): expected two finite 3-vectors "
+                                 "(N, N m)")
+        self._push = (f.copy(), t.copy())
+
+    def _apply_push(self, data) -> None:
+        f, t = self._push
+        data.qfrc_applied[:] = 0.0
+        if f.any() or t.any():
+            self._mj.mj_applyFT(self._model, data, f, t, data.site_xpos[self._site].copy(),
+                                self._site_body, data.qfrc_applied)
+
+    def write(self, command) -> None:
+        data = self._started()
+        if self._k >= self._n_cycles:         # the world ends with the run it was started for
+            return
+        u = np.asarray(command, dtype=float)
+        if u.shape != (self.n_joints,):
+            raise ParameterError(f"MujocoArm.write(command of shape {u.shape}): expected "
+                                 f"({self.n_joints},), one per joint")
+        mj, model = self._mj, self._model
+        if self.command_mode == "torque":
+            tau = np.clip(u, -self._limits, self._limits)
+            self._U[self._k] = tau
+            data.ctrl[self._act] = tau
+            self._apply_push(data)
+            mj.mj_step2(model, data)           # the forward pass of the record is this step's first half
+            for _ in range(self._n_sub - 1):
+                self._apply_push(data)
+                mj.mj_step(model, data)
+        else:
+            g = self._kin.update(data.qpos[self._mq]).gravity
+            for _ in range(self._n_sub):
+                tau = g + self._kp * (u - data.qpos[self._mq]) - self._kv * data.qvel[self._mv]
+                tau = np.clip(tau, -self._limits, self._limits)
+                data.ctrl[self._act] = tau
+                self._apply_push(data)
+                mj.mj_step(model, data)
+            self._U[self._k] = tau
+        self._k += 1
+        mj.mj_forward(model, data)
+        speed = np.abs(data.qvel)
+        bad = data.warning[mj.mjtWarning.mjWARN_BADQACC].number > 0
+        if bad or not np.all(speed <= self.divergence_limit):
+            t = self._k * self._Ts
+            raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
+                                  f"{self.divergence_limit:g} rad/s or the state became non-finite)",
+                                  time=t)
+        self._record()
+
+    def stop(self) -> None:
+        if self._data is not None:
+            self._data.ctrl[:] = 0.0
+        self.stopped = True
+
+    # --- what happened -------------------------------------------------------------------
+    def _rows(self, arr):
+        self._started()
+        return arr[: self._k + 1].copy()
+
+    @property
+    def cycles(self) -> int:
+        """Cycles written so far."""
+        return 0 if self._data is None else self._k
+
+    @property
+    def t(self) -> np.ndarray:
+        self._started()
+        return np.arange(self._k + 1) * self._Ts
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._rows(self._Q)
+
+    @property
+    def link_q(self) -> np.ndarray:
+        return self._rows(self._LQ)
+
+    @property
+    def true_velocity(self) -> np.ndarray:
+        """The velocity of the measured angles (motor side of flexible joints) (rad/s)."""
+        return self._rows(self._W1)
+
+    @property
+    def link_velocity(self) -> np.ndarray:
+        return self._rows(self._W2)
+
+    @property
+    def tool_position(self) -> np.ndarray:
+        return self._rows(self._X)
+
+    @property
+    def normal_force(self) -> np.ndarray:
+        return self._rows(self._FN)
+
+    @property
+    def contact_wrench(self) -> np.ndarray:
+        return self._rows(self._CW)
+
+    @property
+    def sensor_wrench(self) -> np.ndarray:
+        return self._rows(self._SW)
+
+    @property
+    def sensor_rotation(self) -> np.ndarray:
+        return self._rows(self._SR)
+
+    @property
+    def board_displacement(self) -> np.ndarray:
+        return self._rows(self._B)
+
+    @property
+    def torque(self) -> np.ndarray:
+        self._started()
+        return self._U[: self._k].copy()

@@ -1,0 +1,228 @@
+"""The sampled loop of a task-space law on a MuJoCo arm: law at ``Ts``, physics at ``dt``.
+
+:func:`simulate_task` drives a :class:`~forcekit.multibody.MujocoArm` (optionally
+wrapped by a wrench-sensor effect) with a law's torques: without ``limits`` a
+tight loop that fills the measurement through the same builder as the runtime
+(time, then each joint's channels); with ``limits`` the runtime's own
+:func:`~forcekit.runtime.run_loop` with the simulated clock and its supervisor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._core.budget import check_run_size
+from .._core.errors import ParameterError
+from .._core.tables import to_pandas, write_csv, write_parquet
+from ..control import put_joint, put_time
+from ..simulation import sample_count, substeps
+from ._description import Arm
+from ._mujoco_arm import MujocoArm
+
+__all__ = ["TaskResult", "simulate_task"]
+
+
+@dataclass(frozen=True, eq=False)
+class TaskResult:
+    """Sampled signals of a task-space run (one row per controller sample).
+
+    Attributes
+    ----------
+    t : ndarray (N+1,)
+        Time (s).
+    q, link_q : ndarray (N+1, n)
+        Measured joint angles (motor side when flexible) and link angles (rad).
+    true_velocity, velocity_estimate : ndarray (N+1, n)
+        The measured angles' true velocity and the law's estimate of it (rad/s; the
+        estimate after each step, NaN in the last row).
+    tool_position : ndarray (N+1, 3)
+        The tool site (base frame, m).
+    normal_force : ndarray (N+1,)
+        Pen-board normal contact force (N, >= 0).
+    contact_wrench, sensor_wrench : ndarray (N+1, 6)
+        The exerted wrench (base frame, at the tool site) and the raw sensor reading
+        (sensor frame) the law read (after any sensor effect).
+    board_displacement : ndarray (N+1,)
+        Along the board's normal (m).
+    torque : ndarray (N, n)
+        Joint torques applied (N m), after clipping.
+    fault : str or None
+        The supervisor's fault (runs with ``limits`` only), e.g. "force limit".
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    link_q: np.ndarray
+    true_velocity: np.ndarray
+    velocity_estimate: np.ndarray
+    tool_position: np.ndarray
+    normal_force: np.ndarray
+    contact_wrench: np.ndarray
+    sensor_wrench: np.ndarray
+    board_displacement: np.ndarray
+    torque: np.ndarray
+    fault: str | None = None
+
+    @property
+    def n_joints(self) -> int:
+        return self.q.shape[1]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The signals as named columns, units in the names; the held torques' last row NaN."""
+        n = self.n_joints
+        tau = np.vstack([self.torque, np.full((1, n), np.nan)])
+        cols: dict[str, np.ndarray] = {"t_s": self.t}
+        for j in range(n):
+            cols[f"q{j + 1}_rad"] = self.q[:, j]
+        for j in range(n):
+            cols[f"link_q{j + 1}_rad"] = self.link_q[:, j]
+        for j in range(n):
+            cols[f"w{j + 1}_rad_s"] = self.true_velocity[:, j]
+        for j in range(n):
+            cols[f"w{j + 1}_estimate_rad_s"] = self.velocity_estimate[:, j]
+        for i, c in enumerate("xyz"):
+            cols[f"tool_{c}_m"] = self.tool_position[:, i]
+        cols["normal_force_N"] = self.normal_force
+        for name, w in (("contact", self.contact_wrench), ("sensor", self.sensor_wrench)):
+            for i, c in enumerate(("Fx_N", "Fy_N", "Fz_N", "Tx_Nm", "Ty_Nm", "Tz_Nm")):
+                cols[f"{name}_{c}"] = w[:, i]
+        cols["board_displacement_m"] = self.board_displacement
+        for j in range(n):
+            cols[f"tau{j + 1}_Nm"] = tau[:, j]
+        return cols
+
+    def _meta(self) -> dict:
+        return {"Ts": float(self.t[1] - self.t[0]) if self.t.size > 1 else None}
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` to a CSV file (atomically); returns the path."""
+        return write_csv(path, self.columns())
+
+    def to_parquet(self, path: str | Path) -> Path:
+        return write_parquet(path, self.columns(), self._meta())
+
+    def to_pandas(self):
+        return to_pandas(self.columns(), self._meta())
+
+
+class _Recording:
+    """The law, recording ``velocity(state)`` after each step (the runtime loop's path)."""
+
+    def __init__(self, law, n_rows: int, n: int) -> None:
+        self._law = law
+        self.rows = np.full((n_rows, n), np.nan)
+        self.k = 0
+
+    def __getattr__(self, name):
+        return getattr(self._law, name)
+
+    def initial_state(self, *args, **kwargs):
+        return self._law.initial_state(*args, **kwargs)
+
+    def step(self, state, m):
+        u = self._law.step(state, m)
+        if self.k < self.rows.shape[0] and hasattr(self._law, "velocity"):
+            self.rows[self.k] = self._law.velocity(state)
+        self.k += 1
+        return u
+
+
+def _check_law(arm: Arm, law) -> None:
+    for name in ("Ts", "initial_state", "step"):
+        if not hasattr(law, name):
+            raise ParameterError(f"law = {law!r}: expected a task-space law with Ts, initial_state "
+                                 "and step")
+    n = getattr(law, "n_joints", 1)
+    if n != arm.n_joints:
+        raise ParameterError(f"law drives {n} joint(s); arm {arm.name!r} has {arm.n_joints}")
+
+
+def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limits=None,
+                  backend: MujocoArm | None = None) -> TaskResult:
+    """Simulate ``law`` on ``arm`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    arm : Arm
+        The plant (with its board, if any).
+    law : task-space law
+        ``Ts`` (a whole multiple of ``arm.physics_dt``), ``initial_state``, ``step``,
+        ``n_joints = arm.n_joints``; ``velocity(state)`` if it has one;
+        ``command_mode`` ("torque" or "position").
+    duration : float
+        Simulated time (s).
+    q0 : array_like (n,), optional
+        Start pose (rad); default ``arm.home``.
+    sensor : callable, optional
+        A wrench-sensor effect: ``sensor(backend) -> backend`` (e.g.
+        ``functools.partial(forcekit.runtime.WrenchSensorEffects, noise_N=0.1)``).
+    limits : SafetyLimits, optional
+        Run under :func:`~forcekit.runtime.run_loop` (simulated clock) with this
+        supervisor; the result ends where a fault stopped it (``fault``).
+    backend : MujocoArm, optional
+        A backend to drive instead of a new one (e.g. to push it with ``apply_force``
+        from a callback); it must be of ``arm``.
+
+    Returns
+    -------
+    TaskResult
+    """
+    if not isinstance(arm, Arm):
+        raise ParameterError(f"arm = {arm!r}: expected a forcekit.multibody.Arm")
+    _check_law(arm, law)
+    Ts = law.Ts
+    substeps(Ts, arm.physics_dt)                       # SamplingError before any work
+    N = sample_count(duration, Ts)
+    n = arm.n_joints
+    check_run_size(duration, Ts, N + 1, bytes_per_sample=8 * (1 + 9 * n + 17))
+    plant = backend if backend is not None else MujocoArm(
+        arm, q0=q0, command_mode=getattr(law, "command_mode", "torque"))
+    if plant.arm is not arm:
+        raise ParameterError("backend: expected a MujocoArm of this arm")
+    outer = plant if sensor is None else sensor(plant)
+    fault = None
+    if limits is not None:
+        from ..runtime import run_loop
+
+        rec = _Recording(law, N + 1, n)
+        report = run_loop(rec, outer, duration=duration, limits=limits, clock="simulated")
+        fault = None if report.fault is None else report.fault.kind
+        estimate = rec.rows
+        sensed = None
+    else:
+        layout = outer.layout
+        m = np.full(layout.size, math.nan)
+        outer.start(Ts, N)
+        estimate = np.full((N + 1, n), np.nan)
+        sensed = np.full((N + 1, 6), np.nan)
+        W = layout.wrench_slice
+        has_velocity = hasattr(law, "velocity")
+        state = None
+        try:
+            for k in range(N):
+                outer.read(m)
+                put_time(m, k * Ts)
+                for j in range(n):
+                    put_joint(m, n, j, m[1 + j], m[1 + n + j], math.nan)
+                if W is not None:
+                    sensed[k] = m[W]
+                if state is None:
+                    state = law.initial_state(m[1:1 + n].copy(), None)
+                outer.write(law.step(state, m))
+                if has_velocity:
+                    estimate[k] = law.velocity(state)
+            outer.read(m)
+            if W is not None:
+                sensed[N] = m[W]
+        finally:
+            outer.stop()
+    rows = plant.cycles + 1
+    return TaskResult(t=plant.t, q=plant.q, link_q=plant.link_q, true_velocity=plant.true_velocity,
+                      velocity_estimate=estimate[:rows], tool_position=plant.tool_position,
+                      normal_force=plant.normal_force, contact_wrench=plant.contact_wrench,
+                      sensor_wrench=plant.sensor_wrench if sensed is None else sensed[:rows],
+                      board_displacement=plant.board_displacement, torque=plant.torque, fault=fault)
