@@ -9,13 +9,14 @@ allowed, and the RAW six-axis F/T reading in the sensor frame (MuJoCo's ``force`
 and ``torque`` sensors: the tool's gravity and inertia included, like a real
 sensor).
 
-Sign of the raw reading: MuJoCo's force/torque sensors give the interaction the
-sensor site's body (the tool side, the child) receives from its parent, expressed
-in the sensor frame.  At rest it is therefore the force holding the tool up: the
-negative of the tool's gravity, ``-R^T m g`` (``+m |g|`` upward for the pen), and
-pressing on a board adds the board's reaction, i.e. the NEGATIVE of the wrench the
-tool exerts (``WrenchProcessing`` flips it to "exerted").  See the tests in
-``tests/multibody/test_mujoco_arm.py``.
+Sign of the raw reading: MuJoCo's force/torque sensors give the wrench the sensor
+site's body (the tool side, the child) receives from its parent (the wrist), in the
+sensor frame, about the sensor site.  At rest that wrench holds the tool up: it is
+the NEGATIVE of the tool's gravity wrench (force ``+R^T m |g| z``, upward for the
+pen); pressing on a board ADDS the wrench the tool exerts on the board (the wrist
+pushes the tool into the board), moved to the sensor origin.  So
+``raw - raw_at_rest = exerted`` (sensor frame, about the sensor site), which the
+tests in ``tests/multibody/test_mujoco_arm.py`` check against the contact.
 
 References
 ----------
@@ -244,12 +245,12 @@ class MujocoArm(RobotBackend):
 
     def write(self, command) -> None:
         data = self._started()
-        if self._k >= self._n_cycles:         # the world ends with the run it was started for
-            return
         u = np.asarray(command, dtype=float)
         if u.shape != (self.n_joints,):
             raise ParameterError(f"MujocoArm.write(command of shape {u.shape}): expected "
                                  f"({self.n_joints},), one per joint")
+        if self._k >= self._n_cycles:         # the world ends with the run it was started for
+            return
         mj, model = self._mj, self._model
         if self.command_mode == "torque":
             tau = np.clip(u, -self._limits, self._limits)
