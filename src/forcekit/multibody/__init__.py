@@ -16,3 +16,8 @@ from ._control import TaskSpaceImpedance
 from ._simulate import ArmResult, simulate_arm
 
 __all__ = ["PlanarArm", "TaskSpaceImpedance", "ArmResult", "simulate_arm", "SimulatedArm", "ARM_LAYOUT"]
+
+# --- task-space laws: trajectories, the joint observer, the laws ---
+from ._trajectory import Approach, Circle, Hold, Sequence, TaskTrajectory
+
+__all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence"]
