@@ -19,5 +19,7 @@ __all__ = ["PlanarArm", "TaskSpaceImpedance", "ArmResult", "simulate_arm", "Simu
 
 # --- task-space laws: trajectories, the joint observer, the laws ---
 from ._trajectory import Approach, Circle, Hold, Sequence, TaskTrajectory
+from ._observer import JointObserver, model_acceleration
 
-__all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence"]
+__all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence", "JointObserver",
+            "model_acceleration"]
