@@ -20,6 +20,8 @@ __all__ = ["PlanarArm", "TaskSpaceImpedance", "ArmResult", "simulate_arm", "Simu
 # --- task-space laws: trajectories, the joint observer, the laws ---
 from ._trajectory import Approach, Circle, Hold, Sequence, TaskTrajectory
 from ._observer import JointObserver, model_acceleration
+from ._task_law import TaskLaw, quaternion_error
+from ._impedance import CartesianImpedance
 
 __all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence", "JointObserver",
-            "model_acceleration"]
+            "model_acceleration", "TaskLaw", "quaternion_error", "CartesianImpedance"]
