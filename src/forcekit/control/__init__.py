@@ -84,3 +84,14 @@ __all__ = [
 from ._tuning import TuningResult, dominant_damping_ratio, tune_weights  # noqa: E402
 
 __all__ += ["TuningResult", "tune_weights", "dominant_damping_ratio"]
+
+# wrench sensing: bias/tare, tool gravity, low-pass, sensor -> tool -> base
+from ._wrench import (  # noqa: E402
+    GRAVITY,
+    WrenchProcessing,
+    rotate_wrench,
+    shift_wrench,
+    tool_gravity_wrench,
+)
+
+__all__ += ["WrenchProcessing", "rotate_wrench", "shift_wrench", "tool_gravity_wrench", "GRAVITY"]
