@@ -146,3 +146,8 @@ from ._friction_id import (  # noqa: E402
 )
 
 __all__ += ["TorqueRampFriction", "RampFriction", "ConstantVelocityFriction", "CoulombViscous"]
+
+# wrench sensing: the tool's load on a wrist force/torque sensor from static poses
+from ._tool_load import ToolLoadEstimator  # noqa: E402
+
+__all__ += ["ToolLoadEstimator"]
