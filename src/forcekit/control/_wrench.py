@@ -46,6 +46,7 @@ interaction force between the site's body and its parent).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -62,8 +63,7 @@ _COMPONENTS = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 #: Sensor reading -> wrench exerted on the environment, for MuJoCo's force/torque sensors
 #: (the arm side's wrench on the tool side): the module docstring's balance.
 _EXERTED_SIGN = 1.0
-# state slots: [started, offset(6), filtered(6)]
-_STARTED, _OFFSET, _FILTERED = 0, slice(1, 7), slice(7, 13)
+# state slots: [0] started, [1:7] offset (bias or tare), [7:13] the filter's output
 _STATE_SIZE = 13
 
 
@@ -77,6 +77,12 @@ def _vector(name: str, value, n: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} = {arr.tolist()!r}: expected finite numbers")
     return arr
+
+
+def _skew(a) -> np.ndarray:
+    """``[a]x``: ``[a]x b = a x b``."""
+    x, y, z = (float(c) for c in a)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def _rotation(name: str, R) -> np.ndarray:
@@ -241,10 +247,10 @@ class WrenchProcessing:
     def initial_state(self) -> np.ndarray:
         """A fresh state: not started (the tare and the filter start at the first call)."""
         state = np.zeros(_STATE_SIZE)
-        state[_OFFSET] = self.bias
+        state[1:7] = self.bias
         return state
 
-    @property
+    @functools.cached_property
     def smoothing(self) -> float:
         """The low-pass's gain per call, ``1 - exp(-2 pi fc Ts)`` (1: no filter)."""
         if self.lowpass_hz is None:
@@ -252,9 +258,19 @@ class WrenchProcessing:
         return -math.expm1(-2.0 * math.pi * self.lowpass_hz * self.Ts)
 
     # --- the map ---------------------------------------------------------------------
+    def _matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(G (6, 3), S (3, 3), g): gravity wrench = G R^T g, shifted moment = tau - S f."""
+        cached = self.__dict__.get("_cached")
+        if cached is None:
+            G = self.tool_mass_kg * np.vstack((np.eye(3), _skew(self.tool_cog_m)))
+            cached = (G, _skew(self.tool_offset_m), np.asarray(GRAVITY, dtype=float))
+            object.__setattr__(self, "_cached", cached)
+        return cached
+
     def gravity_wrench(self, R_base_sensor) -> np.ndarray:
         """The tool's gravity wrench at this orientation (sensor frame, about the sensor origin)."""
-        return tool_gravity_wrench(self.tool_mass_kg, self.tool_cog_m, R_base_sensor)
+        G, _, g = self._matrices()
+        return G @ (_rotation("WrenchProcessing: R_base_sensor", R_base_sensor).T @ g)
 
     def compensate(self, state: np.ndarray, raw_wrench_sensor, R_base_sensor) -> np.ndarray:
         """Bias (or tare) and tool gravity removed, low-passed: sensor frame, sensor origin.
@@ -262,18 +278,27 @@ class WrenchProcessing:
         Updates ``state`` in place; :meth:`process` is this, moved to the tool
         site and rotated to the base frame.
         """
-        raw = _vector("WrenchProcessing: raw_wrench_sensor", raw_wrench_sensor, 6)
-        gravity = self.gravity_wrench(R_base_sensor)
-        if state[_STARTED] == 0.0:
-            if self.tare:               # the reading at rest carries -gravity: what is left is offset
-                state[_OFFSET] = raw + gravity
-            state[_FILTERED] = raw - state[_OFFSET] + gravity
-            state[_STARTED] = 1.0
-        w = raw - state[_OFFSET] + gravity
+        return self._compensate(state, raw_wrench_sensor,
+                                _rotation("WrenchProcessing: R_base_sensor", R_base_sensor))
+
+    def _compensate(self, state: np.ndarray, raw_wrench_sensor, R: np.ndarray) -> np.ndarray:
+        raw = np.asarray(raw_wrench_sensor, dtype=float)
+        if raw.shape != (6,):
+            raise ParameterError(f"WrenchProcessing: raw_wrench_sensor = {raw_wrench_sensor!r}: "
+                                 f"expected 6 real numbers, got shape {raw.shape}")
+        G, _, g = self._matrices()
+        w = raw + G @ (g @ R)                         # + the gravity wrench, G R^T g
+        if state[0] == 0.0:                           # the first call
+            if self.tare:           # the reading at rest carries -gravity: what is left is offset
+                state[1:7] = w
+            state[7:13] = w - state[1:7]
+            state[0] = 1.0
+        w -= state[1:7]
         if self.lowpass_hz is not None:
-            state[_FILTERED] += self.smoothing * (w - state[_FILTERED])
-            w = state[_FILTERED].copy()
-        return _EXERTED_SIGN * w
+            filtered = state[7:13]
+            filtered += self.smoothing * (w - filtered)
+            w = filtered.copy()
+        return w if _EXERTED_SIGN == 1.0 else _EXERTED_SIGN * w
 
     def process(self, state: np.ndarray, raw_wrench_sensor, R_base_sensor) -> np.ndarray:
         """The wrench the tool exerts on the environment: base frame, about the tool site.
@@ -293,5 +318,9 @@ class WrenchProcessing:
             ``[f, tau]`` (N, N m) in the base frame, the moment about the tool site.
         """
         R = _rotation("WrenchProcessing: R_base_sensor", R_base_sensor)
-        w = self.compensate(state, raw_wrench_sensor, R)
-        return rotate_wrench(shift_wrench(w, self.tool_offset_m), R)
+        w = self._compensate(state, raw_wrench_sensor, R)
+        _, S, _ = self._matrices()
+        out = np.empty(6)
+        out[:3] = R @ w[:3]
+        out[3:] = R @ (w[3:] - S @ w[:3])           # shift_wrench to the tool site, then rotate
+        return out

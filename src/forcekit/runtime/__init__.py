@@ -54,3 +54,8 @@ __all__ = ["run_loop", "LoopReport", "LOG_COLUMNS", "LOG_UNITS", "log_columns", 
            "RobotServer", "UdpBackend", "PROTOCOL_VERSION", "Hello", "State", "Order", "Bye",
            "Mode", "Status", "encode", "decode", "MalformedPacket", "LinkError", "PeerUnreachable",
            "RobotLost", "RobotStopped", "ServoJoint", "SERVO_MODES", *_LAZY]
+
+# wrench sensing: a force/torque sensor's noise, low-pass and bias over any backend with a wrench
+from ._wrench_sensor import WrenchSensorEffects  # noqa: E402
+
+__all__ += ["WrenchSensorEffects"]
