@@ -58,14 +58,13 @@ import numpy as np
 
 from .._core import validate as v
 from .._core.errors import ParameterError
-from ..control import Measurement, SignalLayout, Tunable
+from ..control import Measurement, SignalLayout, Tunable, WrenchProcessing
 from ._observer import JointObserver, model_acceleration
 from ._trajectory import acceleration_of, orientation_of
 
-__all__ = ["TaskLaw", "VelocitySource", "quaternion_error", "rotation_quaternion", "task_matrix"]
+__all__ = ["TaskLaw", "VelocitySource", "default_wrench_processing", "quaternion_error", "rotation_quaternion", "task_matrix"]
 
 _VELOCITY_SOURCES = ("observer", "true", "derivative")
-_GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
 def task_matrix(name: str, value, size: int = 3) -> np.ndarray:
@@ -126,36 +125,7 @@ def _pinv(J: np.ndarray, damping: float) -> np.ndarray:
     return damped_pinv(J, damping=damping)
 
 
-class _NominalToolLoad:
-    """The raw sensor wrench to the wrench the tool exerts, with the model's tool load.
-
-    MuJoCo's ``force``/``torque`` sensors at a site read what the parent body
-    exerts on the site's body (the tool), about the site, in the site frame.
-    The tool at rest: ``F_s + m g = f`` (f the force the tool exerts on the
-    environment), and about the tool site ``t = M_s + (c - p_s) x m g -
-    (p_t - p_s) x f``.  The tool's inertial force is not removed (small).
-    """
-
-    state_size = 0
-
-    def __init__(self, mass_kg: float, cog_m, tool_offset_m) -> None:
-        self.tool_mass_kg = float(mass_kg)
-        self.tool_cog_m = np.asarray(cog_m, dtype=float)         # sensor frame
-        self.tool_offset_m = np.asarray(tool_offset_m, dtype=float)
-
-    def initial_state(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def process(self, state, raw, R_base_sensor) -> np.ndarray:
-        R = np.asarray(R_base_sensor)
-        F_s, M_s = R @ raw[:3], R @ raw[3:6]
-        weight = self.tool_mass_kg * _GRAVITY
-        f = F_s + weight
-        torque = M_s + np.cross(R @ self.tool_cog_m, weight) - np.cross(R @ self.tool_offset_m, f)
-        return np.concatenate([f, torque])
-
-
-def _nominal_tool(arm, kin) -> tuple[float, np.ndarray, np.ndarray]:
+def _nominal_tool(arm) -> tuple[float, np.ndarray, np.ndarray]:
     # the tool below the sensor in the law's model copy: mass, centre of gravity and the tool
     # site, in the sensor frame, at the home pose
     from ._arm import mujoco_module
@@ -179,14 +149,13 @@ def _nominal_tool(arm, kin) -> tuple[float, np.ndarray, np.ndarray]:
     return float(model.body_subtreemass[body]), cog, offset
 
 
-def default_wrench_processing(arm, kin):
-    """The arm's nominal tool load as a wrench processing (no bias, no tare, no filter)."""
-    mass, cog, offset = _nominal_tool(arm, kin)
-    try:
-        from ..control import WrenchProcessing
-    except ImportError:
-        return _NominalToolLoad(mass, cog, offset)
-    return WrenchProcessing(tool_mass_kg=mass, tool_cog_m=tuple(cog), tool_offset_m=tuple(offset))
+def default_wrench_processing(arm, Ts: float = 0.002) -> WrenchProcessing:
+    """The arm's nominal tool load as a wrench processing: the mass below the F/T sensor in
+    the law's model copy, its centre of gravity and the tool site in the sensor frame (at the
+    home pose), no bias, no tare, no filter."""
+    mass, cog, offset = _nominal_tool(arm)
+    return WrenchProcessing(tool_mass_kg=mass, tool_cog_m=tuple(cog), tool_offset_m=tuple(offset),
+                            Ts=Ts)
 
 
 class VelocitySource(str):
@@ -311,6 +280,10 @@ class TaskLaw:
                                                 and hasattr(self.trajectory, "velocity")):
             raise ParameterError(f"{name}.trajectory = {self.trajectory!r}: expected a "
                                  "TaskTrajectory (position(t), velocity(t)) or None")
+        if self.wrench is not None and not all(hasattr(self.wrench, a) for a in
+                                               ("process", "state_size", "initial_state")):
+            raise ParameterError(f"{name}.wrench = {self.wrench!r}: expected a "
+                                 "forcekit.control.WrenchProcessing or None")
         if self.task_mass_kg is not None:
             object.__setattr__(self, "task_mass_kg", v.positive(f"{name}.task_mass_kg",
                                                                 self.task_mass_kg))
@@ -364,7 +337,7 @@ class TaskLaw:
         mj = mujoco_module()
         dofs = [int(rigid.jnt_dofadr[mj.mj_name2id(rigid, mj.mjtObj.mjOBJ_JOINT, j)])
                 for j in self.arm.joints]
-        wrench = self.wrench if self.wrench is not None else default_wrench_processing(self.arm, kin)
+        wrench = self.wrench if self.wrench is not None else default_wrench_processing(self.arm, self.Ts)
         posture = (np.asarray(self.arm.home, dtype=float) if self.posture is None
                    else np.asarray(self.posture, dtype=float))
         if self.task_mass_kg is not None:
