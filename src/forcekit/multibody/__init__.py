@@ -22,6 +22,9 @@ from ._trajectory import Approach, Circle, Hold, Sequence, TaskTrajectory
 from ._observer import JointObserver, model_acceleration
 from ._task_law import TaskLaw, quaternion_error
 from ._impedance import CartesianImpedance
+from ._force_laws import DirectForce, HybridForcePosition, ParallelForcePosition
+from ._admittance import Admittance
 
 __all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence", "JointObserver",
-            "model_acceleration", "TaskLaw", "quaternion_error", "CartesianImpedance"]
+            "model_acceleration", "TaskLaw", "quaternion_error", "CartesianImpedance", "DirectForce",
+            "HybridForcePosition", "ParallelForcePosition", "Admittance"]
