@@ -430,8 +430,9 @@ class TaskLaw:
             return self
         fields = self._tunable_fields()
         new = dataclasses.replace(self, **{fields[k]: val for k, val in checked.items()})
-        if "_model" in self.__dict__:
-            new.__dict__["_model"] = self.__dict__["_model"]
+        # the same arm and options: the same model copy (a scratch pad, stepped by one law at a
+        # time, as a run steps either the old law or the new one in each cycle)
+        new.__dict__["_model"] = self._model
         return new
 
     # --- one sample ----------------------------------------------------------
