@@ -11,6 +11,7 @@ import sys
 import warnings
 
 from . import _scenarios, _design, _certify, _identify, _runtime, _robot, _excite  # noqa: F401,I001  (register the commands, in this order)
+from . import _arm  # noqa: F401,E402  (forcekit arm: arms from description files)
 from ._base import app
 
 __all__ = ["app", "main"]
