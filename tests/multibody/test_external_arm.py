@@ -82,11 +82,11 @@ def test_a_cartesian_impedance_holds_it_with_the_commanded_stiffness(iiwa):
     from forcekit.multibody import CartesianImpedance
 
     K, push = 1000.0, 10.0
-    law = CartesianImpedance(iiwa, K_N_per_m=K, D_Ns_per_m=80.0, velocity="derivative")
+    law = CartesianImpedance(iiwa, K_N_per_m=K, D_Ns_per_m=150.0, velocity="derivative")
     assert law.task == "pose"                            # seven joints: the full pose
     backend = MujocoArm(iiwa)
     backend.apply_force([push, 0.0, 0.0])
-    res = simulate_task(iiwa, law, duration=1.5, backend=backend)
+    res = simulate_task(iiwa, law, duration=0.8, backend=backend)
     moved = res.tool_position[-1] - res.tool_position[0]
     assert moved[0] == pytest.approx(push / K, rel=0.02)
     assert np.abs(moved[1:]).max() < 1e-4

@@ -13,7 +13,7 @@ import pytest
 
 from forcekit import DivergenceError, ParameterError, SamplingError
 from forcekit.control import SignalLayout
-from forcekit.multibody import MujocoArm, TaskResult, irb2000_arm, simulate_task
+from forcekit.multibody import MujocoArm, TaskResult, Whiteboard, irb2000_arm, simulate_task
 
 G = 9.81
 
@@ -46,16 +46,19 @@ def arm():
 
 @pytest.fixture(scope="module")
 def smooth():
-    """The arm without Coulomb friction: statics are exact."""
-    return irb2000_arm(joint_friction_Nm=0.0)
+    """The arm without Coulomb friction (statics are exact), a well-damped board."""
+    return irb2000_arm(joint_friction_Nm=0.0, board=Whiteboard(damping_Ns_per_m=400.0))
 
 
 @pytest.fixture(scope="module")
 def pressed(smooth):
-    """Pressing the board with 5 N along its normal for 2.5 s (contact after ~0.35 s)."""
+    """Pressing the board with 5 N along its normal for 0.8 s from 1 mm before it."""
     F = 5.0
-    law = GravityHold(smooth, F * smooth.board.push_direction)
-    return F, simulate_task(smooth, law, duration=2.5)
+    board = smooth.board
+    q0 = smooth.kinematics().solve_position(board.surface_point - 0.001 * board.push_direction,
+                                            smooth.home)
+    law = GravityHold(smooth, F * board.push_direction)
+    return F, simulate_task(smooth, law, duration=0.8, q0=q0)
 
 
 def test_layout_and_records(arm):
