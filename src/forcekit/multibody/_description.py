@@ -523,10 +523,8 @@ class Arm:
                                            size=[DEFAULT_TIP_RADIUS, 0, 0], pos=list(site.pos),
                                            mass=1e-3, contype=2, conaffinity=0, condim=1)
             board.add_to(spec, float(tip.size[0]))
-        rigid_xml = self.rigid_xml
-        if rigid_xml is None and self.board is None and self.motor_joints is None:
-            rigid_xml = None                 # this arm minus the board is its rigid copy
-        return replace(self, xml=spec.to_xml(), board=board, rigid_xml=rigid_xml)
+        # a flexible arm keeps its rigid copy; a rigid one's is this model minus the board
+        return replace(self, xml=spec.to_xml(), board=board)
 
 
 def _spec_of(xml: str):

@@ -57,6 +57,12 @@ class Whiteboard:
         The plate's width (along u) and height (along v) (m), centred on the drawing
         centre.
 
+    Notes
+    -----
+    Whether the board is within reach depends on the arm: :func:`irb2000_arm` and
+    :meth:`Arm.with_board` refuse one whose 10 cm drawing circle the arm cannot
+    reach, naming the reach.
+
     References
     ----------
     Henriksson 2000, eq. (5.1), Figs 5.6-5.8.
