@@ -68,6 +68,11 @@ class ArmKinematics:
     Notes
     -----
     Joints of the description that are not actuated stay at their ``qpos0``.
+
+    References
+    ----------
+    Todorov, Erez, Tassa 2012 (MuJoCo's ``mj_jacSite``, ``mj_fullM``, ``mj_rne``);
+    Featherstone 2008.
     """
 
     def __init__(self, arm) -> None:

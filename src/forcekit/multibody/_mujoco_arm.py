@@ -75,6 +75,10 @@ class MujocoArm(RobotBackend):
         the tool site ``[Fx, Fy, Fz, Tx, Ty, Tz]``; the raw sensor wrench (sensor
         frame); base <- sensor rotations; the board's displacement along its
         normal (m, + into the board); the torques applied after clipping (N m).
+
+    References
+    ----------
+    Todorov, Erez, Tassa 2012; Spong 1987 (the flexible joints' true state).
     """
 
     provides_true_state = True

@@ -170,6 +170,11 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
     Returns
     -------
     TaskResult
+
+    References
+    ----------
+    Todorov, Erez, Tassa 2012; dm_control's ``Physics`` (whole physics steps per
+    control period).
     """
     if not isinstance(arm, Arm):
         raise ParameterError(f"arm = {arm!r}: expected a forcekit.multibody.Arm")
