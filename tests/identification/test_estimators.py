@@ -20,7 +20,8 @@ from forcekit import ForcekitError, ParameterError
 from forcekit import identification
 from forcekit.identification import (ARMAX, ARX, ConstantVelocityFriction, Estimator, IODataset,
                                      NotFittedError, ResolverRippleEstimator, RigidJointIDIM,
-                                     RigidJointModel, TorqueRampFriction, TwoMassPEM,
+                                     RigidJointModel, ToolLoadEstimator, TorqueRampFriction,
+                                     TwoMassPEM,
                                      fit_percent_value, open_loop_response, save_polynomial_model,
                                      thesis_prbs)
 from forcekit.identification._arx import polynomial_model_to_mapping
@@ -101,6 +102,23 @@ def _constant_velocity_runs() -> list[IODataset]:
             for w in (5.0, 12.0, 20.0, -5.0, -12.0, -20.0)]
 
 
+def _tool_load_data() -> tuple[np.ndarray, np.ndarray]:
+    from scipy.spatial.transform import Rotation
+
+    from forcekit.control import tool_gravity_wrench
+
+    rng = np.random.default_rng(8)
+    R = Rotation.random(8, random_state=9).as_matrix()
+    W = np.array([np.r_[0.5, -0.2, 1.0, 0.02, 0.0, -0.01] - tool_gravity_wrench(0.3, (0, 0.05, 0), r)
+                  for r in R])
+    return R, W + 0.01 * rng.standard_normal(W.shape)
+
+
+def _tool_load_measure(m, d) -> float:
+    R, W = d
+    return 100.0 * (1.0 - np.linalg.norm(W - m.predict(R)) / np.linalg.norm(W - W.mean(axis=0)))
+
+
 def _examples() -> dict[type, dict]:
     """class -> data, args, kwargs, another valid setting, an invalid one, its own fit measure."""
     poly = _polynomial_data()
@@ -125,6 +143,9 @@ def _examples() -> dict[type, dict]:
                                        other={"settle": 1.0}, bad={"settle": -1.0},
                                        measure=lambda m, d: fit_percent_value(m.points(d)[1],
                                                                               m.levels_.torque(m.points(d)[0]))),
+        ToolLoadEstimator: dict(data=_tool_load_data(), args=(), kwargs={"tolerance": 1e-9},
+                                other={"fit_bias": False}, bad={"tolerance": 2.0},
+                                measure=_tool_load_measure),
     }
 
 

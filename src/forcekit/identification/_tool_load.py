@@ -50,6 +50,12 @@ def _skew(a: np.ndarray) -> np.ndarray:
 
 
 def _poses(rotations, wrenches) -> tuple[np.ndarray, np.ndarray]:
+    if wrenches is None:                     # one argument: the pair (rotations, wrenches)
+        try:
+            rotations, wrenches = rotations
+        except (TypeError, ValueError):
+            raise ParameterError("ToolLoadEstimator.fit: expected rotations (N, 3, 3) and wrenches "
+                                 "(N, 6), or the pair (rotations, wrenches)") from None
     try:
         R = np.asarray(rotations, dtype=float)
         W = np.asarray(wrenches, dtype=float)
@@ -134,11 +140,11 @@ class ToolLoadEstimator(Estimator):
         self.tolerance = tolerance
 
     @property
-    def n_unknowns(self) -> int:
+    def _n_unknowns(self) -> int:
         return 10 if self.fit_bias else 4
 
-    def regressor(self, rotations) -> np.ndarray:
-        """The regressor ``A`` (6N, n_unknowns): rows f then tau of each pose, columns
+    def _regressor(self, rotations) -> np.ndarray:
+        """The regressor ``A`` (6N, 10 or 4): rows f then tau of each pose, columns
         :data:`PARAM_NAMES` (the bias columns only with ``fit_bias``)."""
         R = np.asarray(rotations, dtype=float)
         g_s = np.einsum("nji,j->ni", R, np.asarray(GRAVITY))           # R^T g per pose
@@ -151,8 +157,16 @@ class ToolLoadEstimator(Estimator):
             rows.append(block if self.fit_bias else block[:, :4])
         return np.vstack(rows)
 
-    def fit(self, rotations, wrenches) -> ToolLoadEstimator:
+    def fit(self, rotations, wrenches=None) -> ToolLoadEstimator:
         """Learn the load from the sensor's ``rotations`` (N, 3, 3) and raw ``wrenches`` (N, 6).
+
+        Parameters
+        ----------
+        rotations : array_like (N, 3, 3)
+            The sensor's orientation at each pose, base <- sensor; or the pair
+            ``(rotations, wrenches)`` as one argument.
+        wrenches : array_like (N, 6)
+            The raw readings at rest (sensor frame, N and N m).
 
         Returns
         -------
@@ -160,8 +174,8 @@ class ToolLoadEstimator(Estimator):
         """
         self._discard_fit()
         R, W = _poses(rotations, wrenches)
-        A, y = self.regressor(R), W.reshape(-1)
-        n = self.n_unknowns
+        A, y = self._regressor(R), W.reshape(-1)
+        n = self._n_unknowns
         scale = np.linalg.norm(A, axis=0)
         scale[scale == 0.0] = 1.0
         s = np.linalg.svd(A / scale, compute_uv=False)
@@ -203,10 +217,12 @@ class ToolLoadEstimator(Estimator):
         """The readings (N, 6) the fitted load gives at rest at these orientations."""
         self._check_fitted()
         theta = np.r_[self.mass_, self.first_moment_, self.bias_]
-        return (self.regressor(rotations) @ theta[: self.n_unknowns]).reshape(-1, 6)
+        return (self._regressor(rotations) @ theta[: self._n_unknowns]).reshape(-1, 6)
 
-    def score(self, rotations, wrenches) -> float:
-        """The fit (%) of the model's readings to ``wrenches`` at ``rotations`` (100: exact)."""
+    def score(self, rotations, wrenches=None) -> float:
+        """The fit (%) of the model's readings to ``wrenches`` at ``rotations`` (100: exact):
+        ``100 (1 - |W - W_hat| / |W - mean(W)|)``, Frobenius norms, the mean per channel."""
+        self._check_fitted()
         R, W = _poses(rotations, wrenches)
         err = np.linalg.norm(W - self.predict(R))
         spread = np.linalg.norm(W - W.mean(axis=0))
