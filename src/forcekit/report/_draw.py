@@ -39,6 +39,8 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
     "resolver": ("._chapter7_figures", "plot_resolver"),
     "friction-identified": ("._chapter7_figures", "plot_friction_identified"),
+    # wrench sensing: raw vs compensated wrench along the tool's sweep (arm-tool-gravity)
+    "tool-gravity": ("._wrench_figures", "plot_tool_gravity"),
 }
 
 

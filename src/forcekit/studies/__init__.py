@@ -134,6 +134,12 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._chapter7", "FrictionIdentificationStudy",
         "Friction (sec. 7.2) identified: break-away and stick levels, Coulomb and viscous terms",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Fig 6.7"),
+    # wrench sensing: the pen's load identified, the tool swept (issue 11, tool gravity)
+    "arm-tool-gravity": (
+        "._tool_gravity_study", "ToolGravityStudy",
+        "Tool gravity compensation: the pen's load identified, the tool swept through its range",
+        "Kubus, Kroger & Wahl 2008 (static load identification); issue 11 done-when "
+        "(0.05 N / 0.005 N m)"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
