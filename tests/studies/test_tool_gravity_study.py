@@ -1,4 +1,4 @@
-"""arm-tool-gravity: the pen's load identified on the MuJoCo arm, the tool swept (a short sweep)."""
+"""arm-tool-gravity: the pen's load identified on the MuJoCo arm, the tool swept through its range."""
 
 from __future__ import annotations
 
@@ -17,10 +17,8 @@ from forcekit.studies._tool_gravity_study import (  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def outcome():
-    # a short sweep (the report's: 7 stops through the whole range, test_the_full_study below)
-    return ToolGravityStudy(n_stops=2, move_s=0.6, rest_s=0.25, window_s=0.05, average_s=0.05,
-                            sweep_ranges_rad=((-0.3, 0.3), (-0.2, 0.2), (-1.0, 1.0))).run()
+def outcome(study_outcome):
+    return study_outcome("arm-tool-gravity")     # as registered; shared with the report's test
 
 
 def by_id(outcome, name):
@@ -34,10 +32,12 @@ def test_the_identified_load_is_the_models_and_the_compensated_wrench_stays_belo
     assert by_id(outcome, "identified centre of gravity").value <= 1e-4
     assert by_id(outcome, "compensated force at rest").value < FORCE_LIMIT_N
     assert by_id(outcome, "compensated torque at rest").value < TORQUE_LIMIT_NM
-    # the raw reading did carry the tool's weight (~2.9 N): the check is not vacuous
+    # the raw reading did carry the tool's weight (2.9 N) turning in the sensor frame: not vacuous
     spec = outcome.figures[0]
-    raw_force = np.linalg.norm(spec.data["raw"][:, :3], axis=1)
-    assert raw_force.min() > 2.0
+    at_rest = spec.data["raw"][spec.data["rest"], :3]
+    assert np.ptp(at_rest, axis=0).max() > 4.0
+    # and the tool went through its range: joint 3 turned the pen through about 300 degrees
+    assert np.ptp(spec.data["q"][:, 2]) > 5.0 and np.ptp(spec.data["q"][:, 0]) > 2.0
 
 
 def test_the_processed_wrench_is_the_contact_wrench_pressing_the_board(outcome):
@@ -57,6 +57,7 @@ def test_registered_with_simulate_and_the_model_load_of_the_pen():
     from forcekit.multibody import irb2000_arm
 
     study = load_scenario("arm-tool-gravity")
+    assert isinstance(study, ToolGravityStudy)
     assert "simulate" in study.commands and "reproduce" in study.commands
     mass, cog, offset = model_tool_load(irb2000_arm(board=None, tool_mass_kg=0.25, pen_length_m=0.1))
     assert mass == pytest.approx(0.25)
@@ -65,10 +66,3 @@ def test_registered_with_simulate_and_the_model_load_of_the_pen():
     np.testing.assert_allclose(np.cross(cog, offset), 0.0, atol=1e-12)
     assert np.linalg.norm(cog) > 0.0
 
-
-@pytest.mark.slow
-def test_the_full_study_passes_with_the_tool_through_its_range():
-    outcome = load_scenario("arm-tool-gravity").run()
-    assert outcome.passed, [(c.id, c.value) for c in outcome.checks if c.failed]
-    q = outcome.figures[0].data["q"]
-    assert np.ptp(q[:, 2]) > 5.0            # joint 3 turned the pen through ~300 degrees

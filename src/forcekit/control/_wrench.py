@@ -167,8 +167,9 @@ class WrenchProcessing:
     """Raw sensor wrench -> the wrench the tool exerts on the environment (base frame, tool site).
 
     Each :meth:`process` call, in this order: subtract the bias (or the tare,
-    taken at the first call), add back the tool's gravity wrench at the
-    sensor's current orientation (its mass and centre of gravity), low-pass
+    taken at the first call), remove the tool's weight (the reading carries
+    its gravity wrench at the sensor's current orientation with the opposite
+    sign: add it, from the mass and the centre of gravity), low-pass
     (first order), take the sign of "exerted by the tool" (+1 for MuJoCo's
     sensors, see the module docstring), move the moment to the tool site and
     rotate to the base frame.

@@ -4,9 +4,10 @@ Registered as the scenario ``arm-tool-gravity`` (commands reproduce, simulate).
 The IRB2000-like arm of :func:`~forcekit.multibody.irb2000_arm` (no board)
 carries its pen on a six-axis F/T sensor whose reading also has a constant
 bias.  A joint-space computed-torque PD on the controller's model copy
-(``tau = bias(q, w) + M(q) (qdd_d + Kp e + Kd e_dot)``, 4 Hz, critically
+(``tau = bias(q, w) + M(q) (qdd_d + Kp e + Kd e_dot)``, 8 Hz, critically
 damped) moves the arm between stops along minimum-jerk paths and holds it at
-each; the sensor is read at every 2 ms period.
+each; the sensor is read at every 5 ms period (the thesis' period: static
+poses need no faster loop).
 
 1. **Identification** (:class:`~forcekit.identification.ToolLoadEstimator`):
    the raw reading averaged over the end of the rest at a few static poses,
@@ -14,19 +15,22 @@ each; the sensor is read at every 2 ms period.
    mass, centre of gravity and the six biases by least squares (Kubus,
    Kroger & Wahl 2008), compared with the model's (the sensor body's subtree
    mass and centre of mass).
-2. **Sweep**: every joint moves slowly through its range (joint 3 turns the
+2. **Sweep**: every joint moves through its range in steps (joint 3 turns the
    pen through about 300 degrees about the joints' axis, joint 1 through
-   120 degrees about the vertical), stopping at a number of poses; the
+   120 degrees about the vertical), resting at each of seven stops; the
    identified :class:`~forcekit.control.WrenchProcessing` compensates the raw
    reading.  The issue's done-when -- the compensated wrench stays below
    0.05 N and 0.005 N m with a noise-free sensor -- is checked **at the rest
    stops** (the last part of each rest): while the arm moves, the tool's own
    inertial forces, which a static load model does not remove, are in the
    reading; their largest value along the moving parts is reported.
-3. **Noise**: the same again with white noise on the sensor and a first-order
-   low-pass in the processing; the compensated residual at rest is reported
-   against the filtered noise floor ``sigma sqrt(a / (2 - a))``.
-4. **Sign**: the pen pressed against the board; the processed sensor wrench
+3. **Noise**: the same again (identification too) with white noise on the
+   sensor and a first-order low-pass in the processing; the compensated
+   residual at rest is reported against the filtered noise floor
+   ``sigma sqrt(a / (2 - a))`` (no pass/fail below that floor: the check is
+   only that less than the raw noise is left).
+4. **Sign**: the pen pressed against the board by a task-space spring (the
+   model's bias torques plus ``J^T f``, no joint PD); the processed sensor wrench
    equals MuJoCo's contact wrench (the wrench the tool exerts, base frame, at
    the tool site), so the sign and frame conventions agree.
 
@@ -59,7 +63,7 @@ __all__ = ["ToolGravityStudy", "SweepRecord", "joint_program", "model_tool_load"
            "IDENTIFICATION_POSES", "SWEEP_RANGES_RAD"]
 
 NAME = "arm-tool-gravity"
-TS = 0.002                                  # s: the controller period
+TS = 0.005          # s: the controller period (the thesis' 5 ms: static poses need no faster loop)
 FORCE_LIMIT_N, TORQUE_LIMIT_NM = 0.05, 0.005   # the issue's done-when
 #: The static poses of the identification (rad): the pen tilted to five angles, in order.
 IDENTIFICATION_POSES = ((0.2, 0.0, -2.0), (0.0, 0.2, -0.9), (0.4, -0.2, 0.3),
@@ -255,8 +259,8 @@ class ToolGravityStudy:
     commands = ("reproduce", "simulate")
     run_count = 4
 
-    def __init__(self, n_stops: int = 7, move_s: float = 1.2, rest_s: float = 0.5,
-                 window_s: float = 0.1, average_s: float = 0.3,
+    def __init__(self, n_stops: int = 7, move_s: float = 1.0, rest_s: float = 0.4,
+                 window_s: float = 0.1, average_s: float = 0.4,
                  sweep_ranges_rad=SWEEP_RANGES_RAD) -> None:
         self.n_stops, self.move_s, self.rest_s, self.window_s = n_stops, move_s, rest_s, window_s
         self.average_s, self.sweep_ranges_rad = average_s, sweep_ranges_rad
