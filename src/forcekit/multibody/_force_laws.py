@@ -86,11 +86,13 @@ class _ForceLaw(TaskLaw):
     _: KW_ONLY
     push_direction: Any = None
     force_reference_N: float = 5.0
-    force_gain: float = 0.0
-    Ti_s: float = _INF
+    force_gain: float = 2.0
+    Ti_s: float = 0.02
     K_rot_Nm_per_rad: Any = 20.0
     D_rot_Nms_per_rad: Any = 1.0
     integral_limit_N: float = 50.0
+    contact_threshold_N: float = 0.5
+    Kd_normal_Ns_per_m: float = 150.0
     stiffness_scale: float = 1.0
     damping_scale: float = 1.0
 
@@ -116,6 +118,10 @@ class _ForceLaw(TaskLaw):
             object.__setattr__(self, f, task_matrix(f"{name}.{f}", getattr(self, f)))
         object.__setattr__(self, "integral_limit_N", v.positive(f"{name}.integral_limit_N",
                                                                 self.integral_limit_N, allow_inf=True))
+        object.__setattr__(self, "contact_threshold_N", v.nonnegative(f"{name}.contact_threshold_N",
+                                                                      self.contact_threshold_N))
+        object.__setattr__(self, "Kd_normal_Ns_per_m", v.nonnegative(f"{name}.Kd_normal_Ns_per_m",
+                                                                     self.Kd_normal_Ns_per_m))
         object.__setattr__(self, "stiffness_scale", v.nonnegative(f"{name}.stiffness_scale",
                                                                   self.stiffness_scale))
         object.__setattr__(self, "damping_scale", v.nonnegative(f"{name}.damping_scale",
@@ -145,11 +151,20 @@ class _ForceLaw(TaskLaw):
         """The measured normal force ``F_n = d . f`` (N) of this sample."""
         return float(self.push_direction @ s.wrench[:3])
 
-    def _force_integral(self, law_state: np.ndarray, error: float, scale: float) -> float:
-        """Advance ``int e_F`` and return ``scale * int e_F`` within the bound (no wind-up)."""
+    def _integrate(self, law_state: np.ndarray, error: float, F_n: float) -> None:
+        # out of contact the force error only says "no contact": integrating it would wind the
+        # integral up during the approach and slam the pen into the surface, and a negative
+        # integral (press less) would hold the pen away after a bounce, so it is dropped
+        if F_n >= self.contact_threshold_N:
+            law_state[0] += self.Ts * error
+        elif law_state[0] < 0.0:
+            law_state[0] = 0.0
+
+    def _force_integral(self, law_state: np.ndarray, error: float, scale: float, F_n: float) -> float:
+        """Advance ``int e_F`` (in contact) and return ``scale * int e_F`` within the bound."""
         if not math.isfinite(self.Ti_s):
             return 0.0
-        law_state[0] += self.Ts * error
+        self._integrate(law_state, error, F_n)
         term = scale * law_state[0]
         bound = self.integral_limit_N
         if abs(term) > bound and scale > 0:
@@ -191,8 +206,9 @@ class DirectForce(_ForceLaw):
     """
 
     _: KW_ONLY
-    K_N_per_m: Any = 800.0
-    D_Ns_per_m: Any = 60.0
+    K_N_per_m: Any = 4000.0
+    D_Ns_per_m: Any = 150.0
+    force_gain: float = 5e-4          # m/N here: metres of reference per newton of error
 
     def __post_init__(self) -> None:
         self._check_force()
@@ -209,23 +225,26 @@ class DirectForce(_ForceLaw):
         d = self.push_direction
         K, D = p[0] * self.K_N_per_m, p[1] * self.D_Ns_per_m
         F_ref = float(p[2])
-        e_F = F_ref - self.normal_force(s)
+        F_n = self.normal_force(s)
+        e_F = F_ref - F_n
         K_n = float(d @ K @ d)
         ff = F_ref / K_n if K_n > 0 else 0.0
         kf = self.force_gain
         integral = self._force_integral(law_state, e_F, kf / self.Ti_s if math.isfinite(self.Ti_s)
-                                        else 0.0)
+                                        else 0.0, F_n)
         shift = ff + kf * e_F + integral
         x_r = s.position_r + shift * d
-        F3 = K @ (x_r - s.position) + D @ (s.velocity_r - s.velocity_task[:3])
+        xdot = s.velocity_task[:3]
+        F3 = (K @ (x_r - s.position) + D @ (s.velocity_r - xdot)
+              - p[1] * self.Kd_normal_Ns_per_m * float(d @ xdot) * d)
         return self._finish(p, s, F3)
 
-    def _force_integral(self, law_state, error, scale):
+    def _force_integral(self, law_state, error, scale, F_n):
         # the outer PI's integral is in metres of reference: bounded so that the inner loop's
         # force K_n times it stays within integral_limit_N
         if not math.isfinite(self.Ti_s):
             return 0.0
-        law_state[0] += self.Ts * error
+        self._integrate(law_state, error, F_n)
         d = self.push_direction
         K_n = float(d @ self.K_N_per_m @ d)
         limit_m = self.integral_limit_N / K_n
@@ -260,28 +279,26 @@ class HybridForcePosition(_ForceLaw):
     """
 
     _: KW_ONLY
-    Kp_N_per_m: Any = 1500.0
-    Kd_Ns_per_m: Any = 80.0
-    Kd_normal_Ns_per_m: float = 40.0
+    Kp_N_per_m: Any = 4000.0
+    Kd_Ns_per_m: Any = 150.0
+    Kd_normal_Ns_per_m: float = 300.0     # all the damping along d: the PD acts in the plane
 
     def __post_init__(self) -> None:
         self._check_force()
         for f in ("Kp_N_per_m", "Kd_Ns_per_m"):
             object.__setattr__(self, f, task_matrix(f"HybridForcePosition.{f}", getattr(self, f)))
-        object.__setattr__(self, "Kd_normal_Ns_per_m",
-                           v.nonnegative("HybridForcePosition.Kd_normal_Ns_per_m",
-                                         self.Kd_normal_Ns_per_m))
 
     def _task_command(self, p, law_state: np.ndarray, s) -> np.ndarray:
         d, S = self.push_direction, self.selection
         P = np.eye(3) - S
         F_ref = float(p[2])
-        e_F = F_ref - self.normal_force(s)
+        F_n = self.normal_force(s)
+        e_F = F_ref - F_n
         xdot = s.velocity_task[:3]
         position = P @ (p[0] * (self.Kp_N_per_m @ (s.position_r - s.position))
                         + p[1] * (self.Kd_Ns_per_m @ (s.velocity_r - xdot)))
         integral = self._force_integral(law_state, e_F, 1.0 / self.Ti_s if math.isfinite(self.Ti_s)
-                                        else 0.0)
+                                        else 0.0, F_n)
         force = F_ref + self.force_gain * e_F + integral - p[1] * self.Kd_normal_Ns_per_m * float(d @ xdot)
         return self._finish(p, s, position + force * d)
 
@@ -310,8 +327,8 @@ class ParallelForcePosition(_ForceLaw):
     """
 
     _: KW_ONLY
-    Kp_N_per_m: Any = 1500.0
-    Kd_Ns_per_m: Any = 80.0
+    Kp_N_per_m: Any = 4000.0
+    Kd_Ns_per_m: Any = 150.0
 
     def __post_init__(self) -> None:
         self._check_force()
@@ -323,10 +340,12 @@ class ParallelForcePosition(_ForceLaw):
         F_ref = float(p[2])
         f = s.wrench[:3]
         f_r = F_ref * d
-        e_F = F_ref - float(d @ f)
+        F_n = float(d @ f)
+        e_F = F_ref - F_n
         position = (p[0] * (self.Kp_N_per_m @ (s.position_r - s.position))
                     + p[1] * (self.Kd_Ns_per_m @ (s.velocity_r - s.velocity_task[:3])))
         integral = self._force_integral(law_state, e_F, 1.0 / self.Ti_s if math.isfinite(self.Ti_s)
-                                        else 0.0)
-        force = f_r + self.force_gain * (f_r - f) + integral * d
+                                        else 0.0, F_n)
+        damping = p[1] * self.Kd_normal_Ns_per_m * float(d @ s.velocity_task[:3])
+        force = f_r + self.force_gain * (f_r - f) + (integral - damping) * d
         return self._finish(p, s, position + force)

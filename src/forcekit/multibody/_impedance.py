@@ -99,7 +99,7 @@ class CartesianImpedance(TaskLaw):
 
     _: KW_ONLY
     K_N_per_m: Any = 800.0
-    D_Ns_per_m: Any = 60.0
+    D_Ns_per_m: Any = 120.0
     K_rot_Nm_per_rad: Any = 20.0
     D_rot_Nms_per_rad: Any = 1.0
     force_gain: Any = 0.0

@@ -15,8 +15,10 @@ wrench_frame="sensor")``) and returns joint torques.  Each sample:
    position, orientation, Jacobian J, mass matrix M, gravity g and bias
    g + c (Coriolis and centrifugal at the estimated velocity);
 4. the law's task-space command ``F`` (3 or 6 values: the force, and torque for
-   a pose task, that the tool should exert), subclass by subclass;
-5. ``tau = J^T F + g + c + N^T tau_0`` with the nullspace posture torque
+   a pose task, that the tool should exert), subclass by subclass, plus the
+   feed-forward ``Lambda a_r`` of the trajectory's acceleration;
+5. ``tau = J^T F + g + c + d_v w + N^T tau_0`` (``d_v`` the model's viscous
+   joint damping) with the nullspace posture torque
    ``tau_0 = k_n (q_posture - q) - d_n w`` for a redundant arm, projected with
    the dynamically consistent ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``
    (Khatib 1987); clipped to the arm's torque limits; never NaN.
@@ -213,6 +215,14 @@ class TaskLaw:
         tool load below the sensor).
     gravity_compensation, coriolis_compensation : bool
         Add g(q), and c(q, w) at the estimated velocity, of the model copy.
+    damping_compensation : bool
+        Add the model copy's viscous joint damping ``d_v w`` (at the estimated
+        velocity), so the task-space damping is the law's ``D`` alone.
+    acceleration_feedforward : bool
+        Add ``Lambda a_r``, the task inertia times the trajectory's acceleration
+        (Khatib 1987): the reference's own inertial forces, including those a
+        motion in the surface's plane couples into the normal, are supplied
+        ahead of any error.
     inertia_decoupling : bool
         Apply the command through the task-space inertia (Khatib 1987).
     task_mass_kg : float or None
@@ -244,6 +254,8 @@ class TaskLaw:
     wrench: Any = None
     gravity_compensation: bool = True
     coriolis_compensation: bool = True
+    damping_compensation: bool = True
+    acceleration_feedforward: bool = True
     inertia_decoupling: bool = False
     task_mass_kg: float | None = None
     task: str | None = None
@@ -269,7 +281,8 @@ class TaskLaw:
         object.__setattr__(self, "derivative_time_constant_s",
                            v.positive(f"{name}.derivative_time_constant_s",
                                       self.derivative_time_constant_s))
-        for flag in ("gravity_compensation", "coriolis_compensation", "inertia_decoupling"):
+        for flag in ("gravity_compensation", "coriolis_compensation", "damping_compensation",
+                     "acceleration_feedforward", "inertia_decoupling"):
             if not isinstance(getattr(self, flag), bool):
                 raise ParameterError(f"{name}.{flag} = {getattr(self, flag)!r}: expected True or False")
         task = self.task if self.task is not None else ("position" if n < 6 else "pose")
@@ -481,12 +494,14 @@ class TaskLaw:
         Jt = J[:mt]
         ctx = _Sample(self, state, t, q, w, kin, f, Jt)
         F = self._task_command(p, state[self._law_offset:], ctx)
-        if self.inertia_decoupling:
+        if self.inertia_decoupling or self.acceleration_feedforward:
             Lam = _pinv(Jt @ np.linalg.solve(kin.mass_matrix, Jt.T), self.dls_damping)
-            fm = f[:mt]
             acc = np.zeros(mt)
             acc[:3] = ctx.acceleration_r
-            F = Lam @ ((F - fm) / model.task_mass) + fm + Lam @ acc
+            if self.inertia_decoupling:
+                fm = f[:mt]
+                F = Lam @ ((F - fm) / model.task_mass) + fm
+            F = F + Lam @ acc
         tau = Jt.T @ F
         if self.gravity_compensation and self.coriolis_compensation:
             tau = tau + kin.bias
@@ -494,6 +509,8 @@ class TaskLaw:
             tau = tau + kin.gravity
         elif self.coriolis_compensation:
             tau = tau + (kin.bias - kin.gravity)
+        if self.damping_compensation:
+            tau = tau + model.damping * w
         k_null = self.nullspace_stiffness_Nm_per_rad
         if k_null > 0 and n > mt:
             d_null = (2.0 * math.sqrt(k_null) if self.nullspace_damping_Nms_per_rad is None
