@@ -127,11 +127,20 @@ class _ForceLaw(TaskLaw):
         object.__setattr__(self, "damping_scale", v.nonnegative(f"{name}.damping_scale",
                                                                 self.damping_scale))
 
-    @property
+    @functools.cached_property
     def selection(self) -> np.ndarray:
         """``S = d d^T``: the force-controlled subspace (3x3)."""
         d = self.push_direction
-        return np.outer(d, d)
+        S = np.outer(d, d)
+        S.setflags(write=False)
+        return S
+
+    @functools.cached_property
+    def plane_selection(self) -> np.ndarray:
+        """``I - S``: the position-controlled subspace (3x3)."""
+        P = np.eye(3) - self.selection
+        P.setflags(write=False)
+        return P
 
     def _law_state_names(self) -> tuple[str, ...]:
         return ("force_integral",)
@@ -289,8 +298,7 @@ class HybridForcePosition(_ForceLaw):
             object.__setattr__(self, f, task_matrix(f"HybridForcePosition.{f}", getattr(self, f)))
 
     def _task_command(self, p, law_state: np.ndarray, s) -> np.ndarray:
-        d, S = self.push_direction, self.selection
-        P = np.eye(3) - S
+        d, P = self.push_direction, self.plane_selection
         F_ref = float(p[2])
         F_n = self.normal_force(s)
         e_F = F_ref - F_n

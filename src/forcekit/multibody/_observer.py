@@ -176,7 +176,7 @@ class JointObserver:
         n = self.n_joints
         a = np.asarray(acceleration, dtype=float)
         # a non-finite model acceleration (a singular mass matrix) is not a measurement
-        state[2 * n:3 * n] = np.where(np.isfinite(a), a, 0.0)
+        state[2 * n:3 * n] = a if math.isfinite(float(a.sum())) else np.where(np.isfinite(a), a, 0.0)
 
     @functools.cached_property
     def _gains(self) -> np.ndarray:
@@ -197,7 +197,7 @@ def model_acceleration(mass_matrix: np.ndarray, bias: np.ndarray, torque: np.nda
     rhs = np.asarray(torque, dtype=float) - bias
     if jacobian is not None and wrench_exerted is not None:
         f = np.asarray(wrench_exerted, dtype=float)[: jacobian.shape[0]]
-        if np.all(np.isfinite(f)):
+        if math.isfinite(float(f.sum())):
             rhs = rhs - jacobian.T @ f
     if damping is not None and velocity is not None:
         rhs = rhs - damping * velocity

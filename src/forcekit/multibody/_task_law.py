@@ -33,8 +33,9 @@ task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987)::
 ``Lambda_d (xdd - a_r) = F - f`` along every task axis, decoupled, while the
 stationary balance ``F = f`` and hence the meaning of the stiffness is kept.
 The ``Jdot w`` term of Khatib's mu is left out (small at drawing speeds).
-Every inverse near a singularity is the damped least-squares one
-(:func:`~forcekit.multibody.damped_pinv`).
+Every inverse near a singularity is damped (:func:`task_inertia`, and
+:func:`~forcekit.multibody.damped_pinv` for the admittance's inverse
+kinematics).
 
 References
 ----------
@@ -64,7 +65,7 @@ from ..control import Measurement, SignalLayout, Tunable, WrenchProcessing
 from ._observer import JointObserver, model_acceleration
 from ._trajectory import acceleration_of, orientation_of
 
-__all__ = ["TaskLaw", "VelocitySource", "default_wrench_processing", "quaternion_error", "rotation_quaternion", "task_matrix"]
+__all__ = ["TaskLaw", "VelocitySource", "default_wrench_processing", "task_inertia", "quaternion_error", "rotation_quaternion", "task_matrix"]
 
 _VELOCITY_SOURCES = ("observer", "true", "derivative")
 
@@ -125,6 +126,29 @@ def _pinv(J: np.ndarray, damping: float) -> np.ndarray:
     from ._dls import damped_pinv
 
     return damped_pinv(J, damping=damping)
+
+
+def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndarray:
+    """The task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987), damped near singularities.
+
+    The inverse of the symmetric ``A = J M^-1 J^T`` by its eigenvalues ``e``:
+    ``e / (e^2 + lambda^2)``, with ``lambda^2 = (damping e_max)^2 (1 - (e_min /
+    t)^2)`` switched on only when ``e_min`` falls below ``t = 2 damping e_max``
+    (the rule of Nakamura and Hanafusa 1986, relative to the largest
+    eigenvalue so that it holds in the inverse-mass units of ``A``).  Finite for
+    every finite ``J`` and positive definite ``M``.
+    """
+    A = J @ np.linalg.solve(M, J.T)
+    e, V = np.linalg.eigh(0.5 * (A + A.T))
+    e = np.maximum(e, 0.0)
+    e_max = float(e[-1])
+    if e_max <= 0.0:
+        return np.zeros_like(A)
+    threshold = 2.0 * damping * e_max
+    e_min = float(e[0])
+    lam2 = (damping * e_max) ** 2 * (1.0 - (e_min / threshold) ** 2) if e_min < threshold else 0.0
+    inv = e / (e * e + lam2) if lam2 > 0 else 1.0 / e
+    return (V * inv) @ V.T
 
 
 def _nominal_tool(arm) -> tuple[float, np.ndarray, np.ndarray]:
@@ -319,10 +343,18 @@ class TaskLaw:
             JointObserver(n, self.Ts, self.observer_bandwidth_hz)   # refuse a bad bandwidth now
 
     # --- the contract ------------------------------------------------------
-    @property
+    @functools.cached_property
     def layout(self) -> SignalLayout:
         """The measurement it reads: n joints and the raw sensor wrench."""
         return SignalLayout(self.n_joints, wrench=True, wrench_frame="sensor")
+
+    @functools.cached_property
+    def _slices(self) -> tuple[slice, slice, int, int, int]:
+        # (true velocities w1, wrench, velocity offset, wrench offset, law offset), once
+        lay = self.layout
+        ts = lay.true_state
+        return (slice(ts.start + 1, ts.stop, 4), lay.wrench_slice, self._velocity_offset,
+                self._wrench_offset, self._law_offset)
 
     @property
     def uses_true_state(self) -> bool:
@@ -357,8 +389,7 @@ class TaskLaw:
             mass = self.task_mass_kg
         else:
             kin.update(np.asarray(self.arm.home, dtype=float))
-            Jp = np.asarray(kin.jacobian)[:3]
-            Lam = _pinv(Jp @ np.linalg.solve(kin.mass_matrix, Jp.T), self.dls_damping)
+            Lam = task_inertia(np.asarray(kin.jacobian)[:3], kin.mass_matrix, self.dls_damping)
             mass = max(float(np.trace(Lam)) / 3.0, 1e-3)
         # rotational apparent inertia with decoupling: the translational mass times 0.01 m^2
         task_mass = np.array([mass] * 3 + [0.01 * mass] * 3)[: self.task_size]
@@ -467,9 +498,9 @@ class TaskLaw:
             layout.check(m)
         n, model = self.n_joints, self._model
         kin = model.kin
+        true_w, wrench_slice, o, wo, lo = self._slices
         t = float(m[0])
         q = np.array(m[1:1 + n], dtype=float)
-        o = self._velocity_offset
         if self.velocity == "observer":
             w = self.observer.correct(state[o:o + 3 * n], q).copy()
         elif self.velocity == "derivative":
@@ -478,52 +509,51 @@ class TaskLaw:
             state[o:o + n] = q
             state[o + n:o + 2 * n] = w
         else:
-            w = np.array(m[layout.true_state][1::4], dtype=float)     # w1: the measured side
+            w = np.array(m[true_w], dtype=float)          # w1: the measured (motor) side
             state[o:o + n] = q
             state[o + n:o + 2 * n] = w
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+        if not math.isfinite(float(q.sum() + w.sum())):
             return self._safe_torque(state)
         kin.update(q, w)
-        raw = np.asarray(m[layout.wrench_slice], dtype=float)
-        wo = self._wrench_offset
-        ws = state[wo:wo + int(model.wrench.state_size)]
-        f = (np.asarray(model.wrench.process(ws, raw, np.asarray(kin.sensor_rotation)), dtype=float)
-             if np.all(np.isfinite(raw)) else np.zeros(6))
-        J = np.asarray(kin.jacobian)
+        raw = m[wrench_slice]
+        ws = state[wo:lo]
+        f = (np.asarray(model.wrench.process(ws, raw, kin.sensor_rotation), dtype=float)
+             if math.isfinite(float(raw.sum())) else np.zeros(6))
+        J = kin.jacobian
         mt = self.task_size
         Jt = J[:mt]
         ctx = _Sample(self, state, t, q, w, kin, f, Jt)
-        F = self._task_command(p, state[self._law_offset:], ctx)
-        if self.inertia_decoupling or self.acceleration_feedforward:
-            Lam = _pinv(Jt @ np.linalg.solve(kin.mass_matrix, Jt.T), self.dls_damping)
-            acc = np.zeros(mt)
-            acc[:3] = ctx.acceleration_r
+        F = self._task_command(p, state[lo:], ctx)
+        M = kin.mass_matrix
+        feedforward = self.acceleration_feedforward and bool(ctx.acceleration_r.any())
+        if self.inertia_decoupling or feedforward:
+            Lam = task_inertia(Jt, M, self.dls_damping)
             if self.inertia_decoupling:
                 fm = f[:mt]
                 F = Lam @ ((F - fm) / model.task_mass) + fm
-            F = F + Lam @ acc
+            if feedforward:
+                F = F + Lam[:, :3] @ ctx.acceleration_r
         tau = Jt.T @ F
         if self.gravity_compensation and self.coriolis_compensation:
-            tau = tau + kin.bias
+            tau += kin.bias
         elif self.gravity_compensation:
-            tau = tau + kin.gravity
+            tau += kin.gravity
         elif self.coriolis_compensation:
-            tau = tau + (kin.bias - kin.gravity)
+            tau += kin.bias - kin.gravity
         if self.damping_compensation:
-            tau = tau + model.damping * w
+            tau += model.damping * w
         k_null = self.nullspace_stiffness_Nm_per_rad
         if k_null > 0 and n > mt:
             d_null = (2.0 * math.sqrt(k_null) if self.nullspace_damping_Nms_per_rad is None
                       else self.nullspace_damping_Nms_per_rad)
             tau0 = k_null * (model.posture - q) - d_null * w
-            Minv_JT = np.linalg.solve(kin.mass_matrix, Jt.T)
-            Lam = _pinv(Jt @ Minv_JT, self.dls_damping)
-            Jbar = Minv_JT @ Lam
-            tau = tau + tau0 - Jt.T @ (Jbar.T @ tau0)
-        tau = np.where(np.isfinite(tau), tau, 0.0)
-        tau = np.clip(tau, -model.torque_limits, model.torque_limits)
+            Jbar = np.linalg.solve(M, Jt.T) @ task_inertia(Jt, M, self.dls_damping)
+            tau += tau0 - Jt.T @ (Jbar.T @ tau0)
+        if not math.isfinite(float(tau.sum())):
+            tau = np.where(np.isfinite(tau), tau, 0.0)
+        np.clip(tau, -model.torque_limits, model.torque_limits, out=tau)
         if self.velocity == "observer":
-            acc = model_acceleration(kin.mass_matrix, kin.bias, tau, J, f, model.damping, w)
+            acc = model_acceleration(M, kin.bias, tau, J, f, model.damping, w)
             self.observer.drive(state[o:o + 3 * n], acc)
         return tau
 
