@@ -167,3 +167,56 @@ def test_admittance_on_the_position_servo_meets_the_equilibrium(board_arm):
     # the 15 Hz servo is itself a spring in series: the force lies a little below
     F = res.normal_force[-100:].mean()
     assert 0.85 * F_inf < F < 1.03 * F_inf
+
+
+def test_the_quaternion_error_is_the_rotation_vector_for_small_angles():
+    from forcekit.multibody import quaternion_error
+
+    def quat(axis, angle):
+        axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+    q = quat((0, 0, 1), 0.3)
+    q_ref = quat((1, 2, 0), 0.01)
+    # q_ref q^-1 for a small relative rotation about z: 2 vec ~ the rotation vector
+    q_rel = quat((0, 0, 1), 0.3 + 0.02)
+    np.testing.assert_allclose(quaternion_error(q_rel, q), [0, 0, 2 * math.sin(0.01)], atol=1e-12)
+    np.testing.assert_allclose(quaternion_error(q, q), 0.0, atol=1e-15)
+    # the shorter way round: -q is the same orientation
+    np.testing.assert_allclose(quaternion_error(-q_ref, q), quaternion_error(q_ref, q), atol=1e-15)
+
+
+def _iiwa_without_self_contacts():
+    # MuJoCo's URDF import keeps contacts between non-adjacent links, which touch at this
+    # pose: the test is about the law, so contacts are switched off
+    import os
+    import re
+
+    pybullet_data = pytest.importorskip("pybullet_data")
+    from forcekit.multibody import Arm
+
+    arm = Arm.from_file(os.path.join(pybullet_data.getDataPath(), "kuka_iiwa/model.urdf"),
+                        torque_limit=300.0)
+    xml = re.sub(r"(<mujoco[^>]*>)", r'\1<option><flag contact="disable"/></option>', arm.xml, count=1)
+    return Arm.from_xml(xml, joints=arm.joints, tool_site=arm.tool_site, sensor_site=arm.sensor_site,
+                        torque_limit=300.0)
+
+
+@pytest.mark.slow
+def test_pose_task_with_nullspace_posture_on_a_seven_joint_arm():
+    from forcekit.multibody import quaternion_error, rotation_quaternion
+
+    arm = _iiwa_without_self_contacts()
+    q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+    kin = arm.kinematics()
+    kin.update(q0)
+    target, q_start = kin.position + np.array([0.05, 0.03, -0.04]), rotation_quaternion(kin.rotation)
+    law = CartesianImpedance(arm, trajectory=Hold(target), K_N_per_m=300.0, D_Ns_per_m=80.0,
+                             K_rot_Nm_per_rad=2.0, D_rot_Nms_per_rad=0.1,
+                             nullspace_stiffness_Nm_per_rad=2.0, nullspace_damping_Nms_per_rad=0.2,
+                             posture=q0)
+    assert law.task == "pose" and law.n_joints == 7
+    res = simulate_task(arm, law, duration=2.0, q0=q0)
+    assert np.linalg.norm(res.tool_position[-1] - target) < 2e-3
+    kin.update(res.q[-1])
+    assert np.linalg.norm(quaternion_error(q_start, rotation_quaternion(kin.rotation))) < 0.02

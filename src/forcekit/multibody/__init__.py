@@ -40,11 +40,12 @@ __all__ = ["PlanarArm", "TaskSpaceImpedance", "ArmResult", "simulate_arm", "Simu
 # --- task-space laws: trajectories, the joint observer, the laws ---
 from ._trajectory import Approach, Circle, Hold, Sequence, TaskTrajectory
 from ._observer import JointObserver, model_acceleration
-from ._task_law import TaskLaw, quaternion_error
+from ._task_law import TaskLaw, quaternion_error, rotation_quaternion, task_inertia
 from ._impedance import CartesianImpedance
 from ._force_laws import DirectForce, HybridForcePosition, ParallelForcePosition
 from ._admittance import Admittance
 
 __all__ += ["TaskTrajectory", "Hold", "Circle", "Approach", "Sequence", "JointObserver",
-            "model_acceleration", "TaskLaw", "quaternion_error", "CartesianImpedance", "DirectForce",
+            "model_acceleration", "TaskLaw", "quaternion_error", "rotation_quaternion", "task_inertia",
+            "CartesianImpedance", "DirectForce",
             "HybridForcePosition", "ParallelForcePosition", "Admittance"]

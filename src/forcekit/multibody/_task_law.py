@@ -131,24 +131,29 @@ def _pinv(J: np.ndarray, damping: float) -> np.ndarray:
 def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndarray:
     """The task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987), damped near singularities.
 
-    The inverse of the symmetric ``A = J M^-1 J^T`` by its eigenvalues ``e``:
-    ``e / (e^2 + lambda^2)``, with ``lambda^2 = (damping e_max)^2 (1 - (e_min /
-    t)^2)`` switched on only when ``e_min`` falls below ``t = 2 damping e_max``
-    (the rule of Nakamura and Hanafusa 1986, relative to the largest
-    eigenvalue so that it holds in the inverse-mass units of ``A``).  Finite for
-    every finite ``J`` and positive definite ``M``.
+    Exact while the smallest singular value ``s_min`` of ``J`` stays above
+    ``t = 2 damping`` (the threshold of
+    :func:`~forcekit.multibody.damped_pinv`); below it ``(A + mu I)^-1`` with
+    ``A = J M^-1 J^T`` and ``mu = e_max lambda^2 / s_max^2``, ``lambda^2 =
+    damping^2 (1 - (s_min / t)^2)`` (the rule of Nakamura and Hanafusa 1986,
+    scaled into the inverse-mass units of ``A``).  Finite for every finite ``J``
+    and positive definite ``M``.
     """
     A = J @ np.linalg.solve(M, J.T)
-    e, V = np.linalg.eigh(0.5 * (A + A.T))
-    e = np.maximum(e, 0.0)
-    e_max = float(e[-1])
-    if e_max <= 0.0:
+    A = 0.5 * (A + A.T)
+    s = np.linalg.svd(J, compute_uv=False)
+    threshold = 2.0 * damping
+    s_min, s_max = float(s[-1]), float(s[0])
+    if s_max <= 0.0:
         return np.zeros_like(A)
-    threshold = 2.0 * damping * e_max
-    e_min = float(e[0])
-    lam2 = (damping * e_max) ** 2 * (1.0 - (e_min / threshold) ** 2) if e_min < threshold else 0.0
-    inv = e / (e * e + lam2) if lam2 > 0 else 1.0 / e
-    return (V * inv) @ V.T
+    if s_min < threshold:
+        lam2 = damping ** 2 * (1.0 - (s_min / threshold) ** 2)
+        e_max = float(np.linalg.eigvalsh(A)[-1])
+        A = A + (e_max * lam2 / s_max ** 2) * np.eye(A.shape[0])
+    try:
+        return np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(A)
 
 
 def _nominal_tool(arm) -> tuple[float, np.ndarray, np.ndarray]:
