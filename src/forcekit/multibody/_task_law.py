@@ -472,9 +472,14 @@ class TaskLaw:
     def with_parameters(self, **values: float):
         """A new law with ``values`` (names of :meth:`tunable`), validated; it shares this law's
         model copy (so a retune builds no new MuJoCo data)."""
-        from ..control._tunable import check_parameter_values
-
-        checked = check_parameter_values(type(self).__name__, self.tunable(), values)
+        owner, tunables = type(self).__name__, self.tunable()
+        checked = {}
+        for name, value in values.items():
+            if name not in tunables:
+                known = ", ".join(f"{t.name} ({t.unit})" if t.unit else t.name for t in tunables.values())
+                raise ParameterError(f"{owner} has no run-time parameter {name!r}: expected one of "
+                                     f"{known or 'none'}")
+            checked[name] = tunables[name].check(value, owner)
         if not checked:
             return self
         fields = self._tunable_fields()
