@@ -62,31 +62,46 @@ def test_impedance_against_the_board_meets_the_equilibrium_along_the_normal(boar
     x_r = start + (board.depth(start) * -1.0 + depth) * d          # the reference 15 mm inside
     law = CartesianImpedance(board_arm, trajectory=Hold(x_r), K_N_per_m=K, D_Ns_per_m=60.0,
                              force_gain=0.5, Ti_s=0.2)
-    res = simulate_task(board_arm, law, duration=1.5)
+    res = simulate_task(board_arm, law, duration=1.0)
     k = board.stiffness_N_per_m
     x_inf, F_inf = law.equilibrium(direction=d, surface_stiffness_N_per_m=k,
                                    reference_m=float(d @ x_r), surface_m=float(d @ board.surface_point))
     assert math.isclose(F_inf, K * depth * k / (K + k))
-    F = res.normal_force[-100:].mean()
-    x = float(d @ res.tool_position[-100:].mean(axis=0))
+    F = res.normal_force[-50:].mean()
+    x = float(d @ res.tool_position[-50:].mean(axis=0))
     assert abs(F - F_inf) < 0.03 * F_inf
     assert abs(x - x_inf) < 0.2e-3
 
 
-def _gravity_hold_drift(arm, duration):
+def _gravity_hold_drift(arm, duration, **options):
     law = CartesianImpedance(arm, K_N_per_m=0.0, D_Ns_per_m=0.0, K_rot_Nm_per_rad=0.0,
-                             D_rot_Nms_per_rad=0.0)
+                             D_rot_Nms_per_rad=0.0, **options)
     res = simulate_task(arm, law, duration=duration)
     return float(np.max(np.linalg.norm(res.tool_position - res.tool_position[0], axis=1)))
 
 
-def test_gravity_compensation_holds_the_arm_with_zero_commanded_wrench(free_arm):
-    assert _gravity_hold_drift(free_arm, 1.0) < 1e-3
+@pytest.fixture(scope="module")
+def frictionless_arm():
+    # no joint friction to hold it: only the compensation does
+    return irb2000_arm(board=None, joint_friction_Nm=0.0)
+
+
+def test_gravity_compensation_holds_the_arm_with_zero_commanded_wrench(frictionless_arm):
+    assert _gravity_hold_drift(frictionless_arm, 1.0) < 1e-3
+    # and without it the same arm falls: the hold is the compensation's
+    assert _gravity_hold_drift(frictionless_arm, 0.2, gravity_compensation=False) > 0.05
 
 
 @pytest.mark.slow
-def test_gravity_compensation_holds_the_arm_for_ten_seconds(free_arm):
-    assert _gravity_hold_drift(free_arm, 10.0) < 1e-3
+def test_gravity_compensation_holds_the_arm_for_ten_seconds(frictionless_arm):
+    assert _gravity_hold_drift(frictionless_arm, 10.0) < 1e-3
+
+
+@pytest.mark.slow
+def test_gravity_compensation_holds_the_flexible_arm_for_ten_seconds():
+    # the law's rigid model at the measured motor angles, the springs deflected by gravity;
+    # the joints' friction (the default) is the arm's own
+    assert _gravity_hold_drift(irb2000_arm(board=None, flexible=True), 10.0) < 1e-3
 
 
 def test_a_singular_target_gives_finite_bounded_torques(free_arm):
@@ -161,11 +176,11 @@ def test_admittance_on_the_position_servo_meets_the_equilibrium(board_arm):
     x_r = start + (-board.depth(start) + depth) * d
     law = Admittance(board_arm, trajectory=Hold(x_r), K_N_per_m=K, D_Ns_per_m=150.0, M_kg=3.0)
     assert law.command_mode == "position"
-    res = simulate_task(board_arm, law, duration=1.5)
+    res = simulate_task(board_arm, law, duration=1.0)
     k = board.stiffness_N_per_m
     F_inf = K * depth * k / (K + k)
     # the 15 Hz servo is itself a spring in series: the force lies a little below
-    F = res.normal_force[-100:].mean()
+    F = res.normal_force[-50:].mean()
     assert 0.85 * F_inf < F < 1.03 * F_inf
 
 
