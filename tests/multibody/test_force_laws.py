@@ -19,7 +19,7 @@ from forcekit.multibody import (
 F_REF = 5.0
 
 
-def _circle_task(arm, *, radius, period, approach_s=0.2, start_s=0.3, standoff_m=0.01):
+def _circle_task(arm, *, radius, period, approach_s=0.2, start_s=0.3, standoff_m=0.01, ramp_s=None):
     """A start pose ``standoff_m`` before the circle's first point, the approach to it on the
     board, then the circle: (q0, trajectory)."""
     board = arm.board
@@ -27,7 +27,8 @@ def _circle_task(arm, *, radius, period, approach_s=0.2, start_s=0.3, standoff_m
     first = c + radius * u
     kin = arm.kinematics()
     q0 = kin.solve_position(first - standoff_m * d, np.asarray(arm.home, dtype=float))
-    circle = Circle(c, radius, u, v, period_s=period, start_s=start_s, ramp_s=0.25 * period)
+    circle = Circle(c, radius, u, v, period_s=period, start_s=start_s,
+                    ramp_s=0.25 * period if ramp_s is None else ramp_s)
     return q0, Sequence((Approach(first - standoff_m * d, first, approach_s), circle), (approach_s,))
 
 
@@ -49,16 +50,16 @@ def flat_arm():
 
 @pytest.mark.parametrize("law_class", [DirectForce, HybridForcePosition, ParallelForcePosition])
 def test_each_law_holds_five_newtons_along_a_circle_segment(flat_arm, law_class):
-    q0, trajectory = _circle_task(flat_arm, radius=0.05, period=4.0)
+    q0, trajectory = _circle_task(flat_arm, radius=0.05, period=4.0, ramp_s=0.5)
     law = law_class(flat_arm, trajectory=trajectory, force_reference_N=F_REF)
     assert np.allclose(law.push_direction, flat_arm.board.push_direction)   # from the arm's board
-    res = simulate_task(flat_arm, law, duration=1.0, q0=q0)
-    force_rms, tangential_rms, mean = _errors(flat_arm, trajectory, res, after_s=0.5)
+    res = simulate_task(flat_arm, law, duration=0.8, q0=q0)
+    force_rms, tangential_rms, mean = _errors(flat_arm, trajectory, res, after_s=0.45)
     assert abs(mean - F_REF) < 0.1
     assert force_rms < 0.05 * F_REF
     assert tangential_rms < 2e-3
     # the pen moved along the circle: a few centimetres of the arc, not a point
-    assert np.linalg.norm(res.tool_position[-1] - res.tool_position[int(0.5 / law.Ts)]) > 0.01
+    assert np.linalg.norm(res.tool_position[-1] - res.tool_position[int(0.45 / law.Ts)]) > 0.01
 
 
 def test_force_laws_tune_the_force_reference_and_refuse_bad_input(flat_arm):

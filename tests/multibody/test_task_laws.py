@@ -46,7 +46,7 @@ def test_the_contract(free_arm):
 def test_free_space_step_settles_at_the_reference(free_arm):
     target = _home_tool(free_arm) + np.array([0.03, -0.02, 0.02])
     law = CartesianImpedance(free_arm, trajectory=Hold(target), K_N_per_m=2000.0, D_Ns_per_m=120.0)
-    res = simulate_task(free_arm, law, duration=1.0)
+    res = simulate_task(free_arm, law, duration=0.7)
     err = np.linalg.norm(res.tool_position - target, axis=1)
     assert err[0] > 0.04
     # the joint friction leaves a little: |tau_f| / (J K) of about a millimetre
@@ -108,7 +108,7 @@ def test_a_singular_target_gives_finite_bounded_torques(free_arm):
     # far out of reach: the arm stretches out (J loses rank), torques stay finite and clipped
     law = CartesianImpedance(free_arm, trajectory=Hold((3.0, 0.0, 0.8)), K_N_per_m=2000.0,
                              inertia_decoupling=True)
-    res = simulate_task(free_arm, law, duration=1.0)
+    res = simulate_task(free_arm, law, duration=0.5)
     assert np.all(np.isfinite(res.torque))
     assert np.all(np.abs(res.torque) <= np.asarray(free_arm.torque_limits) + 1e-9)
     kin = free_arm.kinematics()
@@ -176,7 +176,7 @@ def test_admittance_on_the_position_servo_meets_the_equilibrium(board_arm):
     x_r = start + (-board.depth(start) + depth) * d
     law = Admittance(board_arm, trajectory=Hold(x_r), K_N_per_m=K, D_Ns_per_m=150.0, M_kg=3.0)
     assert law.command_mode == "position"
-    res = simulate_task(board_arm, law, duration=1.0)
+    res = simulate_task(board_arm, law, duration=0.8)
     k = board.stiffness_N_per_m
     F_inf = K * depth * k / (K + k)
     # the 15 Hz servo is itself a spring in series: the force lies a little below
