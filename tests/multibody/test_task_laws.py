@@ -235,3 +235,18 @@ def test_pose_task_with_nullspace_posture_on_a_seven_joint_arm():
     assert np.linalg.norm(res.tool_position[-1] - target) < 2e-3
     kin.update(res.q[-1])
     assert np.linalg.norm(quaternion_error(q_start, rotation_quaternion(kin.rotation))) < 0.02
+
+
+def test_task_inertia_is_exact_away_from_singularities_and_bounded_at_one(free_arm):
+    from forcekit.multibody import task_inertia
+
+    kin = free_arm.kinematics()
+    kin.update(np.asarray(free_arm.home, dtype=float))
+    J, M = np.array(kin.jacobian[:3]), np.array(kin.mass_matrix)
+    np.testing.assert_allclose(task_inertia(J, M), np.linalg.inv(J @ np.linalg.solve(M, J.T)),
+                               rtol=1e-10)
+    singular = J.copy()
+    singular[:, 2] = singular[:, 1]            # two joints moving the tool alike: rank 2
+    L = task_inertia(singular, M)
+    assert np.all(np.isfinite(L)) and np.allclose(L, L.T)
+    assert np.abs(L).max() < 1e6

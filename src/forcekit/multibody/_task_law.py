@@ -141,9 +141,10 @@ def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndar
     """
     A = J @ np.linalg.solve(M, J.T)
     A = 0.5 * (A + A.T)
-    s = np.linalg.svd(J, compute_uv=False)
+    # the singular values of J from the (small, symmetric) J J^T: cheaper than an SVD
+    s2 = np.linalg.eigvalsh(J @ J.T)
     threshold = 2.0 * damping
-    s_min, s_max = float(s[-1]), float(s[0])
+    s_min, s_max = math.sqrt(max(float(s2[0]), 0.0)), math.sqrt(max(float(s2[-1]), 0.0))
     if s_max <= 0.0:
         return np.zeros_like(A)
     if s_min < threshold:
