@@ -26,7 +26,7 @@ wrench_frame="sensor")``) and returns joint torques.  Each sample:
 With ``inertia_decoupling=True`` the command is applied through the
 task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987)::
 
-    F' = Lambda Lambda_d^-1 (F - f) + f + Lambda a_r
+    F' = Lambda Lambda_d^-1 (F - f) + f     (+ Lambda a_r, the feed-forward)
 
 (``f`` the measured wrench, ``a_r`` the reference acceleration,
 ``Lambda_d = task_mass_kg I`` the desired apparent mass), so the closed loop is
@@ -235,7 +235,9 @@ class TaskLaw:
     Ts : float
         Controller period (s).
     velocity : {'observer', 'true', 'derivative'}
-        The joint-velocity source.
+        The joint-velocity source.  The attribute is a :class:`VelocitySource`:
+        the string, and the contract's call ``law.velocity(state)`` (the
+        estimate, rad/s).
     observer_bandwidth_hz : float or (n,) array
         The observer's Butterworth radius per joint (Hz).
     derivative_time_constant_s : float
@@ -272,7 +274,6 @@ class TaskLaw:
 
     command_mode: ClassVar[str] = "torque"
     reference_unit: ClassVar[str] = "m"
-    _law_state: ClassVar[tuple[str, ...]] = ()
 
     arm: Any
     _: KW_ONLY
