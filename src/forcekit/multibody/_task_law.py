@@ -15,8 +15,10 @@ wrench_frame="sensor")``) and returns joint torques.  Each sample:
    position, orientation, Jacobian J, mass matrix M, gravity g and bias
    g + c (Coriolis and centrifugal at the estimated velocity);
 4. the law's task-space command ``F`` (3 or 6 values: the force, and torque for
-   a pose task, that the tool should exert), subclass by subclass;
-5. ``tau = J^T F + g + c + N^T tau_0`` with the nullspace posture torque
+   a pose task, that the tool should exert), subclass by subclass, plus the
+   feed-forward ``Lambda a_r`` of the trajectory's acceleration;
+5. ``tau = J^T F + g + c + d_v w + N^T tau_0`` (``d_v`` the model's viscous
+   joint damping) with the nullspace posture torque
    ``tau_0 = k_n (q_posture - q) - d_n w`` for a redundant arm, projected with
    the dynamically consistent ``N^T = I - J^T Jbar^T``, ``Jbar = M^-1 J^T Lambda``
    (Khatib 1987); clipped to the arm's torque limits; never NaN.
@@ -24,15 +26,16 @@ wrench_frame="sensor")``) and returns joint torques.  Each sample:
 With ``inertia_decoupling=True`` the command is applied through the
 task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987)::
 
-    F' = Lambda Lambda_d^-1 (F - f) + f + Lambda a_r
+    F' = Lambda Lambda_d^-1 (F - f) + f     (+ Lambda a_r, the feed-forward)
 
 (``f`` the measured wrench, ``a_r`` the reference acceleration,
 ``Lambda_d = task_mass_kg I`` the desired apparent mass), so the closed loop is
 ``Lambda_d (xdd - a_r) = F - f`` along every task axis, decoupled, while the
 stationary balance ``F = f`` and hence the meaning of the stiffness is kept.
 The ``Jdot w`` term of Khatib's mu is left out (small at drawing speeds).
-Every inverse near a singularity is the damped least-squares one
-(:func:`~forcekit.multibody.damped_pinv`).
+Every inverse near a singularity is damped (:func:`task_inertia`, and
+:func:`~forcekit.multibody.damped_pinv` for the admittance's inverse
+kinematics).
 
 References
 ----------
@@ -62,7 +65,7 @@ from ..control import Measurement, SignalLayout, Tunable, WrenchProcessing
 from ._observer import JointObserver, model_acceleration
 from ._trajectory import acceleration_of, orientation_of
 
-__all__ = ["TaskLaw", "VelocitySource", "default_wrench_processing", "quaternion_error", "rotation_quaternion", "task_matrix"]
+__all__ = ["TaskLaw", "VelocitySource", "default_wrench_processing", "task_inertia", "quaternion_error", "rotation_quaternion", "task_matrix"]
 
 _VELOCITY_SOURCES = ("observer", "true", "derivative")
 
@@ -123,6 +126,35 @@ def _pinv(J: np.ndarray, damping: float) -> np.ndarray:
     from ._dls import damped_pinv
 
     return damped_pinv(J, damping=damping)
+
+
+def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndarray:
+    """The task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987), damped near singularities.
+
+    Exact while the smallest singular value ``s_min`` of ``J`` stays above
+    ``t = 2 damping`` (the threshold of
+    :func:`~forcekit.multibody.damped_pinv`); below it ``(A + mu I)^-1`` with
+    ``A = J M^-1 J^T`` and ``mu = e_max lambda^2 / s_max^2``, ``lambda^2 =
+    damping^2 (1 - (s_min / t)^2)`` (the rule of Nakamura and Hanafusa 1986,
+    scaled into the inverse-mass units of ``A``).  Finite for every finite ``J``
+    and positive definite ``M``.
+    """
+    A = J @ np.linalg.solve(M, J.T)
+    A = 0.5 * (A + A.T)
+    # the singular values of J from the (small, symmetric) J J^T: cheaper than an SVD
+    s2 = np.linalg.eigvalsh(J @ J.T)
+    threshold = 2.0 * damping
+    s_min, s_max = math.sqrt(max(float(s2[0]), 0.0)), math.sqrt(max(float(s2[-1]), 0.0))
+    if s_max <= 0.0:
+        return np.zeros_like(A)
+    if s_min < threshold:
+        lam2 = damping ** 2 * (1.0 - (s_min / threshold) ** 2)
+        e_max = float(np.linalg.eigvalsh(A)[-1])
+        A = A + (e_max * lam2 / s_max ** 2) * np.eye(A.shape[0])
+    try:
+        return np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(A)
 
 
 def _nominal_tool(arm) -> tuple[float, np.ndarray, np.ndarray]:
@@ -203,7 +235,9 @@ class TaskLaw:
     Ts : float
         Controller period (s).
     velocity : {'observer', 'true', 'derivative'}
-        The joint-velocity source.
+        The joint-velocity source.  The attribute is a :class:`VelocitySource`:
+        the string, and the contract's call ``law.velocity(state)`` (the
+        estimate, rad/s).
     observer_bandwidth_hz : float or (n,) array
         The observer's Butterworth radius per joint (Hz).
     derivative_time_constant_s : float
@@ -213,6 +247,14 @@ class TaskLaw:
         tool load below the sensor).
     gravity_compensation, coriolis_compensation : bool
         Add g(q), and c(q, w) at the estimated velocity, of the model copy.
+    damping_compensation : bool
+        Add the model copy's viscous joint damping ``d_v w`` (at the estimated
+        velocity), so the task-space damping is the law's ``D`` alone.
+    acceleration_feedforward : bool
+        Add ``Lambda a_r``, the task inertia times the trajectory's acceleration
+        (Khatib 1987): the reference's own inertial forces, including those a
+        motion in the surface's plane couples into the normal, are supplied
+        ahead of any error.
     inertia_decoupling : bool
         Apply the command through the task-space inertia (Khatib 1987).
     task_mass_kg : float or None
@@ -232,7 +274,6 @@ class TaskLaw:
 
     command_mode: ClassVar[str] = "torque"
     reference_unit: ClassVar[str] = "m"
-    _law_state: ClassVar[tuple[str, ...]] = ()
 
     arm: Any
     _: KW_ONLY
@@ -244,6 +285,8 @@ class TaskLaw:
     wrench: Any = None
     gravity_compensation: bool = True
     coriolis_compensation: bool = True
+    damping_compensation: bool = True
+    acceleration_feedforward: bool = True
     inertia_decoupling: bool = False
     task_mass_kg: float | None = None
     task: str | None = None
@@ -269,7 +312,8 @@ class TaskLaw:
         object.__setattr__(self, "derivative_time_constant_s",
                            v.positive(f"{name}.derivative_time_constant_s",
                                       self.derivative_time_constant_s))
-        for flag in ("gravity_compensation", "coriolis_compensation", "inertia_decoupling"):
+        for flag in ("gravity_compensation", "coriolis_compensation", "damping_compensation",
+                     "acceleration_feedforward", "inertia_decoupling"):
             if not isinstance(getattr(self, flag), bool):
                 raise ParameterError(f"{name}.{flag} = {getattr(self, flag)!r}: expected True or False")
         task = self.task if self.task is not None else ("position" if n < 6 else "pose")
@@ -306,10 +350,18 @@ class TaskLaw:
             JointObserver(n, self.Ts, self.observer_bandwidth_hz)   # refuse a bad bandwidth now
 
     # --- the contract ------------------------------------------------------
-    @property
+    @functools.cached_property
     def layout(self) -> SignalLayout:
         """The measurement it reads: n joints and the raw sensor wrench."""
         return SignalLayout(self.n_joints, wrench=True, wrench_frame="sensor")
+
+    @functools.cached_property
+    def _slices(self) -> tuple[slice, slice, int, int, int]:
+        # (true velocities w1, wrench, velocity offset, wrench offset, law offset), once
+        lay = self.layout
+        ts = lay.true_state
+        return (slice(ts.start + 1, ts.stop, 4), lay.wrench_slice, self._velocity_offset,
+                self._wrench_offset, self._law_offset)
 
     @property
     def uses_true_state(self) -> bool:
@@ -344,8 +396,7 @@ class TaskLaw:
             mass = self.task_mass_kg
         else:
             kin.update(np.asarray(self.arm.home, dtype=float))
-            Jp = np.asarray(kin.jacobian)[:3]
-            Lam = _pinv(Jp @ np.linalg.solve(kin.mass_matrix, Jp.T), self.dls_damping)
+            Lam = task_inertia(np.asarray(kin.jacobian)[:3], kin.mass_matrix, self.dls_damping)
             mass = max(float(np.trace(Lam)) / 3.0, 1e-3)
         # rotational apparent inertia with decoupling: the translational mass times 0.01 m^2
         task_mass = np.array([mass] * 3 + [0.01 * mass] * 3)[: self.task_size]
@@ -423,9 +474,14 @@ class TaskLaw:
     def with_parameters(self, **values: float):
         """A new law with ``values`` (names of :meth:`tunable`), validated; it shares this law's
         model copy (so a retune builds no new MuJoCo data)."""
-        from ..control._tunable import check_parameter_values
-
-        checked = check_parameter_values(type(self).__name__, self.tunable(), values)
+        owner, tunables = type(self).__name__, self.tunable()
+        checked = {}
+        for name, value in values.items():
+            if name not in tunables:
+                known = ", ".join(f"{t.name} ({t.unit})" if t.unit else t.name for t in tunables.values())
+                raise ParameterError(f"{owner} has no run-time parameter {name!r}: expected one of "
+                                     f"{known or 'none'}")
+            checked[name] = tunables[name].check(value, owner)
         if not checked:
             return self
         fields = self._tunable_fields()
@@ -454,9 +510,9 @@ class TaskLaw:
             layout.check(m)
         n, model = self.n_joints, self._model
         kin = model.kin
+        true_w, wrench_slice, o, wo, lo = self._slices
         t = float(m[0])
         q = np.array(m[1:1 + n], dtype=float)
-        o = self._velocity_offset
         if self.velocity == "observer":
             w = self.observer.correct(state[o:o + 3 * n], q).copy()
         elif self.velocity == "derivative":
@@ -465,48 +521,51 @@ class TaskLaw:
             state[o:o + n] = q
             state[o + n:o + 2 * n] = w
         else:
-            w = np.array(m[layout.true_state][1::4], dtype=float)     # w1: the measured side
+            w = np.array(m[true_w], dtype=float)          # w1: the measured (motor) side
             state[o:o + n] = q
             state[o + n:o + 2 * n] = w
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+        if not math.isfinite(float(q.sum() + w.sum())):
             return self._safe_torque(state)
         kin.update(q, w)
-        raw = np.asarray(m[layout.wrench_slice], dtype=float)
-        wo = self._wrench_offset
-        ws = state[wo:wo + int(model.wrench.state_size)]
-        f = (np.asarray(model.wrench.process(ws, raw, np.asarray(kin.sensor_rotation)), dtype=float)
-             if np.all(np.isfinite(raw)) else np.zeros(6))
-        J = np.asarray(kin.jacobian)
+        raw = m[wrench_slice]
+        ws = state[wo:lo]
+        f = (np.asarray(model.wrench.process(ws, raw, kin.sensor_rotation), dtype=float)
+             if math.isfinite(float(raw.sum())) else np.zeros(6))
+        J = kin.jacobian
         mt = self.task_size
         Jt = J[:mt]
         ctx = _Sample(self, state, t, q, w, kin, f, Jt)
-        F = self._task_command(p, state[self._law_offset:], ctx)
-        if self.inertia_decoupling:
-            Lam = _pinv(Jt @ np.linalg.solve(kin.mass_matrix, Jt.T), self.dls_damping)
-            fm = f[:mt]
-            acc = np.zeros(mt)
-            acc[:3] = ctx.acceleration_r
-            F = Lam @ ((F - fm) / model.task_mass) + fm + Lam @ acc
+        F = self._task_command(p, state[lo:], ctx)
+        M = kin.mass_matrix
+        feedforward = self.acceleration_feedforward and bool(ctx.acceleration_r.any())
+        if self.inertia_decoupling or feedforward:
+            Lam = task_inertia(Jt, M, self.dls_damping)
+            if self.inertia_decoupling:
+                fm = f[:mt]
+                F = Lam @ ((F - fm) / model.task_mass) + fm
+            if feedforward:
+                F = F + Lam[:, :3] @ ctx.acceleration_r
         tau = Jt.T @ F
         if self.gravity_compensation and self.coriolis_compensation:
-            tau = tau + kin.bias
+            tau += kin.bias
         elif self.gravity_compensation:
-            tau = tau + kin.gravity
+            tau += kin.gravity
         elif self.coriolis_compensation:
-            tau = tau + (kin.bias - kin.gravity)
+            tau += kin.bias - kin.gravity
+        if self.damping_compensation:
+            tau += model.damping * w
         k_null = self.nullspace_stiffness_Nm_per_rad
         if k_null > 0 and n > mt:
             d_null = (2.0 * math.sqrt(k_null) if self.nullspace_damping_Nms_per_rad is None
                       else self.nullspace_damping_Nms_per_rad)
             tau0 = k_null * (model.posture - q) - d_null * w
-            Minv_JT = np.linalg.solve(kin.mass_matrix, Jt.T)
-            Lam = _pinv(Jt @ Minv_JT, self.dls_damping)
-            Jbar = Minv_JT @ Lam
-            tau = tau + tau0 - Jt.T @ (Jbar.T @ tau0)
-        tau = np.where(np.isfinite(tau), tau, 0.0)
-        tau = np.clip(tau, -model.torque_limits, model.torque_limits)
+            Jbar = np.linalg.solve(M, Jt.T) @ task_inertia(Jt, M, self.dls_damping)
+            tau += tau0 - Jt.T @ (Jbar.T @ tau0)
+        if not math.isfinite(float(tau.sum())):
+            tau = np.where(np.isfinite(tau), tau, 0.0)
+        np.clip(tau, -model.torque_limits, model.torque_limits, out=tau)
         if self.velocity == "observer":
-            acc = model_acceleration(kin.mass_matrix, kin.bias, tau, J, f, model.damping, w)
+            acc = model_acceleration(M, kin.bias, tau, J, f, model.damping, w)
             self.observer.drive(state[o:o + 3 * n], acc)
         return tau
 
