@@ -113,9 +113,20 @@ def check_record(c: CheckResult) -> dict[str, Any]:
 
 
 def run_record(run: Any) -> dict[str, Any]:
-    """A run as stored in ``results.json`` and printed by ``forcekit simulate --json``."""
-    return jsonable({"label": run.label, "params": run.params, "final": run.result.final(),
-                     "predicted": run.predicted})
+    """A run as stored in ``results.json`` and printed by ``forcekit simulate --json``.
+
+    ``label``, ``params``, ``final`` (the last sample, from ``result.final()``;
+    None for a result without one, e.g. a multibody task result, whose study
+    reports ``metrics`` instead), ``predicted`` and, only when the run has any,
+    ``metrics`` (so the records of runs without metrics stay as they were).
+    """
+    final = getattr(run.result, "final", None)
+    record = {"label": run.label, "params": run.params,
+              "final": final() if callable(final) else None, "predicted": run.predicted}
+    metrics = getattr(run, "metrics", None)
+    if metrics:
+        record["metrics"] = dict(metrics)
+    return jsonable(record)
 
 
 def _show_progress(progress: bool | str) -> bool:

@@ -246,7 +246,11 @@ class RunOutcome:
     """A simulated run: its label, controller parameters, signals and predicted equilibrium.
 
     ``controller`` is the controller that made the run (for replaying its
-    internal states, e.g. an observer's estimate), when known.
+    internal states, e.g. an observer's estimate), when known.  ``metrics``
+    holds the run's named scalar metrics (a study's, e.g. the circle studies'
+    ``normal_force_rms_error_N``; name -> number, units in the names), empty
+    for the scenario files' runs; the outcome is frozen, so the study builds the
+    dict once and does not change it after.
     """
 
     label: str
@@ -254,6 +258,7 @@ class RunOutcome:
     result: SimulationResult
     predicted: dict[str, Any] | None
     controller: Controller | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
