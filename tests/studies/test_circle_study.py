@@ -141,3 +141,27 @@ def test_circle_metrics_on_a_synthetic_drawing():
     assert metrics["normal_force_predicted_spread_N"] == pytest.approx(
         pred[mask].max() - pred[mask].min(), rel=1e-12)
     assert metrics["window_start_s"] == 1.0 and metrics["window_end_s"] == 2.0
+
+
+# --- the figure ---------------------------------------------------------------------------------
+
+def test_the_circle_figure_draws_force_error_and_path():
+    from forcekit.report import draw_figure, figure_png
+    from forcekit.studies import FigureSpec
+
+    t = np.linspace(0.0, 2.0, 201)
+    phi = np.pi * t
+    uv = 0.05 * np.column_stack([np.cos(phi), np.sin(phi)])
+    data = {"title": "circle", "law": "hybrid", "t": t, "normal_force": 5.0 + 0.1 * np.sin(phi),
+            "force_reference_N": 5.0, "window_start_s": 1.0, "tangential_error": 1e-3 * np.ones_like(t),
+            "drawn_uv": uv * 1.01, "reference_uv": uv, "predicted_force": 5.0 + 0 * t,
+            "image_png": None, "image_note": "offscreen rendering unavailable here"}
+    fig = draw_figure(FigureSpec("circle-test", "circle", data))
+    assert len(fig.axes) == 4
+    force_lines = fig.axes[0].get_lines()
+    np.testing.assert_array_equal(force_lines[0].get_ydata(), data["normal_force"])
+    assert any("offscreen" in txt.get_text() for txt in fig.axes[3].texts)
+    png = figure_png(fig)
+    # an image in place of the note, decoded from PNG bytes
+    fig2 = draw_figure(FigureSpec("circle-test", "circle", {**data, "image_png": png}))
+    assert fig2.axes[3].images and not fig2.axes[3].texts

@@ -39,6 +39,8 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
     "resolver": ("._chapter7_figures", "plot_resolver"),
     "friction-identified": ("._chapter7_figures", "plot_friction_identified"),
+    # the circle on the tilted whiteboard (circle-* studies)
+    "circle": ("._circle_figures", "plot_circle"),
 }
 
 

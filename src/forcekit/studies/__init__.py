@@ -134,6 +134,15 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._chapter7", "FrictionIdentificationStudy",
         "Friction (sec. 7.2) identified: break-away and stick levels, Coulomb and viscous terms",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Fig 6.7"),
+    # the circle on the tilted whiteboard: four task-space laws, three tilts (circle studies)
+    **{f"circle-{_law}-{_tilt}deg": (
+        "._circle_study", f"circle_{_law}_{_tilt}deg",
+        f"The circle on the whiteboard tilted {_tilt} deg: {_what} (Figs 5.6-5.8 in three dimensions)",
+        "Henriksson 2000, Figs 5.6-5.8 and ch. 8 (the tilted screen; force control in several dimensions)")
+       for _law, _what in (("impedance", "Cartesian impedance with force feedback"),
+                           ("direct", "direct force control"), ("hybrid", "hybrid force/position control"),
+                           ("parallel", "parallel force/position control"))
+       for _tilt in (0, 5, 10)},
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
