@@ -165,3 +165,32 @@ def test_the_circle_figure_draws_force_error_and_path():
     # an image in place of the note, decoded from PNG bytes
     fig2 = draw_figure(FigureSpec("circle-test", "circle", {**data, "image_png": png}))
     assert fig2.axes[3].images and not fig2.axes[3].texts
+
+
+# --- the study's set-up -------------------------------------------------------------------------
+
+def test_a_circle_study_refuses_an_unknown_law_or_tilt_by_name():
+    from forcekit.studies._circle_study import CircleStudy
+
+    with pytest.raises(ParameterError, match="law = 'force'.*impedance, direct, hybrid, parallel"):
+        CircleStudy("force", 5)
+    with pytest.raises(ParameterError, match="tilt_deg = 7.*0, 5, 10"):
+        CircleStudy("hybrid", 7)
+
+
+def test_the_circle_lies_in_the_arms_vertical_plane_and_the_board_axes_in_its_plane():
+    from forcekit.studies._circle_setup import board_axes, circle_axes
+
+    class Board:
+        push_direction = np.array([0.0, np.cos(np.radians(10.0)), -np.sin(np.radians(10.0))])
+
+    d = Board.push_direction
+    u, v = circle_axes(d)
+    np.testing.assert_allclose(u, [1.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(v, [0.0, 0.0, 1.0], atol=1e-15)
+    e1, e2 = board_axes(Board())
+    np.testing.assert_allclose([e1 @ d, e2 @ d, e1 @ e2], 0.0, atol=1e-15)
+    np.testing.assert_allclose(e1, [1.0, 0.0, 0.0], atol=1e-15)
+    assert e2[2] > 0.98 and e2[1] > 0          # up the board, leaning away
+    with pytest.raises(ParameterError, match="push_direction"):
+        circle_axes([0.0, 0.0, -1.0])

@@ -136,11 +136,20 @@ def _print_outcome(outcome: Any) -> None:
     console = _console()
     table = Table("run", "x1 (rad)", "x3 (rad)", "force (N)", "x_inf (rad)", "F_inf (N)",
                   title=escape(f"{outcome.name}: {outcome.title}"))
-    for r in outcome.runs:
+    joint_runs = [r for r in outcome.runs if callable(getattr(r.result, "final", None))]
+    for r in joint_runs:
         final, pred = r.result.final(), r.predicted or {}
         table.add_row(escape(r.label), _fmt(final["x1"]), _fmt(final["x3"]), _fmt(final["force"]),
                       _fmt(pred.get("x_inf")), _fmt(pred.get("F_inf")))
-    console.print(table)
+    if joint_runs:
+        console.print(table)
+    for r in outcome.runs:
+        # a study's runs (e.g. an arm's task run) report named metrics instead of a final joint state
+        if getattr(r, "metrics", None):
+            metrics = Table("metric", "value", title=escape(f"{outcome.name}: {r.label}"))
+            for key, value in r.metrics.items():
+                metrics.add_row(escape(str(key)), _fmt(value))
+            console.print(metrics)
     if outcome.checks:
         from ..report import tally
 
