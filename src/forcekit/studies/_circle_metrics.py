@@ -116,9 +116,13 @@ def tangential_rms_error(tool_position_m: Any, reference_position_m: Any, push_d
 
 
 def velocity_rms_error(estimate_rad_s: Any, true_rad_s: Any, mask: Any) -> float:
-    """RMS over ``mask`` of the joint-velocity estimate's error, as a vector: sqrt(mean_t |w_hat - w|^2)."""
+    """RMS over ``mask`` of the joint-velocity estimate's error, as a vector: sqrt(mean_t |w_hat - w|^2).
+
+    Rows without an estimate (NaN: a task result's last row, after the last step) are left out.
+    """
     e = np.asarray(estimate_rad_s, dtype=float) - np.asarray(true_rad_s, dtype=float)
-    e = e.reshape(e.shape[0], -1)[np.asarray(mask, bool)]
+    e = e.reshape(e.shape[0], -1)
+    e = e[np.asarray(mask, bool) & np.all(np.isfinite(e), axis=1)]
     return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
 
 

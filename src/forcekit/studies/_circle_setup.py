@@ -22,7 +22,7 @@ import numpy as np
 
 from .._core.errors import ParameterError
 
-__all__ = ["build_setup", "inverse_kinematics", "circle_axes", "board_axes", "GAINS"]
+__all__ = ["build_setup", "circle_axes", "board_axes", "GAINS"]
 
 #: the laws' gains (task space, base frame): what each study's run uses
 GAINS: dict[str, dict[str, Any]] = {
@@ -30,10 +30,12 @@ GAINS: dict[str, dict[str, Any]] = {
     # impedance-controlled one in the thesis; force feedback (5.3)-(5.4) with integral action
     "impedance": {"K_N_per_m": (3000.0, 500.0, 3000.0), "D_Ns_per_m": (120.0, 30.0, 120.0),
                   "force_gain": 1.0, "Ti_s": 0.1},
-    "direct": {"force_gain": 1.0, "Ti_s": 0.05, "K_N_per_m": (3000.0, 500.0, 3000.0),
-               "D_Ns_per_m": (120.0, 30.0, 120.0)},
-    "hybrid": {"Kp_N_per_m": 3000.0, "Kd_Ns_per_m": 120.0, "force_gain": 1.0, "Ti_s": 0.05},
-    "parallel": {"K_N_per_m": 3000.0, "D_Ns_per_m": 120.0, "force_gain": 1.0, "Ti_s": 0.05},
+    # the outer PI in metres of reference per newton (Kf), the inner impedance loop
+    "direct": {"K_N_per_m": (3000.0, 500.0, 3000.0), "D_Ns_per_m": (120.0, 30.0, 120.0),
+               "force_gain": 0.0005, "Ti_s": 0.05},
+    "hybrid": {"Kp_N_per_m": 3000.0, "Kd_Ns_per_m": 120.0, "Kd_normal_Ns_per_m": 40.0,
+               "force_gain": 1.0, "Ti_s": 0.05},
+    "parallel": {"Kp_N_per_m": 3000.0, "Kd_Ns_per_m": 120.0, "force_gain": 1.0, "Ti_s": 0.05},
 }
 
 
@@ -59,32 +61,6 @@ def board_axes(board: Any) -> tuple[np.ndarray, np.ndarray]:
     z = np.array([0.0, 0.0, 1.0])
     e2 = _unit(z - (z @ d) * d)
     return _unit(np.cross(d, e2)) * 1.0, e2
-
-
-def inverse_kinematics(kinematics: Any, target_m: Any, q_start: Any, *, iterations: int = 200,
-                       tolerance_m: float = 1e-9) -> np.ndarray:
-    """Joint angles that put the tool site at ``target_m``: damped Newton steps from ``q_start``.
-
-    Raises
-    ------
-    ParameterError
-        If the target is not reached (out of reach, or a singular path to it).
-    """
-    from ..multibody import damped_pinv
-
-    target = np.asarray(target_m, dtype=float)
-    q = np.array(q_start, dtype=float)
-    err = np.inf
-    for _ in range(iterations):
-        kinematics.update(q)
-        e = target - np.asarray(kinematics.position)
-        err = float(np.linalg.norm(e))
-        if err < tolerance_m:
-            return q
-        J = np.asarray(kinematics.jacobian)[:3]
-        q = q + damped_pinv(J) @ e
-    raise ParameterError(f"target {target.tolist()} m: the tool site ends {err:.3g} m from it after "
-                         f"{iterations} steps: expected a point within the arm's reach")
 
 
 def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = None) -> dict[str, Any]:
@@ -115,8 +91,7 @@ def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = No
     approach = mb.Approach(standoff, start_point, cs.APPROACH_S)
     circle = mb.Circle(centre, cs.RADIUS_M, u, v, cs.PERIOD_S, start_s=cs.CIRCLE_START_S, ramp_s=cs.RAMP_S)
     trajectory = mb.Sequence((approach, circle), (cs.CIRCLE_START_S,))
-    kin = arm.kinematics()
-    q0 = inverse_kinematics(kin, standoff, arm.home)
+    q0 = arm.kinematics().solve_position(standoff, arm.home)
 
     if law == "impedance":
         controller = mb.CartesianImpedance(arm, trajectory=trajectory, **gains)
@@ -150,8 +125,9 @@ def _renderer(arm: Any):
             return None, "no renderer in this build (forcekit.multibody.render_png)"
         q = np.asarray(result.q)[len(result.q) // 2]
         try:
-            return render_png(arm, q), ""
+            png = render_png(arm, q)
         except Exception as exc:  # noqa: BLE001 - offscreen rendering is optional: say why it is absent
             return None, f"offscreen rendering unavailable here: {type(exc).__name__}: {exc}"
+        return (png, "") if png else (None, "offscreen rendering unavailable here (no OpenGL context)")
 
     return render
