@@ -145,26 +145,32 @@ def test_circle_metrics_on_a_synthetic_drawing():
 
 # --- the figure ---------------------------------------------------------------------------------
 
-def test_the_circle_figure_draws_force_error_and_path():
-    from forcekit.report import draw_figure, figure_png
+def test_the_circle_figure_draws_force_error_path_and_image():
+    import io
+
+    from matplotlib.image import imsave
+
+    from forcekit.report import draw_figure
     from forcekit.studies import FigureSpec
 
     t = np.linspace(0.0, 2.0, 201)
     phi = np.pi * t
     uv = 0.05 * np.column_stack([np.cos(phi), np.sin(phi)])
+    buf = io.BytesIO()
+    imsave(buf, np.zeros((4, 6, 3)), format="png")
     data = {"title": "circle", "law": "hybrid", "t": t, "normal_force": 5.0 + 0.1 * np.sin(phi),
             "force_reference_N": 5.0, "window_start_s": 1.0, "tangential_error": 1e-3 * np.ones_like(t),
             "drawn_uv": uv * 1.01, "reference_uv": uv, "predicted_force": 5.0 + 0 * t,
-            "image_png": None, "image_note": "offscreen rendering unavailable here"}
+            "image_png": buf.getvalue(), "image_note": ""}
     fig = draw_figure(FigureSpec("circle-test", "circle", data))
     assert len(fig.axes) == 4
     force_lines = fig.axes[0].get_lines()
     np.testing.assert_array_equal(force_lines[0].get_ydata(), data["normal_force"])
-    assert any("offscreen" in txt.get_text() for txt in fig.axes[3].texts)
-    png = figure_png(fig)
-    # an image in place of the note, decoded from PNG bytes
-    fig2 = draw_figure(FigureSpec("circle-test", "circle", {**data, "image_png": png}))
-    assert fig2.axes[3].images and not fig2.axes[3].texts
+    np.testing.assert_array_equal(force_lines[2].get_ydata(), data["predicted_force"])
+    # the path is drawn in millimetres, over the drawing window only
+    drawn = fig.axes[2].get_lines()[1]
+    np.testing.assert_allclose(drawn.get_xdata(), 1e3 * data["drawn_uv"][t >= 1.0, 0])
+    assert fig.axes[3].images[0].get_array().shape[:2] == (4, 6)
 
 
 # --- the study's set-up -------------------------------------------------------------------------
@@ -194,3 +200,99 @@ def test_the_circle_lies_in_the_arms_vertical_plane_and_the_board_axes_in_its_pl
     assert e2[2] > 0.98 and e2[1] > 0          # up the board, leaning away
     with pytest.raises(ParameterError, match="push_direction"):
         circle_axes([0.0, 0.0, -1.0])
+
+
+# --- real runs ----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def hybrid_5deg():
+    from forcekit.studies import load_scenario
+
+    study = load_scenario("circle-hybrid-5deg")
+    return study, study.run()
+
+
+def test_hybrid_control_at_5_degrees_meets_the_done_when(hybrid_5deg):
+    _, outcome = hybrid_5deg
+    (run,) = outcome.runs
+    m = run.metrics
+    assert m["normal_force_reference_N"] == 5.0
+    assert m["normal_force_rms_error_N"] < 0.05 * 5.0
+    assert m["tangential_rms_error_m"] < 0.002
+    assert m["velocity_rms_error_rad_s"] < 0.05 * m["velocity_rms_rad_s"]
+    # the window is the drawing: one full turn after the ramp-in
+    assert m["window_end_s"] - m["window_start_s"] == pytest.approx(3.0, abs=1e-9)
+    assert outcome.passed and {c.outcome for c in outcome.checks} == {"pass"}
+    done_when = [c for c in outcome.checks if c.status == "assumption"]
+    assert len(done_when) == 2
+
+
+def test_the_metrics_are_the_recorded_signals_own(hybrid_5deg):
+    # recomputed here from the task result, independently of the study's bookkeeping
+    study, outcome = hybrid_5deg
+    (run,) = outcome.runs
+    res, traj, board = run.result, study.setup["trajectory"], study.setup["board"]
+    window = res.t >= run.metrics["window_start_s"]
+    d = board.push_direction
+    e = res.tool_position - np.array([traj.position(t) for t in res.t])
+    e_plane = e - np.outer(e @ d, d)
+    assert run.metrics["tangential_rms_error_m"] == pytest.approx(
+        np.sqrt(np.mean(np.sum(e_plane[window] ** 2, axis=1))), rel=1e-12)
+    assert run.metrics["normal_force_rms_error_N"] == pytest.approx(
+        np.sqrt(np.mean((res.normal_force[window] - 5.0) ** 2)), rel=1e-12)
+
+
+def test_the_run_record_and_the_figure_of_a_real_run(hybrid_5deg):
+    from forcekit.report import draw_figure, run_record
+
+    _, outcome = hybrid_5deg
+    record = run_record(outcome.runs[0])
+    text = json.dumps(record, allow_nan=False)
+    assert record["final"] is None and record["params"]["type"] == "hybrid"
+    assert json.loads(text)["metrics"]["normal_force_reference_N"] == 5.0
+    (spec,) = outcome.figures
+    assert spec.kind == "circle" and spec.stem == "circle-hybrid-5deg"
+    fig = draw_figure(spec)
+    assert fig.axes[0].get_lines()[0].get_ydata().shape == outcome.runs[0].result.t.shape
+    if spec.data["image_png"] is None:       # no offscreen rendering: a note in its place
+        assert spec.data["image_note"] and fig.axes[3].texts
+    else:
+        assert fig.axes[3].images
+
+
+def test_the_study_serves_forcekit_run_with_a_fresh_backend(hybrid_5deg):
+    from forcekit.multibody import MujocoArm
+    from forcekit.runtime import run_loop
+
+    study, _ = hybrid_5deg
+    (spec,) = study.runs
+    assert spec.reference == 0.0 and spec.duration == pytest.approx(4.3)
+    a, b = spec.backend(), spec.backend()
+    assert isinstance(a, MujocoArm) and a is not b and a.arm is study.setup["arm"]
+    report = run_loop(spec.controller, a, duration=0.05, clock="simulated")
+    assert report.fault is None
+    # it started at the study's start pose, the pen 5 mm off the board
+    np.testing.assert_allclose(a.q[0], study.setup["q0"], atol=1e-12)
+    assert study.setup["board"].depth(a.tool_position[0]) == pytest.approx(-0.005, abs=1e-6)
+
+
+@pytest.mark.slow
+def test_every_circle_study_passes_its_checks():
+    from forcekit.studies import load_scenario
+    from forcekit.studies._circle_study import LAWS, TILTS
+
+    for law in LAWS:
+        for tilt in TILTS:
+            outcome = load_scenario(f"circle-{law}-{tilt}deg").run()
+            assert outcome.passed, [(c.id, c.value) for c in outcome.checks if c.failed]
+            m = outcome.runs[0].metrics
+            if law == "impedance" and tilt > 0:
+                # Fig 5.6: the impedance's force wanders with the board's distance ...
+                assert m["normal_force_spread_N"] > 0.5 * FORCE_SPREAD_OF_TILT[tilt]
+            elif law != "impedance":
+                # ... where the force laws hold it
+                assert m["normal_force_spread_N"] < 0.25 * FORCE_SPREAD_OF_TILT[max(tilt, 5)]
+
+
+# the impedance's predicted spread, 2 r sin(tilt) K_n k/(K_n + k), about (K_n ~ 500 N/m, k = 5000 N/m)
+FORCE_SPREAD_OF_TILT = {t: 2 * 0.05 * np.sin(np.radians(t)) * 500 * 5000 / 5500 for t in (5, 10)}

@@ -74,7 +74,7 @@ def plot_circle(title: str, law: str, t, normal_force, force_reference_N: float,
     top = max(2.0 * force_reference_N, 1.2 * float(np.max(f[shown])) if shown.any() else 0.0)
     ax_force.set_ylim(0.0, top)
     ax_force.legend(frameon=False, fontsize=7, loc="lower right")
-    ax_force.set_title(title, fontsize="medium")
+    fig.suptitle(title, fontsize="medium")
     ax_err.set_ylabel("Tangential error (mm)")
     ax_err.set_xlabel("time (sec); dashed: start of the drawing window")
     ax_err.set_xlim(0.0, float(t[-1]))

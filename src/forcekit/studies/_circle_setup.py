@@ -26,17 +26,24 @@ __all__ = ["build_setup", "circle_axes", "board_axes", "GAINS"]
 
 #: the laws' gains (task space, base frame): what each study's run uses
 GAINS: dict[str, dict[str, Any]] = {
-    # stiff in the arm's drawing plane (x, z), soft along the board's normal (y): joint 1 is the
-    # impedance-controlled one in the thesis; force feedback (5.3)-(5.4) with integral action
-    "impedance": {"K_N_per_m": (3000.0, 500.0, 3000.0), "D_Ns_per_m": (120.0, 30.0, 120.0),
-                  "force_gain": 1.0, "Ti_s": 0.1},
-    # the outer PI in metres of reference per newton (Kf), the inner impedance loop
-    "direct": {"K_N_per_m": (3000.0, 500.0, 3000.0), "D_Ns_per_m": (120.0, 30.0, 120.0),
-               "force_gain": 0.0005, "Ti_s": 0.05},
-    "hybrid": {"Kp_N_per_m": 3000.0, "Kd_Ns_per_m": 120.0, "Kd_normal_Ns_per_m": 40.0,
-               "force_gain": 1.0, "Ti_s": 0.05},
-    "parallel": {"Kp_N_per_m": 3000.0, "Kd_Ns_per_m": 120.0, "force_gain": 1.0, "Ti_s": 0.05},
+    # stiff in the arm's drawing plane (x, z), soft along its y axis, the board's nominal normal
+    # (joint 1 is the impedance-controlled one in the thesis); force feedback (5.3)-(5.4) with
+    # integral action: Kc = 5 cuts the joints' Coulomb friction's share of the force by 1 + Kc, and
+    # little damping along the normal keeps the circle quasi-static for the prediction
+    "impedance": {"K_N_per_m": (4000.0, 500.0, 4000.0), "D_Ns_per_m": (150.0, 20.0, 150.0),
+                  "force_gain": 5.0, "Ti_s": 0.05},
+    # the outer PI in metres of reference per newton (Kf), over the laws' inner impedance loop
+    "direct": {"K_N_per_m": 4000.0, "D_Ns_per_m": 150.0, "force_gain": 1e-3, "Ti_s": 0.01},
+    # the laws' defaults: position PD in the board's plane, explicit PI force control along d
+    "hybrid": {"Kp_N_per_m": 4000.0, "Kd_Ns_per_m": 150.0, "force_gain": 2.0, "Ti_s": 0.02},
+    # the position loop soft along the arm's y, as the impedance: along the tilted normal it
+    # would otherwise fight the force loop by Kp times the board's +- r sin(tilt)
+    "parallel": {"Kp_N_per_m": (4000.0, 500.0, 4000.0), "Kd_Ns_per_m": 150.0, "force_gain": 2.0,
+                 "Ti_s": 0.02},
 }
+#: the controller period of every law: the thesis' real-time system's 5 ms (a whole number of
+#: MuJoCo's 1 ms steps)
+TS_S = 0.005
 
 
 def _unit(v: Any) -> np.ndarray:
@@ -94,7 +101,7 @@ def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = No
     q0 = arm.kinematics().solve_position(standoff, arm.home)
 
     if law == "impedance":
-        controller = mb.CartesianImpedance(arm, trajectory=trajectory, **gains)
+        controller = mb.CartesianImpedance(arm, trajectory=trajectory, Ts=TS_S, **gains)
         what = (f"K = diag{tuple(gains['K_N_per_m'])} N/m (K_n = {Kn:.1f} N/m along the tilted normal), "
                 f"D = diag{tuple(gains['D_Ns_per_m'])} N s/m, Kc = {gains['force_gain']:g}, "
                 f"Ti = {gains['Ti_s']:g} s; the reference {1e3 * depth:.3f} mm beyond the board's "
@@ -102,7 +109,8 @@ def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = No
     else:
         cls = {"direct": mb.DirectForce, "hybrid": mb.HybridForcePosition,
                "parallel": mb.ParallelForcePosition}[law]
-        controller = cls(arm, push_direction=d, force_reference_N=F_ref, trajectory=trajectory, **gains)
+        controller = cls(arm, push_direction=d, force_reference_N=F_ref, trajectory=trajectory, Ts=TS_S,
+                         **gains)
         what = ", ".join(f"{k} = {val}" for k, val in gains.items()) + f"; F_ref = {F_ref:g} N along the normal"
     description = (f"{what}; observers on (the laws' default); a {2e3 * cs.RADIUS_M:g} mm circle in "
                    f"{cs.PERIOD_S:g} s in the arm's vertical plane after a {1e3 * cs.STANDOFF_M:g} mm approach")

@@ -7,9 +7,20 @@ direct force control it stays about constant.  Here in three dimensions, on MuJo
 the three-joint IRB2000-shaped arm (:func:`forcekit.multibody.irb2000_arm`) draws a
 10 cm circle (radius 0.05 m) in its vertical plane on the whiteboard (spring
 k = 5000 N/m along its normal) tilted 0, 5 or 10 degrees, with a 5 N normal-force
-reference, under each of four task-space laws, with the joint velocities from the
+reference, under each of four task-space laws sampled at 5 ms (the thesis' real-time
+system's period) over MuJoCo's 1 ms step, with the joint velocities from the
 observer on the rigid-body model (the laws' default) -- twelve studies
-``circle-{impedance,direct,hybrid,parallel}-{0,5,10}deg``.
+``circle-{impedance,direct,hybrid,parallel}-{0,5,10}deg``.  The gains are in
+:data:`forcekit.studies._circle_setup.GAINS`.
+
+Checks: hybrid control at 5 degrees keeps the RMS normal-force error below 5 % of
+5 N and the RMS tangential error below 2 mm (the issue's done-when; the other force
+laws and tilts are held to the same bounds as consistency checks); impedance
+control's force follows the quasi-static prediction of eq. (5.6) along the tilted
+normal within 10 % of its mean, and on a tilted board its spread along the circle
+is the predicted one within 10 % (the thesis' Fig 5.6: the force wanders with the
+board's distance, where the force laws hold it); every law's observer estimates the
+joint velocities within 5 % (RMS) of the true velocities' RMS.
 
 The run: the pen starts ``STANDOFF_M`` off the board at the circle's first point,
 approaches along the normal (minimum jerk, ``APPROACH_S``), rests until
@@ -61,6 +72,8 @@ DURATION_S = WINDOW_START_S + PERIOD_S    # exactly one turn in the drawing wind
 FORCE_RMS_FRACTION = 0.05
 TANGENTIAL_RMS_M = 0.002
 PREDICTION_TOLERANCE = 0.10
+#: the observer's velocity error, RMS, as a fraction of the true velocities' RMS
+VELOCITY_ERROR_FRACTION = 0.05
 
 _TITLES = {"impedance": "Cartesian impedance with force feedback", "direct": "direct force control",
            "hybrid": "hybrid force/position control", "parallel": "parallel force/position control"}
@@ -214,13 +227,20 @@ class CircleStudy:
                 f"tangential RMS error ({label})", "RMS distance in the board's plane to the reference",
                 m["tangential_rms_error_m"], {"bound": TANGENTIAL_RMS_M}, "m",
                 source=src, status=status, reason=reason))
+        checks.append(self._check(
+            f"observer's velocity error ({label})", "RMS |w_hat - w| / RMS |w| over the drawing",
+            m["velocity_rms_error_rad_s"] / m["velocity_rms_rad_s"], {"bound": VELOCITY_ERROR_FRACTION},
+            "fraction", source="Henriksson 2000, ch. 6 (observer-based control: the velocity from the "
+            "measured position); issue 11 done-when (observers on)", status="consistency",
+            reason="the law's observer on its rigid-body model against the simulated arm's true joint "
+                   "velocities: a property of forcekit's observer, not a thesis number"))
         return checks
 
     # --- the report ---------------------------------------------------------------------------
 
     def _notes(self, m: dict[str, float], s: dict[str, Any]) -> str:
         parts = [f"{_TITLES[self.law]} on the board tilted {self.tilt_deg} deg: {s['description']}",
-                 f"Over the drawing ({m['window_start_s']:g} to {m['window_end_s']:g} s, one turn): "
+                 f"over the drawing ({m['window_start_s']:g} to {m['window_end_s']:g} s, one turn): "
                  f"normal force mean {m['normal_force_mean_N']:.3f} N, spread {m['normal_force_spread_N']:.3f} N, "
                  f"RMS error {m['normal_force_rms_error_N']:.4f} N of the {FORCE_REFERENCE_N:g} N reference; "
                  f"tangential RMS error {1e3 * m['tangential_rms_error_m']:.3f} mm "
