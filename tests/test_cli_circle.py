@@ -32,6 +32,12 @@ def test_the_twelve_circle_studies_are_registered_for_simulate_and_run():
         assert "Figs 5.6-5.8" in study.title and "ch. 8" in study.source
 
 
+def test_scenarios_lists_the_circle_studies_for_simulate_and_run():
+    listed = {s["name"]: s["commands"] for s in json.loads(_cli("scenarios", "--json").stdout)}
+    assert listed["circle-hybrid-5deg"] == ["reproduce", "simulate", "run"]
+    assert listed["ch4"] == ["reproduce"]
+
+
 @pytest.mark.slow
 def test_simulate_json_reports_the_circle_metrics_per_run():
     r = _cli("simulate", "circle-hybrid-5deg", "--json")

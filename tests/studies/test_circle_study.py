@@ -205,11 +205,12 @@ def test_the_circle_lies_in_the_arms_vertical_plane_and_the_board_axes_in_its_pl
 # --- real runs ----------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def hybrid_5deg():
+def hybrid_5deg(study_outcome):
+    # the outcome is the session's (shared with the report's test); the study, built again, has
+    # the same set-up (the arm, the board, the trajectory and the law are deterministic)
     from forcekit.studies import load_scenario
 
-    study = load_scenario("circle-hybrid-5deg")
-    return study, study.run()
+    return load_scenario("circle-hybrid-5deg"), study_outcome("circle-hybrid-5deg")
 
 
 def test_hybrid_control_at_5_degrees_meets_the_done_when(hybrid_5deg):

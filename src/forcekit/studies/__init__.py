@@ -146,6 +146,12 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
+# the circle studies also take `forcekit simulate` and `forcekit run`: listed so without loading them
+for _name, (_module, _factory, _title, _source) in STUDIES.items():
+    if _name.startswith("circle-"):
+        _circle = _Study(_module, _factory, _title, _source)
+        _circle.commands = ("reproduce", "simulate", "run")
+        register_scenario(_name, _circle, replace=True)
 
 
 
