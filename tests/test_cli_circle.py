@@ -38,9 +38,7 @@ def test_scenarios_lists_the_circle_studies_for_simulate_and_run():
     assert listed["ch4"] == ["reproduce"]
 
 
-@pytest.mark.slow
-def test_simulate_json_reports_the_circle_metrics_per_run():
-    r = _cli("simulate", "circle-hybrid-5deg", "--json")
+def _check_simulate_json(r):
     document = json.loads(r.stdout)
     assert document["scenario"] == "circle-hybrid-5deg"
     (run,) = document["runs"]
@@ -52,3 +50,24 @@ def test_simulate_json_reports_the_circle_metrics_per_run():
     assert checks["normal-force RMS error (hybrid, 5 deg)"]["value"] == pytest.approx(
         metrics["normal_force_rms_error_N"] / 5.0, rel=1e-12)
     assert r.exit_code == (0 if document["passed"] else 1)
+
+
+def test_simulate_json_reports_the_circle_metrics_per_run(monkeypatch, study_outcome, shared_load_scenario):
+    # the session's run of the study (shared with the studies' tests and the report's), through
+    # the command line: its loading, command check, records and JSON
+    study_outcome("circle-hybrid-5deg")          # run (once per session) before load_scenario is patched
+    monkeypatch.setattr(studies, "load_scenario", shared_load_scenario)
+    _check_simulate_json(_cli("simulate", "circle-hybrid-5deg", "--json"))
+
+
+@pytest.mark.slow
+def test_simulate_json_runs_the_study_afresh():
+    _check_simulate_json(_cli("simulate", "circle-hybrid-5deg", "--json"))
+
+
+def test_simulate_prints_the_metrics_of_a_circle_run(monkeypatch, study_outcome, shared_load_scenario):
+    study_outcome("circle-hybrid-5deg")
+    monkeypatch.setattr(studies, "load_scenario", shared_load_scenario)
+    r = _cli("simulate", "circle-hybrid-5deg")
+    assert "normal_force_rms_error_N" in r.stdout and "tangential_rms_error_m" in r.stdout
+    assert r.exit_code == 0
