@@ -112,8 +112,9 @@ def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = No
         controller = cls(arm, push_direction=d, force_reference_N=F_ref, trajectory=trajectory, Ts=TS_S,
                          **gains)
         what = ", ".join(f"{k} = {val}" for k, val in gains.items()) + f"; F_ref = {F_ref:g} N along the normal"
-    description = (f"{what}; sampled every {1e3 * TS_S:g} ms; observers on (the laws' default); a {2e3 * cs.RADIUS_M:g} mm circle in "
-                   f"{cs.PERIOD_S:g} s in the arm's vertical plane after a {1e3 * cs.STANDOFF_M:g} mm approach")
+    description = (f"{what}; sampled every {1e3 * TS_S:g} ms; observers on (the laws' default); "
+                   f"a {2e3 * cs.RADIUS_M:g} mm circle in {cs.PERIOD_S:g} s in the arm's vertical plane "
+                   f"after a {1e3 * cs.STANDOFF_M:g} mm approach")
     params = {"type": law, "tilt_deg": float(tilt_deg), "force_reference_N": F_ref,
               "radius_m": cs.RADIUS_M, "period_s": cs.PERIOD_S, "reference_depth_m": depth,
               **{k: (list(val) if isinstance(val, tuple) else val) for k, val in gains.items()}}
