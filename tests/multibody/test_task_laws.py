@@ -46,7 +46,7 @@ def test_the_contract(free_arm):
 def test_free_space_step_settles_at_the_reference(free_arm):
     target = _home_tool(free_arm) + np.array([0.03, -0.02, 0.02])
     law = CartesianImpedance(free_arm, trajectory=Hold(target), K_N_per_m=2000.0, D_Ns_per_m=120.0)
-    res = simulate_task(free_arm, law, duration=1.0)
+    res = simulate_task(free_arm, law, duration=0.7)
     err = np.linalg.norm(res.tool_position - target, axis=1)
     assert err[0] > 0.04
     # the joint friction leaves a little: |tau_f| / (J K) of about a millimetre
@@ -62,38 +62,53 @@ def test_impedance_against_the_board_meets_the_equilibrium_along_the_normal(boar
     x_r = start + (board.depth(start) * -1.0 + depth) * d          # the reference 15 mm inside
     law = CartesianImpedance(board_arm, trajectory=Hold(x_r), K_N_per_m=K, D_Ns_per_m=60.0,
                              force_gain=0.5, Ti_s=0.2)
-    res = simulate_task(board_arm, law, duration=1.5)
+    res = simulate_task(board_arm, law, duration=1.0)
     k = board.stiffness_N_per_m
     x_inf, F_inf = law.equilibrium(direction=d, surface_stiffness_N_per_m=k,
                                    reference_m=float(d @ x_r), surface_m=float(d @ board.surface_point))
     assert math.isclose(F_inf, K * depth * k / (K + k))
-    F = res.normal_force[-100:].mean()
-    x = float(d @ res.tool_position[-100:].mean(axis=0))
+    F = res.normal_force[-50:].mean()
+    x = float(d @ res.tool_position[-50:].mean(axis=0))
     assert abs(F - F_inf) < 0.03 * F_inf
     assert abs(x - x_inf) < 0.2e-3
 
 
-def _gravity_hold_drift(arm, duration):
+def _gravity_hold_drift(arm, duration, **options):
     law = CartesianImpedance(arm, K_N_per_m=0.0, D_Ns_per_m=0.0, K_rot_Nm_per_rad=0.0,
-                             D_rot_Nms_per_rad=0.0)
+                             D_rot_Nms_per_rad=0.0, **options)
     res = simulate_task(arm, law, duration=duration)
     return float(np.max(np.linalg.norm(res.tool_position - res.tool_position[0], axis=1)))
 
 
-def test_gravity_compensation_holds_the_arm_with_zero_commanded_wrench(free_arm):
-    assert _gravity_hold_drift(free_arm, 1.0) < 1e-3
+@pytest.fixture(scope="module")
+def frictionless_arm():
+    # no joint friction to hold it: only the compensation does
+    return irb2000_arm(board=None, joint_friction_Nm=0.0)
+
+
+def test_gravity_compensation_holds_the_arm_with_zero_commanded_wrench(frictionless_arm):
+    assert _gravity_hold_drift(frictionless_arm, 1.0) < 1e-3
+    # and without it the same arm falls: the hold is the compensation's
+    assert _gravity_hold_drift(frictionless_arm, 0.2, gravity_compensation=False) > 0.05
 
 
 @pytest.mark.slow
-def test_gravity_compensation_holds_the_arm_for_ten_seconds(free_arm):
-    assert _gravity_hold_drift(free_arm, 10.0) < 1e-3
+def test_gravity_compensation_holds_the_arm_for_ten_seconds(frictionless_arm):
+    assert _gravity_hold_drift(frictionless_arm, 10.0) < 1e-3
+
+
+@pytest.mark.slow
+def test_gravity_compensation_holds_the_flexible_arm_for_ten_seconds():
+    # the law's rigid model at the measured motor angles, the springs deflected by gravity;
+    # the joints' friction (the default) is the arm's own
+    assert _gravity_hold_drift(irb2000_arm(board=None, flexible=True), 10.0) < 1e-3
 
 
 def test_a_singular_target_gives_finite_bounded_torques(free_arm):
     # far out of reach: the arm stretches out (J loses rank), torques stay finite and clipped
     law = CartesianImpedance(free_arm, trajectory=Hold((3.0, 0.0, 0.8)), K_N_per_m=2000.0,
                              inertia_decoupling=True)
-    res = simulate_task(free_arm, law, duration=1.0)
+    res = simulate_task(free_arm, law, duration=0.5)
     assert np.all(np.isfinite(res.torque))
     assert np.all(np.abs(res.torque) <= np.asarray(free_arm.torque_limits) + 1e-9)
     kin = free_arm.kinematics()
@@ -161,9 +176,62 @@ def test_admittance_on_the_position_servo_meets_the_equilibrium(board_arm):
     x_r = start + (-board.depth(start) + depth) * d
     law = Admittance(board_arm, trajectory=Hold(x_r), K_N_per_m=K, D_Ns_per_m=150.0, M_kg=3.0)
     assert law.command_mode == "position"
-    res = simulate_task(board_arm, law, duration=1.5)
+    res = simulate_task(board_arm, law, duration=0.8)
     k = board.stiffness_N_per_m
     F_inf = K * depth * k / (K + k)
     # the 15 Hz servo is itself a spring in series: the force lies a little below
-    F = res.normal_force[-100:].mean()
+    F = res.normal_force[-50:].mean()
     assert 0.85 * F_inf < F < 1.03 * F_inf
+
+
+def test_the_quaternion_error_is_the_rotation_vector_for_small_angles():
+    from forcekit.multibody import quaternion_error
+
+    def quat(axis, angle):
+        axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+    q = quat((0, 0, 1), 0.3)
+    q_ref = quat((1, 2, 0), 0.01)
+    # q_ref q^-1 for a small relative rotation about z: 2 vec ~ the rotation vector
+    q_rel = quat((0, 0, 1), 0.3 + 0.02)
+    np.testing.assert_allclose(quaternion_error(q_rel, q), [0, 0, 2 * math.sin(0.01)], atol=1e-12)
+    np.testing.assert_allclose(quaternion_error(q, q), 0.0, atol=1e-15)
+    # the shorter way round: -q is the same orientation
+    np.testing.assert_allclose(quaternion_error(-q_ref, q), quaternion_error(q_ref, q), atol=1e-15)
+
+
+def _iiwa_without_self_contacts():
+    # MuJoCo's URDF import keeps contacts between non-adjacent links, which touch at this
+    # pose: the test is about the law, so contacts are switched off
+    import os
+    import re
+
+    pybullet_data = pytest.importorskip("pybullet_data")
+    from forcekit.multibody import Arm
+
+    arm = Arm.from_file(os.path.join(pybullet_data.getDataPath(), "kuka_iiwa/model.urdf"),
+                        torque_limit=300.0)
+    xml = re.sub(r"(<mujoco[^>]*>)", r'\1<option><flag contact="disable"/></option>', arm.xml, count=1)
+    return Arm.from_xml(xml, joints=arm.joints, tool_site=arm.tool_site, sensor_site=arm.sensor_site,
+                        torque_limit=300.0)
+
+
+@pytest.mark.slow
+def test_pose_task_with_nullspace_posture_on_a_seven_joint_arm():
+    from forcekit.multibody import quaternion_error, rotation_quaternion
+
+    arm = _iiwa_without_self_contacts()
+    q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+    kin = arm.kinematics()
+    kin.update(q0)
+    target, q_start = kin.position + np.array([0.05, 0.03, -0.04]), rotation_quaternion(kin.rotation)
+    law = CartesianImpedance(arm, trajectory=Hold(target), K_N_per_m=300.0, D_Ns_per_m=80.0,
+                             K_rot_Nm_per_rad=2.0, D_rot_Nms_per_rad=0.1,
+                             nullspace_stiffness_Nm_per_rad=2.0, nullspace_damping_Nms_per_rad=0.2,
+                             posture=q0)
+    assert law.task == "pose" and law.n_joints == 7
+    res = simulate_task(arm, law, duration=2.0, q0=q0)
+    assert np.linalg.norm(res.tool_position[-1] - target) < 2e-3
+    kin.update(res.q[-1])
+    assert np.linalg.norm(quaternion_error(q_start, rotation_quaternion(kin.rotation))) < 0.02
