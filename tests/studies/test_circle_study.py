@@ -255,10 +255,11 @@ def test_the_run_record_and_the_figure_of_a_real_run(hybrid_5deg):
     assert spec.kind == "circle" and spec.stem == "circle-hybrid-5deg"
     fig = draw_figure(spec)
     assert fig.axes[0].get_lines()[0].get_ydata().shape == outcome.runs[0].result.t.shape
-    if spec.data["image_png"] is None:       # no offscreen rendering: a note in its place
-        assert spec.data["image_note"] and fig.axes[3].texts
-    else:
-        assert fig.axes[3].images
+    # the arm at the board where offscreen rendering works, else a note in its place
+    assert spec.data["arm"] is outcome.runs[0].controller.arm and spec.data["pose_rad"].shape == (3,)
+    assert bool(fig.axes[3].images) != bool(fig.axes[3].texts)
+    if fig.axes[3].texts:
+        assert "offscreen rendering" in fig.axes[3].texts[0].get_text()
 
 
 def test_the_study_serves_forcekit_run_with_a_fresh_backend(hybrid_5deg):

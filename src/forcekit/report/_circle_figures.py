@@ -22,8 +22,8 @@ _GRID = dict(color="0.9")
 
 
 def plot_circle(title: str, law: str, t, normal_force, force_reference_N: float, window_start_s: float,
-                tangential_error, drawn_uv, reference_uv, predicted_force=None, image_png: bytes | None = None,
-                image_note: str = ""):
+                tangential_error, drawn_uv, reference_uv, predicted_force=None, arm=None, pose_rad=None,
+                image_png: bytes | None = None, image_note: str = ""):
     """Force, tangential error and drawn path of one circle run (the figure's data are the study's).
 
     Parameters
@@ -43,8 +43,11 @@ def plot_circle(title: str, law: str, t, normal_force, force_reference_N: float,
         The drawn and the reference path in the board's plane (m, about the centre).
     predicted_force : (N,) array, optional
         The quasi-static prediction (impedance control).
+    arm, pose_rad : Arm and (n,) array, optional
+        The arm (with its board) and a pose to render by
+        :func:`forcekit.multibody.render_png`, where offscreen rendering works.
     image_png : bytes, optional
-        A rendered view of the arm at the board (PNG).
+        A rendered view already made (PNG); instead of ``arm``.
     image_note : str
         Why there is no image (shown in its place).
     """
@@ -92,6 +95,13 @@ def plot_circle(title: str, law: str, t, normal_force, force_reference_N: float,
     ax_path.grid(True, **_GRID)
 
     ax_img.set_axis_off()
+    if image_png is None and arm is not None and pose_rad is not None:
+        from ..multibody import render_png
+
+        image_png = render_png(arm, pose_rad, width=480, height=360)
+        if image_png is None:
+            image_note = image_note or ("no picture of the arm: offscreen rendering (EGL or OSMesa) is "
+                                        "unavailable here (the reason is logged by forcekit.multibody)")
     if image_png is not None:
         import io
 

@@ -121,22 +121,5 @@ def build_setup(law: str, tilt_deg: int, *, force_reference_N: float | None = No
     e1, e2 = board_axes(board)
     return {"arm": arm, "board": board, "trajectory": trajectory, "law": controller, "q0": q0,
             "K_N_per_m": gains.get("K_N_per_m"), "params": params, "description": description,
-            "board_axes": (e1, e2, surface), "render": _renderer(arm)}
+            "board_axes": (e1, e2, surface)}
 
-
-def _renderer(arm: Any):
-    """``render(result) -> (png bytes or None, note)``: the arm at the board mid-drawing, if it can."""
-
-    def render(result: Any) -> tuple[bytes | None, str]:
-        try:
-            from ..multibody import render_png
-        except ImportError:
-            return None, "no renderer in this build (forcekit.multibody.render_png)"
-        q = np.asarray(result.q)[len(result.q) // 2]
-        try:
-            png = render_png(arm, q)
-        except Exception as exc:  # noqa: BLE001 - offscreen rendering is optional: say why it is absent
-            return None, f"offscreen rendering unavailable here: {type(exc).__name__}: {exc}"
-        return (png, "") if png else (None, "offscreen rendering unavailable here (no OpenGL context)")
-
-    return render

@@ -261,13 +261,15 @@ class CircleStudy:
         e1, e2, centre = s["board_axes"]
         p = np.asarray(res.tool_position, dtype=float) - centre
         r = series["reference_position"] - centre
-        image, note = s["render"](res)
+        # the arm at the board a quarter turn into the drawing, rendered where the report draws it
+        k = int(np.searchsorted(series["t"], WINDOW_START_S + 0.25 * PERIOD_S))
         return FigureSpec(self.name, "circle", {
             "title": self.title, "law": _TITLES[self.law], "t": series["t"],
             "normal_force": series["normal_force"], "force_reference_N": FORCE_REFERENCE_N,
             "window_start_s": WINDOW_START_S, "tangential_error": series["tangential_error"],
             "drawn_uv": np.column_stack([p @ e1, p @ e2]), "reference_uv": np.column_stack([r @ e1, r @ e2]),
-            "predicted_force": series.get("predicted_force"), "image_png": image, "image_note": note})
+            "predicted_force": series.get("predicted_force"), "arm": s["arm"],
+            "pose_rad": np.array(res.link_q[k], dtype=float)})
 
 
 def circle_title(law: str, tilt_deg: int) -> str:
