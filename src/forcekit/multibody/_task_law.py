@@ -26,7 +26,7 @@ wrench_frame="sensor")``) and returns joint torques.  Each sample:
 With ``inertia_decoupling=True`` the command is applied through the
 task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987)::
 
-    F' = Lambda Lambda_d^-1 (F - f) + f + Lambda a_r
+    F' = Lambda Lambda_d^-1 (F - f) + f     (+ Lambda a_r, the feed-forward)
 
 (``f`` the measured wrench, ``a_r`` the reference acceleration,
 ``Lambda_d = task_mass_kg I`` the desired apparent mass), so the closed loop is
@@ -141,9 +141,10 @@ def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndar
     """
     A = J @ np.linalg.solve(M, J.T)
     A = 0.5 * (A + A.T)
-    s = np.linalg.svd(J, compute_uv=False)
+    # the singular values of J from the (small, symmetric) J J^T: cheaper than an SVD
+    s2 = np.linalg.eigvalsh(J @ J.T)
     threshold = 2.0 * damping
-    s_min, s_max = float(s[-1]), float(s[0])
+    s_min, s_max = math.sqrt(max(float(s2[0]), 0.0)), math.sqrt(max(float(s2[-1]), 0.0))
     if s_max <= 0.0:
         return np.zeros_like(A)
     if s_min < threshold:
@@ -234,7 +235,9 @@ class TaskLaw:
     Ts : float
         Controller period (s).
     velocity : {'observer', 'true', 'derivative'}
-        The joint-velocity source.
+        The joint-velocity source.  The attribute is a :class:`VelocitySource`:
+        the string, and the contract's call ``law.velocity(state)`` (the
+        estimate, rad/s).
     observer_bandwidth_hz : float or (n,) array
         The observer's Butterworth radius per joint (Hz).
     derivative_time_constant_s : float
@@ -271,7 +274,6 @@ class TaskLaw:
 
     command_mode: ClassVar[str] = "torque"
     reference_unit: ClassVar[str] = "m"
-    _law_state: ClassVar[tuple[str, ...]] = ()
 
     arm: Any
     _: KW_ONLY
