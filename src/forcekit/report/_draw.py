@@ -41,6 +41,8 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "friction-identified": ("._chapter7_figures", "plot_friction_identified"),
     # wrench sensing: raw vs compensated wrench along the tool's sweep (arm-tool-gravity)
     "tool-gravity": ("._wrench_figures", "plot_tool_gravity"),
+    # the circle on the tilted whiteboard (circle-* studies)
+    "circle": ("._circle_figures", "plot_circle"),
 }
 
 

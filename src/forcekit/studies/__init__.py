@@ -140,9 +140,24 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "Tool gravity compensation: the pen's load identified, the tool swept through its range",
         "Kubus, Kroger & Wahl 2008 (static load identification); issue 11 done-when "
         "(0.05 N / 0.005 N m)"),
+    # the circle on the tilted whiteboard: four task-space laws, three tilts (circle studies)
+    **{f"circle-{_law}-{_tilt}deg": (
+        "._circle_study", f"circle_{_law}_{_tilt}deg",
+        f"The circle on the whiteboard tilted {_tilt} deg: {_what} (Figs 5.6-5.8 in three dimensions)",
+        "Henriksson 2000, Figs 5.6-5.8 and ch. 8 (the tilted screen; force control in several dimensions)")
+       for _law, _what in (("impedance", "Cartesian impedance with force feedback"),
+                           ("direct", "direct force control"), ("hybrid", "hybrid force/position control"),
+                           ("parallel", "parallel force/position control"))
+       for _tilt in (0, 5, 10)},
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
+# the circle studies also take `forcekit simulate` and `forcekit run`: listed so without loading them
+for _name, (_module, _factory, _title, _source) in STUDIES.items():
+    if _name.startswith("circle-"):
+        _circle = _Study(_module, _factory, _title, _source)
+        _circle.commands = ("reproduce", "simulate", "run")
+        register_scenario(_name, _circle, replace=True)
 
 
 
