@@ -39,6 +39,11 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "sampled-k-ranges": ("._sampled_figures", "plot_k_ranges"),
     "resolver": ("._chapter7_figures", "plot_resolver"),
     "friction-identified": ("._chapter7_figures", "plot_friction_identified"),
+    # the three-joint arm studies (arm-gravity-hold, arm-push, arm-one-axis, arm-observers)
+    "arm-gravity-hold": ("._arm_figures", "plot_arm_gravity_hold"),
+    "arm-push": ("._arm_figures", "plot_arm_push"),
+    "arm-one-axis": ("._arm_figures", "plot_arm_one_axis"),
+    "arm-observers": ("._arm_figures", "plot_arm_observers"),
 }
 
 

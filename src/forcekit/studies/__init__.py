@@ -134,6 +134,23 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
         "._chapter7", "FrictionIdentificationStudy",
         "Friction (sec. 7.2) identified: break-away and stick levels, Coulomb and viscous terms",
         "Henriksson 2000, sec. 7.2, Fig 7.3, Fig 6.7"),
+    # the three-joint arm: gravity hold, push test, Fig 5.4 on one axis, observers
+    "arm-gravity-hold": (
+        "._arm_studies", "ArmGravityHoldStudy",
+        "The three-joint arm held by gravity compensation alone (zero commanded wrench)",
+        "forcekit issue: force control of whole arms; Henriksson 2000, ch. 8 (full dynamics)"),
+    "arm-push": (
+        "._arm_studies", "ArmPushStudy",
+        "Push-and-release test of the Cartesian impedance: the commanded stiffness per axis",
+        "forcekit issue: force control of whole arms; Hogan 1985; Henriksson 2000, eq. (5.2)"),
+    "arm-one-axis": (
+        "._arm_studies", "ArmOneAxisStudy",
+        "Fig 5.4 reduced to one axis of the arm: the equilibria (5.5)-(5.6) at the board",
+        "Henriksson 2000, eqs. (5.5)-(5.6), Fig 5.4; forcekit.multibody"),
+    "arm-observers": (
+        "._arm_observers", "ArmObserversStudy",
+        "Observers on the three-joint arm: velocity errors, and the push and hold checks per source",
+        "Henriksson 2000, sec. 6.3, eq. (4.7); forcekit issue: force control of whole arms"),
 }
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
     register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
