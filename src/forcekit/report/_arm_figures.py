@@ -48,8 +48,12 @@ def plot_arm_gravity_hold(holds, fall, bound_m: float):
     return fig
 
 
-def plot_arm_push(t, tool, push, windows, K, measured, title: str = ""):
-    """Tool displacement and the applied push per axis; measured against commanded stiffness."""
+def plot_arm_push(t, tool, push, windows, K, measured, title: str = "", damping=()):
+    """Tool displacement and the applied push per axis; measured against commanded stiffness.
+
+    ``damping``: per axis (D fitted to the release, D expected: the law's plus the joints'),
+    N s/m, written under the bars.
+    """
     fig = _figure((9.5, 5.2))
     grid = fig.add_gridspec(2, 2, width_ratios=(2.2, 1.0))
     ax_x = fig.add_subplot(grid[0, 0])
@@ -72,7 +76,11 @@ def plot_arm_push(t, tool, push, windows, K, measured, title: str = ""):
     ax_k.bar(pos + 0.18, measured, width=0.36, color="black", label="measured (dF/dx)")
     ax_k.set_xticks(pos, list("xyz"))
     ax_k.set_ylabel("Stiffness (N/m)")
-    ax_k.legend(frameon=False, fontsize="small")
+    ax_k.legend(frameon=False, fontsize="small", loc="upper left")
+    if damping:
+        ax_k.set_xlabel("release D (N s/m), fitted / expected:\n"
+                        + ", ".join(f"{ax} {dm:.0f}/{de:.0f}" for ax, (dm, de) in zip("xyz", damping)),
+                        fontsize="small")
     for ax in (ax_x, ax_f, ax_k):
         ax.grid(True, **_GRID)
     return fig

@@ -24,11 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._core.errors import ParameterError
-from ..control import put_time
 
 __all__ = ["PushRun", "HoldRun", "OneAxisRun", "push_schedule", "run_pushes", "hold_run", "push_run",
            "one_axis_run", "measured_stiffness", "task_inertia", "fit_release", "critical_damping",
-           "ARM_KINDS", "make_arm"]
+           "joint_damping_task", "friction_ratio", "ARM_KINDS", "make_arm"]
 
 AXES = ("x", "y", "z")
 #: the arms the studies use: rigid (the default) and the two-mass flexible joints of (4.7)
@@ -53,10 +52,34 @@ def task_inertia(arm, q) -> np.ndarray:
     return np.linalg.inv(J @ np.linalg.solve(np.asarray(kin.mass_matrix), J.T))
 
 
+def joint_damping_task(arm, q) -> np.ndarray:
+    """The joints' viscous damping seen at the tool, J^-T B J^-1 (N s/m, 3x3), at ``q``.
+
+    The arm's own damping (MuJoCo's ``dof_damping`` B) adds to the law's D; with
+    three joints and a 3-D task J is square.
+    """
+    kin = arm.kinematics()
+    kin.update(np.asarray(q, float))
+    Ji = np.linalg.inv(np.asarray(kin.jacobian)[:3])
+    return Ji.T @ np.diag(np.asarray(arm.model.dof_damping)[:arm.n_joints]) @ Ji
+
+
 def critical_damping(arm, q, K, zeta: float) -> np.ndarray:
-    """Damping D_i = 2 zeta sqrt(K_i Lambda_ii) (N s/m) per axis at the pose ``q``."""
+    """The law's D_i (N s/m) per axis so that D_i plus the joints' own damping along axis i is
+    2 zeta sqrt(K_i Lambda_ii) (zero where the joints alone give more)."""
     lam = np.diag(task_inertia(arm, q))
-    return 2.0 * zeta * np.sqrt(np.asarray(K, float) * lam)
+    total = 2.0 * zeta * np.sqrt(np.asarray(K, float) * lam)
+    return np.maximum(0.0, total - np.diag(joint_damping_task(arm, q)))
+
+
+def friction_ratio(arm, q, K, offset) -> float:
+    """How hard the stiffness pulls against the joints' Coulomb friction at a tool ``offset``:
+    max_j |J^T K offset|_j / friction_j (<= 1: friction can hold it there)."""
+    kin = arm.kinematics()
+    kin.update(np.asarray(q, float))
+    J = np.asarray(kin.jacobian)[:3]
+    friction = np.asarray(arm.model.dof_frictionloss)[:arm.n_joints]
+    return float(np.max(np.abs(J.T @ (np.asarray(K, float) * np.asarray(offset, float))) / friction))
 
 
 # --- the sampled loop with scheduled pushes ------------------------------------------------
@@ -85,54 +108,55 @@ class PushRun:
     @property
     def velocity_rms_error(self) -> float:
         """RMS over samples and joints of the law's velocity estimate minus the true one (rad/s)."""
-        e = self.velocity_estimate - self.true_velocity
+        e = (self.velocity_estimate - self.true_velocity)[:-1]   # no estimate after the last read
         return float(np.sqrt(np.mean(e ** 2)))
 
 
+class _Pushes:
+    """A backend wrapper that applies the scheduled pushes (``apply_force``) as the loop reads."""
+
+    def __init__(self, backend, schedule) -> None:
+        self._backend, self._schedule = backend, schedule
+        self.applied: list[np.ndarray] = []
+
+    def __getattr__(self, name):
+        return getattr(self._backend, name)
+
+    def start(self, Ts: float, n_cycles: int) -> None:
+        self._Ts, self._i, self._current = Ts, 0, np.zeros(3)
+        self.applied = []
+        self._backend.start(Ts, n_cycles)
+
+    def read(self, m) -> bool:
+        t = len(self.applied) * self._Ts
+        while self._i < len(self._schedule) and self._schedule[self._i][0] <= t + 1e-9:
+            self._current = self._schedule[self._i][1]
+            self._backend.apply_force(self._current)
+            self._i += 1
+        self.applied.append(self._current)
+        return self._backend.read(m)
+
+
 def run_pushes(arm, law, *, q0, duration: float, pushes=()) -> PushRun:
-    """The loop of ``law`` over ``MujocoArm(arm)`` from ``q0`` with ``pushes`` applied.
+    """:func:`~forcekit.multibody.simulate_task` of ``law`` on ``arm`` from ``q0`` with ``pushes``.
 
     ``pushes``: (time s, force (3,) N) pairs, each held until the next (the last
     one to the end): ``MujocoArm.apply_force`` at the first sample at or after
-    its time.  The measurement is filled by the backend's ``read`` (the builder
-    of :mod:`forcekit.control`), the time by the loop, as in ``run_loop``.
+    its time, before that sample's measurement is read.
     """
-    from ..multibody import MujocoArm
+    from ..multibody import simulate_task
 
-    q0 = np.asarray(q0, float)
-    Ts = float(law.Ts)
-    n = int(round(duration / Ts))
-    if n < 1 or abs(n * Ts - duration) > 1e-9 * max(1.0, duration):
-        raise ParameterError(f"duration = {duration!r}: expected a whole number of periods Ts = {Ts:g} s")
-    schedule = sorted((float(t), np.asarray(f, float)) for t, f in pushes)
-    backend = MujocoArm(arm, q0=q0, true_state=bool(law.uses_true_state))
-    layout = backend.layout
-    m = np.zeros(layout.size)
-    backend.start(Ts, n)
-    put_time(m, 0.0)
-    backend.read(m)
-    state = law.initial_state(np.array(m[layout.position]))
-    nj = arm.n_joints
-    estimate = np.empty((n + 1, nj))
-    applied = np.zeros((n + 1, 3))
-    current, i = np.zeros(3), 0
-    for k in range(n + 1):
-        t = k * Ts
-        if k:
-            put_time(m, t)
-            backend.read(m)
-        while i < len(schedule) and schedule[i][0] <= t + 1e-9:
-            current = schedule[i][1]
-            backend.apply_force(current)
-            i += 1
-        applied[k] = current
-        u = law.step(state, m)
-        estimate[k] = law.velocity(state)
-        if k < n:
-            backend.write(u)
-    reference = np.asarray(backend.tool_position[0], float)
-    return PushRun(backend.t, backend.tool_position, backend.q, backend.true_velocity, estimate,
-                   applied, reference, backend.torque)
+    schedule = sorted(((float(t), np.asarray(f, float)) for t, f in pushes), key=lambda p: p[0])
+    wrapped: list[_Pushes] = []
+
+    def sensor(backend):
+        wrapped.append(_Pushes(backend, schedule))
+        return wrapped[0]
+
+    res = simulate_task(arm, law, duration=duration, q0=np.asarray(q0, float), sensor=sensor)
+    applied = np.array(wrapped[0].applied)
+    return PushRun(res.t, res.tool_position, res.q, res.true_velocity, res.velocity_estimate,
+                   applied, np.array(res.tool_position[0]), res.torque)
 
 
 def push_schedule(force_N: float, *, start_s: float, level_s: float, release_s: float,
@@ -171,11 +195,16 @@ def measured_stiffness(run: PushRun, force_N: float, windows, *, span: float = 0
     offsets after each release (m).
     """
     dX, deflection, residual = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    windows = tuple(windows)
     for a, (half_end, full_end, release_end) in enumerate(windows):
         x_half, x_full = _mean_before(run, half_end, span), _mean_before(run, full_end, span)
         dX[:, a] = x_full - x_half
         deflection[:, a] = x_full - run.reference
         residual[:, a] = _mean_before(run, release_end, span) - run.reference
+    if len(windows) < 3:
+        # fewer pushes than axes: the stiffness along the pushed axes only
+        return (0.5 * force_N / np.diag(dX)[:len(windows)], None, deflection[:, :len(windows)],
+                residual[:, :len(windows)])
     per_axis = 0.5 * force_N / np.diag(dX)
     full = np.linalg.lstsq(dX.T, 0.5 * force_N * np.eye(3), rcond=None)[0].T
     return per_axis, full, deflection, residual
@@ -240,13 +269,14 @@ def hold_run(kind: str, q0: tuple, duration: float, gravity_compensation: bool =
 
 @functools.lru_cache(maxsize=None)
 def push_run(kind: str, q0: tuple, K: tuple, D: tuple, force_N: float, level_s: float,
-             release_s: float, velocity: str = "observer"):
-    """The push-and-release test: (run, schedule windows, duration)."""
+             release_s: float, velocity: str = "observer", axes: tuple = (0, 1, 2)):
+    """The push-and-release test along ``axes`` in turn: (run, schedule windows)."""
     from ..multibody import CartesianImpedance
 
     arm = make_arm(kind)
     law = CartesianImpedance(arm, K_N_per_m=K, D_Ns_per_m=D, velocity=velocity)
-    pushes, duration, windows = push_schedule(force_N, start_s=0.2, level_s=level_s, release_s=release_s)
+    pushes, duration, windows = push_schedule(force_N, start_s=0.2, level_s=level_s, release_s=release_s,
+                                              axes=axes)
     run = run_pushes(arm, law, q0=np.asarray(q0), duration=round(duration / law.Ts) * law.Ts,
                      pushes=pushes)
     return run, windows
@@ -285,7 +315,7 @@ def _board_at(board, point, distance_m: float):
 @functools.lru_cache(maxsize=None)
 def one_axis_run(r_m: float, K: float, D: float, k: float, xc: float, xr: float, *,
                  duration: float, force_gain: float, Ti_s: float, lateral_K: float,
-                 lateral_D: float) -> OneAxisRun:
+                 lateral_D: float, joint_friction_Nm: float | None = None) -> OneAxisRun:
     """(5.2) along the untilted board's normal with the thesis' numbers scaled by r (m/rad).
 
     ``K``, ``k`` in N/rad and ``D`` in N s/rad, ``xc``, ``xr`` in rad (the
@@ -302,7 +332,8 @@ def one_axis_run(r_m: float, K: float, D: float, k: float, xc: float, xr: float,
     p0 = np.array(kin.position, float)
     board = dataclasses.replace(Whiteboard(), tilt_deg=0.0, stiffness_N_per_m=k / r_m)
     board = _board_at(board, p0, xc * r_m)
-    arm = irb2000_arm(board=board)
+    arm = irb2000_arm(board=board) if joint_friction_Nm is None else \
+        irb2000_arm(board=board, joint_friction_Nm=joint_friction_Nm)
     d = np.asarray(board.push_direction, float)
     P = np.outer(d, d)
     lateral = np.eye(3) - P

@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..control import impedance_equilibrium
-from ._arm_runs import (AXES, critical_damping, fit_release, hold_run, make_arm, measured_stiffness,
-                        one_axis_run, push_run, task_inertia)
+from ._arm_runs import (AXES, critical_damping, fit_release, friction_ratio, hold_run, joint_damping_task,
+                        make_arm, measured_stiffness, one_axis_run, push_run, task_inertia)
 from ._figure_specs import FigureSpec
 from ._scenario import CheckResult, ScenarioOutcome
 
@@ -44,9 +44,12 @@ COMMANDS = ("reproduce", "simulate")
 _ISSUE = "forcekit issue: force control of whole arms (done-when)"
 #: start poses of the hold: the arm's home and two others (offsets from home, rad)
 POSE_OFFSETS = ((0.0, 0.0, 0.0), (0.35, -0.25, 0.3), (-0.3, 0.2, -0.35))
-PUSH_K = (300.0, 500.0, 800.0)      # N/m: anisotropic on purpose
-PUSH_ZETA = 0.8                     # damping ratio of D against the task-space inertia
-PUSH_FORCE = 5.0                    # N: the full push, reached from half of it
+# N/m: anisotropic on purpose, and stiff enough that each level settles in 0.8 s against the
+# joints' own viscous damping (up to 174 N s/m at the tool along x)
+PUSH_K = (1000.0, 1500.0, 2500.0)
+PUSH_ZETA = 0.9                     # damping ratio, the law's D plus the joints', against Lambda
+PUSH_FORCE = 10.0                   # N: the full push, reached from half of it
+PUSH_LEVEL_S, PUSH_RELEASE_S = 0.8, 1.0
 _NO_GRAVITY = ("the thesis' joint 1 turns about a vertical axis: it has no gravity to compensate; "
                "the bound is the issue's")
 
@@ -112,15 +115,20 @@ class ArmGravityHoldStudy:
 
 # --- arm-push ---------------------------------------------------------------------------------
 
-def push_setup(K=PUSH_K, zeta: float = PUSH_ZETA, kind: str = "rigid"):
-    """The push test's pose (home), K, D (zeta against the task-space inertia) and the inertia."""
+def push_setup(K=PUSH_K, zeta: float = PUSH_ZETA):
+    """The push test's pose (home), K, the law's D and the task-space inertia Lambda (3x3).
+
+    D tops the joints' own damping along each axis up to ``zeta`` times the
+    critical damping 2 sqrt(K_i Lambda_ii).
+    """
     q0 = _pose((0.0, 0.0, 0.0))
     rigid = make_arm("rigid")
     D = tuple(float(d) for d in critical_damping(rigid, q0, K, zeta))
     return q0, tuple(float(k) for k in K), D, task_inertia(rigid, q0)
 
 
-def push_checks(scenario: str, run, windows, K, D, force_N: float, label: str, *, release: bool):
+def push_checks(scenario: str, run, windows, K, force_N: float, label: str, *, release: bool,
+                kind: str = "rigid"):
     """The stiffness per axis (within 5 %) and, with ``release``, the return to the reference."""
     per_axis, full, deflection, residual = measured_stiffness(run, force_N, windows)
     checks = []
@@ -132,14 +140,21 @@ def push_checks(scenario: str, run, windows, K, D, force_N: float, label: str, *
             status="consistency", reason="the commanded stiffness of the arm's own law; the thesis' "
             "stiffness is along one joint"))
     if release:
-        worst = float(np.max(np.linalg.norm(residual, axis=0) / np.linalg.norm(deflection, axis=0)))
+        arm = make_arm(kind)
+        held = max(friction_ratio(arm, run_q0(run), K, residual[:, a]) for a in range(3))
         checks.append(_check(
             f"returns after release ({label})", scenario,
-            "largest offset after a release / the push's deflection", worst, None, {"bound": 0.05},
-            worst <= 0.05, "impedance: the push's deflection springs back", label,
-            status="consistency", reason="what an impedance does after a push is released; joint "
-            "friction leaves a deadband around the reference"))
+            "offset after each release: max_j |J^T K dx|_j / joint friction_j", held, None,
+            {"bound": 1.1}, held <= 1.1, "impedance: the deflection springs back to the reference, "
+            "up to Coulomb friction's deadband", label, status="consistency",
+            reason="the tool stops where the joints' friction (0.5, 0.5, 0.2 N m) holds the spring "
+            "(ratio 1); MuJoCo's soft friction constraint lets it slightly beyond"))
     return checks, per_axis, full, deflection, residual
+
+
+def run_q0(run) -> np.ndarray:
+    """The run's start pose (its first measured angles)."""
+    return np.asarray(run.q[0], float)
 
 
 class ArmPushStudy:
@@ -152,7 +167,8 @@ class ArmPushStudy:
     run_count = 1
 
     def __init__(self, *, K=PUSH_K, zeta: float = PUSH_ZETA, force_N: float = PUSH_FORCE,
-                 level_s: float = 1.0, release_s: float = 1.2, velocity: str = "observer") -> None:
+                 level_s: float = PUSH_LEVEL_S, release_s: float = PUSH_RELEASE_S,
+                 velocity: str = "observer") -> None:
         self.K, self.zeta, self.force_N = tuple(K), zeta, force_N
         self.level_s, self.release_s, self.velocity = level_s, release_s, velocity
 
@@ -162,17 +178,19 @@ class ArmPushStudy:
                                 self.velocity)
         label = f"K = ({', '.join(f'{k:g}' for k in K)}) N/m"
         checks, per_axis, full, deflection, residual = push_checks(
-            self.name, run, windows, K, D, self.force_N, label, release=True)
+            self.name, run, windows, K, self.force_N, label, release=True)
         damping = [fit_release(run, a, w[1], w[2], per_axis[a]) for a, w in enumerate(windows)]
-        zeta_cmd = [D[a] / (2 * np.sqrt(K[a] * lam[a, a])) for a in range(3)]
+        D_joints = np.diag(joint_damping_task(make_arm("rigid"), q0))
+        zeta_cmd = [(D[a] + D_joints[a]) / (2 * np.sqrt(K[a] * lam[a, a])) for a in range(3)]
         coupling = float(np.max(np.abs(full - np.diag(np.diag(full)))) / np.min(np.diag(full)))
         if progress is not None:
             progress(1)
         notes = (
             f"CartesianImpedance at the home pose, K = {label}, D = ({', '.join(f'{d:.1f}' for d in D)}) "
-            f"N s/m (damping ratio {self.zeta:g} against the task-space inertia diag(Lambda) = "
-            f"({', '.join(f'{x:.2f}' for x in np.diag(lam))}) kg, Lambda = (J M^-1 J^T)^-1), velocities "
-            f"from the {self.velocity}. MujocoArm.apply_force pushes the tool with {self.force_N / 2:g} N "
+            f"N s/m: with the joints' own viscous damping at the tool, diag(J^-T B J^-1) = "
+            f"({', '.join(f'{d:.1f}' for d in D_joints)}) N s/m, a damping ratio {self.zeta:g} against "
+            f"the task-space inertia diag(Lambda) = ({', '.join(f'{x:.2f}' for x in np.diag(lam))}) kg "
+            f"(Lambda = (J M^-1 J^T)^-1); velocities from the {self.velocity}. MujocoArm.apply_force pushes the tool with {self.force_N / 2:g} N "
             f"then {self.force_N:g} N along each axis ({self.level_s:g} s each), then releases it for "
             f"{self.release_s:g} s. Measured stiffness K_a = (F/2) / (x_a(F) - x_a(F/2)), each x the "
             "mean tool position over the last 0.1 s of its level (the increment cancels the deadband "
@@ -183,12 +201,18 @@ class ArmPushStudy:
             f"{self.force_N:g} N: " + ", ".join(f"{ax} {1e3 * deflection[a, a]:.2f} mm" for a, ax in enumerate(AXES))
             + "; offset after release: " + ", ".join(f"{ax} {1e3 * np.linalg.norm(residual[:, a]):.3f} mm"
                                                     for a, ax in enumerate(AXES))
-            + ". Release transient (least squares of x'' + a x' + b x = 0): damping ratio "
-            + ", ".join(f"{ax} {z:.2f} (commanded {zc:.2f}; D {dm:.1f} vs {dc:.1f} N s/m)"
-                        for ax, (z, dm), zc, dc in zip(AXES, damping, zeta_cmd, D)) + ".")
+            + " (joint friction's deadband). Plain F/x at the full push, friction included: "
+            + ", ".join(f"{ax} {100 * (self.force_N / deflection[a, a] / K[a] - 1):+.1f} %"
+                        for a, ax in enumerate(AXES))
+            + ". Release transient along the push (least squares of x'' + a x' + b x = 0): damping "
+            "ratio " + ", ".join(
+                f"{ax} {z:.2f} (expected {zc:.2f}); D {dm:.0f} N s/m vs the law's {dc:.0f} plus the "
+                f"joints' {dj:.0f}" for ax, (z, dm), zc, dc, dj in zip(AXES, damping, zeta_cmd, D, D_joints))
+            + " (one axis of a coupled system: Lambda and the joints' damping have off-diagonal terms).")
         figure = FigureSpec(self.name, "arm-push", {
             "t": run.t, "tool": run.tool - run.reference, "push": run.push, "windows": windows,
-            "K": K, "measured": tuple(float(k) for k in per_axis), "title": label})
+            "K": K, "measured": tuple(float(k) for k in per_axis), "title": label,
+            "damping": tuple((float(dm), float(dc + dj)) for (_, dm), dc, dj in zip(damping, D, D_joints))})
         return ScenarioOutcome(self.name, self.title, self.source, (), tuple(checks), (figure,),
                                notes=notes)
 
@@ -209,36 +233,39 @@ class ArmOneAxisStudy:
     source = "Henriksson 2000, eqs. (5.5)-(5.6), Fig 5.4; forcekit.multibody"
     commands = COMMANDS
 
-    def __init__(self, *, r_m: float = 0.01, runs=FIG54_RUNS, duration_s: float = 5.0,
-                 force_gain: float = 1.0, Ti_s: float = 0.5, lateral_K: float = 2000.0,
-                 lateral_D: float = 150.0) -> None:
+    def __init__(self, *, r_m: float = 0.01, runs=FIG54_RUNS, duration_s: float = 4.0,
+                 force_gain: float = 0.0, Ti_s: float = float("inf"), lateral_K: float = 2000.0,
+                 lateral_D: float = 150.0, joint_friction_Nm: float = 0.0) -> None:
         self.r_m, self.runs, self.duration_s = r_m, tuple(runs), duration_s
         self.force_gain, self.Ti_s, self.lateral_K, self.lateral_D = force_gain, Ti_s, lateral_K, lateral_D
+        self.joint_friction_Nm = joint_friction_Nm
         self.run_count = len(self.runs)
 
     def run(self, progress: Callable[[int], Any] | None = None) -> ScenarioOutcome:
         r = self.r_m
         assumption = (f"the thesis' joint-1 numbers carried to the arm's tool along the untilted board's "
                       f"normal by r = {100 * r:g} cm per motor radian: xc = 7 r, xr = 10 r, K = K'/r, "
-                      f"k = 5/r N/m, D = D'/r N s/m (K', D' of Fig 5.4), forces in N unscaled; the arm, "
-                      f"the board on its spring, the force feedback (Kc = {self.force_gain:g}, Ti = "
-                      f"{self.Ti_s:g} s, as (5.4)) and the stiff hold in the board's plane are this study's")
+                      f"k = 5/r N/m, D = D'/r N s/m (K', D' of Fig 5.4), forces in N unscaled; the arm "
+                      f"(joint friction {self.joint_friction_Nm:g} N m: Fig 5.4's model (4.7) has none), "
+                      f"the board on its spring, force gain Kc = {self.force_gain:g} and the stiff hold in "
+                      "the board's plane are this study's")
         checks, shown = [], []
         for K, D in self.runs:
             res = one_axis_run(r, K, D, FIG54_k, FIG54_xc, FIG54_xr, duration=self.duration_s,
                                force_gain=self.force_gain, Ti_s=self.Ti_s, lateral_K=self.lateral_K,
-                               lateral_D=self.lateral_D)
+                               lateral_D=self.lateral_D, joint_friction_Nm=self.joint_friction_Nm)
             x_pred, F_pred = impedance_equilibrium(K, FIG54_k, FIG54_xr, FIG54_xc)
             x, F = res.final()
             label = f"K = {K:g}, D = {D:g} (thesis units)"
             printed = (K, D) == (5.0, 1.0)
             src = _FIG54 if printed else "Henriksson 2000, eqs. (5.5)-(5.6) (prediction; Fig 5.4's run)"
             checks += [
+                # 0.001 r = 10 um: MuJoCo's contact penetration, as for multibody-2d
                 _check(f"x_inf ({label})", self.name, "final travel along the normal / r", x, x_pred,
-                       {"atol": 0.01}, abs(x - x_pred) <= 0.01, src, label, unit="r",
+                       {"atol": 1e-3}, abs(x - x_pred) <= 1e-3, src, label, unit="r",
                        status="assumption", assumption=assumption),
-                _check(f"F_inf ({label})", self.name, "final contact force", F, F_pred, {"rtol": 0.01},
-                       abs(F - F_pred) <= 0.01 * abs(F_pred), src, label, unit="N",
+                _check(f"F_inf ({label})", self.name, "final contact force", F, F_pred, {"rtol": 1e-3},
+                       abs(F - F_pred) <= 1e-3 * abs(F_pred), src, label, unit="N",
                        status="assumption", assumption=assumption),
             ]
             shown.append((label, res.t, res.x, res.force, float(x_pred), float(F_pred)))
@@ -246,10 +273,14 @@ class ArmOneAxisStudy:
                 progress(1)
         notes = (f"The untilted board (k = {FIG54_k / r:g} N/m on its spring) 7 r in front of the tool at "
                  f"the home pose; CartesianImpedance with K'/r along the normal and {self.lateral_K:g} N/m "
-                 f"in the board's plane, reference 10 r along the normal, force feedback Kc = "
-                 f"{self.force_gain:g}, Ti = {self.Ti_s:g} s (the integral makes the equilibrium (5.5)-(5.6) "
-                 f"exact against joint friction), {self.duration_s:g} s from rest: "
-                 + "; ".join(f"{lab}: x = {x[-1]:.4f} r vs {xp:.4f}, F = {f[-1]:.4f} N vs {fp:.4f}"
+                 f"in the board's plane, reference 10 r along the normal, {self.duration_s:g} s from rest, "
+                 f"force gain Kc = {self.force_gain:g}: (5.5)-(5.6) hold whatever Kc at the final "
+                 "equilibrium, but the integral of (5.4) winds up during the approach in free space "
+                 "(no force, f_imp > 0) and unwinds with a time constant of about Ti/Kc (100 s for "
+                 "the thesis' Kc = 0.02, Ti = 2 s: 0.2 % of force left after 5 s). Without joint friction, "
+                 "as in Fig 5.4's model; with the arm's default friction (0.5, 0.5, 0.2 N m) the force of K = 5 "
+                 "settles 2.8 % short of (5.6) (7.29 N after 5 s: friction's deadband, sec. 7.2). Final values (mean of the last 0.1 s): "
+                 + "; ".join(f"{lab}: x = {x[-1]:.5f} r vs {xp:.4f}, F = {f[-1]:.5f} N vs {fp:.4f}"
                              for lab, _, x, f, xp, fp in shown) + ".")
         figure = FigureSpec(self.name, "arm-one-axis", {"runs": shown, "xc": FIG54_xc, "r_m": r})
         return ScenarioOutcome(self.name, self.title, self.source, (), tuple(checks), (figure,),
