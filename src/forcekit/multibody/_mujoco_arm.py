@@ -237,11 +237,13 @@ class MujocoArm(RobotBackend):
         self._push = (f.copy(), t.copy())
 
     def _apply_push(self, data) -> None:
+        # on the tool's body (xfrc_applied acts at its centre of mass: the moment moved there),
+        # so the F/T sensor between the wrist and the tool measures the push, as a real one
+        # would; a joint-space force (qfrc_applied) would bypass the sensor
         f, t = self._push
-        data.qfrc_applied[:] = 0.0
-        if f.any() or t.any():
-            self._mj.mj_applyFT(self._model, data, f, t, data.site_xpos[self._site].copy(),
-                                self._site_body, data.qfrc_applied)
+        b = self._site_body
+        data.xfrc_applied[b, :3] = f
+        data.xfrc_applied[b, 3:] = t + np.cross(data.site_xpos[self._site] - data.xipos[b], f)
 
     def write(self, command) -> None:
         data = self._started()
