@@ -14,6 +14,7 @@ from forcekit.studies import STUDIES, list_scenarios, load_scenario
 from forcekit.studies._arm_runs import PushRun, fit_release, measured_stiffness, push_schedule
 
 ARM_STUDIES = ("arm-gravity-hold", "arm-push", "arm-one-axis", "arm-observers")
+SHORT_PRESS_S = 1.5
 
 
 # --- the helpers, on records with known answers (no simulation) -------------------------------
@@ -97,3 +98,62 @@ def test_gravity_hold_short():
     # without compensation it falls much more than the compensated arm drifts
     assert fall.value > 100 * drift.value
     _drawn(out, 2)
+
+
+def test_push_gives_the_commanded_stiffness_per_axis(study_outcome):
+    from forcekit.studies._arm_studies import PUSH_K
+
+    # the registered study (6 s simulated), shared with the report's run of it
+    out = study_outcome("arm-push")
+    _passed(out)
+    k = {c.id.split()[1]: c for c in out.checks if c.id.startswith("stiffness")}
+    assert sorted(k) == ["x", "y", "z"]
+    for axis, K in zip("xyz", PUSH_K):
+        assert k[axis].thesis == K and abs(k[axis].value / K - 1) <= 0.05
+    _drawn(out, 3)
+
+
+def test_one_axis_short_reaches_the_equilibrium_of_fig54():
+    from forcekit.studies._arm_studies import ArmOneAxisStudy
+
+    out = ArmOneAxisStudy(runs=((5.0, 1.0),), duration_s=SHORT_PRESS_S).run()
+    _passed(out)
+    x = next(c for c in out.checks if c.id.startswith("x_inf"))
+    F = next(c for c in out.checks if c.id.startswith("F_inf"))
+    # the thesis' printed numbers for K = 5: 8.5 rad and 7.5 N
+    assert (x.thesis, F.thesis) == (8.5, 7.5) and x.status == F.status == "assumption"
+    assert "r = 1 cm" in x.assumption
+    _drawn(out, 2)
+
+
+def test_observers_short_compared_against_the_derivative():
+    from forcekit.studies._arm_observers import ArmObserversStudy
+
+    # the push runs are the registered studies' (cached per process), the hold a short one
+    out = ArmObserversStudy(hold_s=1.0, sources=("observer", "derivative"), flexible=False).run()
+    _passed(out)
+    ids = {c.id for c in out.checks}
+    assert {"observer beats the filtered derivative", "drift (velocity: observer)",
+            "stiffness x, y, z (velocity: observer)", "stiffness x (velocity: derivative)"} <= ids
+    _drawn(out, 2)
+
+
+def test_a_push_on_the_tool_is_what_the_wrench_sensor_measures():
+    """MujocoArm.apply_force acts on the tool's body: the F/T sensor (between wrist and tool)
+    reads it, and the law's processed wrench is the push, exerted back (a joint-space force
+    would bypass the sensor and leave the observer blind to it)."""
+    from forcekit.multibody import CartesianImpedance
+    from forcekit.studies._arm_runs import make_arm, run_pushes
+
+    arm = make_arm("rigid")
+    push = np.array([3.0, -2.0, 4.0])
+    law = CartesianImpedance(arm, K_N_per_m=(1000.0, 1000.0, 1000.0), D_Ns_per_m=(300.0, 300.0, 300.0),
+                             velocity="true")
+    run = run_pushes(arm, law, q0=arm.home, duration=0.5, pushes=[(0.0, push)])
+    kin = arm.kinematics()
+    kin.update(np.asarray(run.q[-1]))
+    processing = law._model.wrench          # the law's own (the arm's nominal tool load)
+    wrench = processing.process(processing.initial_state(), run.sensor_wrench[-1],
+                                np.asarray(kin.sensor_rotation))
+    # the tool (0.3 kg) has nearly stopped: what is left is its inertia
+    np.testing.assert_allclose(wrench[:3], -push, atol=0.1)

@@ -97,6 +97,12 @@ def plot_arm_one_axis(runs, xc: float, r_m: float):
         ax_f.plot(t, force, color="black", linestyle=ls, linewidth=1.0, label=label)
         ax_x.axhline(x_inf, color="0.45", linestyle=":", linewidth=0.8)
         ax_f.axhline(F_inf, color="0.45", linestyle=":", linewidth=0.8)
+    # the impact as the pen meets the board is a short spike: the axis shows the equilibria
+    peak = max(float(np.max(run[3])) for run in runs)
+    top = 1.6 * max(run[5] for run in runs)
+    if peak > top:
+        ax_f.set_ylim(-0.05 * top, top)
+        ax_f.set_title(f"impact peaks up to {peak:.0f} N are cut off", fontsize="small")
     ax_x.set_ylabel(f"Position (r = {100 * r_m:g} cm)")
     ax_f.set_ylabel("Force (N)")
     ax_f.set_xlabel("time (sec)")

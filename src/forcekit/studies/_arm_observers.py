@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ._arm_runs import hold_run, make_arm, measured_stiffness, push_run
+from ._arm_runs import PushRun, hold_run, make_arm, measured_stiffness, push_run
 from ._arm_studies import (COMMANDS, PUSH_FORCE, PUSH_LEVEL_S, PUSH_RELEASE_S, _ISSUE, _NO_GRAVITY,
                            _check, _pose, push_setup)
 from ._figure_specs import FigureSpec
@@ -33,6 +33,13 @@ from ._scenario import CheckResult, ScenarioOutcome
 __all__ = ["ArmObserversStudy", "SOURCES"]
 
 SOURCES = ("observer", "true", "derivative")
+
+
+def _until(run: PushRun, t_end: float) -> PushRun:
+    """The records of ``run`` up to ``t_end`` (s)."""
+    n = int(np.searchsorted(run.t, t_end + 1e-9))
+    return PushRun(run.t[:n], run.tool[:n], run.q[:n], run.true_velocity[:n], run.velocity_estimate[:n],
+                   run.push[:n], run.reference, run.torque[:n - 1])
 
 
 def joint_springs(arm) -> np.ndarray:
@@ -72,6 +79,11 @@ class ArmObserversStudy:
 
     def _push(self, kind: str, velocity: str, axes=(0,)):
         q0, K, D, _ = push_setup()
+        if axes == (0,) and self.full_push and kind == "rigid" and velocity == "observer":
+            # the whole test's first push is this one (the same schedule up to its release's end,
+            # a deterministic run): its first part, so that the run is made once
+            run, windows = push_run(kind, q0, K, D, PUSH_FORCE, self.level_s, self.release_s, velocity)
+            return _until(run, windows[0][2]), windows[:1], K, PUSH_FORCE
         run, windows = push_run(kind, q0, K, D, PUSH_FORCE, self.level_s, self.release_s, velocity,
                                 tuple(axes))
         return run, windows, K, PUSH_FORCE

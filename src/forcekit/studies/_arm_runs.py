@@ -93,7 +93,8 @@ class PushRun:
     t : (N+1,) s;  tool : (N+1, 3) tool-site position (m, base frame);
     q : (N+1, n) measured angles (rad);  true_velocity, velocity_estimate : (N+1, n) rad/s;
     push : (N+1, 3) the external force applied at the tool at each sample (N);
-    reference : (3,) the law's held tool point (m); torque : (N, n) N m.
+    reference : (3,) the law's held tool point (m); torque : (N, n) N m;
+    sensor_wrench : (N+1, 6) the raw F/T reading the law read (sensor frame).
     """
 
     t: np.ndarray
@@ -104,6 +105,7 @@ class PushRun:
     push: np.ndarray
     reference: np.ndarray
     torque: np.ndarray
+    sensor_wrench: np.ndarray | None = None
 
     @property
     def velocity_rms_error(self) -> float:
@@ -156,7 +158,7 @@ def run_pushes(arm, law, *, q0, duration: float, pushes=()) -> PushRun:
     res = simulate_task(arm, law, duration=duration, q0=np.asarray(q0, float), sensor=sensor)
     applied = np.array(wrapped[0].applied)
     return PushRun(res.t, res.tool_position, res.q, res.true_velocity, res.velocity_estimate,
-                   applied, np.array(res.tool_position[0]), res.torque)
+                   applied, np.array(res.tool_position[0]), res.torque, res.sensor_wrench)
 
 
 def push_schedule(force_N: float, *, start_s: float, level_s: float, release_s: float,

@@ -42,14 +42,15 @@ __all__ = ["ArmGravityHoldStudy", "ArmPushStudy", "ArmOneAxisStudy", "POSE_OFFSE
 
 COMMANDS = ("reproduce", "simulate")
 _ISSUE = "forcekit issue: force control of whole arms (done-when)"
-#: start poses of the hold: the arm's home and two others (offsets from home, rad)
-POSE_OFFSETS = ((0.0, 0.0, 0.0), (0.35, -0.25, 0.3), (-0.3, 0.2, -0.35))
-# N/m: anisotropic on purpose, and stiff enough that each level settles in 0.8 s against the
+#: start poses of the hold: the arm's home and another, reaching out and up (offsets from home, rad);
+#: two, to keep the study's 10 s runs to a few seconds of reproduce
+POSE_OFFSETS = ((0.0, 0.0, 0.0), (0.35, -0.25, 0.3))
+# N/m: anisotropic on purpose, and stiff enough that each level settles in 0.6 s against the
 # joints' own viscous damping (up to 174 N s/m at the tool along x)
 PUSH_K = (1000.0, 1500.0, 2500.0)
-PUSH_ZETA = 0.9                     # damping ratio, the law's D plus the joints', against Lambda
+PUSH_ZETA = 0.7                     # damping ratio, the law's D plus the joints', against Lambda
 PUSH_FORCE = 10.0                   # N: the full push, reached from half of it
-PUSH_LEVEL_S, PUSH_RELEASE_S = 0.8, 1.0
+PUSH_LEVEL_S, PUSH_RELEASE_S = 0.6, 0.7
 _NO_GRAVITY = ("the thesis' joint 1 turns about a vertical axis: it has no gravity to compensate; "
                "the bound is the issue's")
 
@@ -73,7 +74,7 @@ class ArmGravityHoldStudy:
     source = "forcekit issue: force control of whole arms; Henriksson 2000, ch. 8 (full dynamics)"
     commands = COMMANDS
 
-    def __init__(self, *, duration_s: float = 10.0, fall_s: float = 1.0, poses=POSE_OFFSETS,
+    def __init__(self, *, duration_s: float = 10.0, fall_s: float = 0.5, poses=POSE_OFFSETS,
                  kind: str = "rigid") -> None:
         self.duration_s, self.fall_s, self.poses, self.kind = duration_s, fall_s, tuple(poses), kind
         self.run_count = len(self.poses) + 1
@@ -186,19 +187,22 @@ class ArmPushStudy:
         if progress is not None:
             progress(1)
         notes = (
-            f"CartesianImpedance at the home pose, K = {label}, D = ({', '.join(f'{d:.1f}' for d in D)}) "
+            f"CartesianImpedance at the home pose, {label}, D = ({', '.join(f'{d:.1f}' for d in D)}) "
             f"N s/m: with the joints' own viscous damping at the tool, diag(J^-T B J^-1) = "
             f"({', '.join(f'{d:.1f}' for d in D_joints)}) N s/m, a damping ratio {self.zeta:g} against "
             f"the task-space inertia diag(Lambda) = ({', '.join(f'{x:.2f}' for x in np.diag(lam))}) kg "
-            f"(Lambda = (J M^-1 J^T)^-1); velocities from the {self.velocity}. MujocoArm.apply_force pushes the tool with {self.force_N / 2:g} N "
-            f"then {self.force_N:g} N along each axis ({self.level_s:g} s each), then releases it for "
-            f"{self.release_s:g} s. Measured stiffness K_a = (F/2) / (x_a(F) - x_a(F/2)), each x the "
+            f"(Lambda = (J M^-1 J^T)^-1); velocities from the {self.velocity}. MujocoArm.apply_force "
+            f"pushes the tool with {self.force_N / 2:g} N then {self.force_N:g} N along each axis "
+            f"({self.level_s:g} s each), then releases it for {self.release_s:g} s. Measured stiffness "
+            "K_a = (F/2) / (x_a(F) - x_a(F/2)), each x the "
             "mean tool position over the last 0.1 s of its level (the increment cancels the deadband "
             "joint friction leaves around a static equilibrium): "
-            + ", ".join(f"{ax} {k:.1f} N/m ({100 * (k / kc - 1):+.2f} %)" for ax, k, kc in zip(AXES, per_axis, K))
+            + ", ".join(f"{ax} {k:.1f} N/m ({100 * (k / kc - 1):+.2f} %)"
+                        for ax, k, kc in zip(AXES, per_axis, K))
             + f"; the 3x3 stiffness from the three increments (least squares, K dX = (F/2) I) has "
-            f"off-diagonal terms up to {100 * coupling:.2f} % of the smallest diagonal one. Deflection at "
-            f"{self.force_N:g} N: " + ", ".join(f"{ax} {1e3 * deflection[a, a]:.2f} mm" for a, ax in enumerate(AXES))
+            f"off-diagonal terms up to {100 * coupling:.2f} % of the smallest diagonal one (friction "
+            f"couples the axes; the law's K is diagonal). Deflection at {self.force_N:g} N: "
+            + ", ".join(f"{ax} {1e3 * deflection[a, a]:.2f} mm" for a, ax in enumerate(AXES))
             + "; offset after release: " + ", ".join(f"{ax} {1e3 * np.linalg.norm(residual[:, a]):.3f} mm"
                                                     for a, ax in enumerate(AXES))
             + " (joint friction's deadband). Plain F/x at the full push, friction included: "
@@ -221,6 +225,8 @@ class ArmPushStudy:
 
 #: Fig 5.4's (K N/rad, D N s/rad); k = 5 N/rad, xc = 7 rad, xr = 10 rad
 FIG54_RUNS = ((5.0, 1.0), (1.0, 1.0), (1.0, 0.5))
+#: simulated time of each run (s): each settles to 1e-4 of its force (the thesis shows 5 s)
+FIG54_DURATIONS = {(5.0, 1.0): 2.5, (1.0, 1.0): 4.0, (1.0, 0.5): 3.0}
 FIG54_k, FIG54_xc, FIG54_xr = 5.0, 7.0, 10.0
 _FIG54 = "Henriksson 2000, eqs. (5.5)-(5.6), Fig 5.4 (K = 5: x_inf = 8.5 rad, F_inf = 7.5 N)"
 
@@ -233,7 +239,7 @@ class ArmOneAxisStudy:
     source = "Henriksson 2000, eqs. (5.5)-(5.6), Fig 5.4; forcekit.multibody"
     commands = COMMANDS
 
-    def __init__(self, *, r_m: float = 0.01, runs=FIG54_RUNS, duration_s: float = 4.0,
+    def __init__(self, *, r_m: float = 0.01, runs=FIG54_RUNS, duration_s: float | None = None,
                  force_gain: float = 0.0, Ti_s: float = float("inf"), lateral_K: float = 2000.0,
                  lateral_D: float = 150.0, joint_friction_Nm: float = 0.0) -> None:
         self.r_m, self.runs, self.duration_s = r_m, tuple(runs), duration_s
@@ -249,9 +255,10 @@ class ArmOneAxisStudy:
                       f"(joint friction {self.joint_friction_Nm:g} N m: Fig 5.4's model (4.7) has none), "
                       f"the board on its spring, force gain Kc = {self.force_gain:g} and the stiff hold in "
                       "the board's plane are this study's")
-        checks, shown = [], []
+        checks, shown, finals = [], [], []
         for K, D in self.runs:
-            res = one_axis_run(r, K, D, FIG54_k, FIG54_xc, FIG54_xr, duration=self.duration_s,
+            duration = self.duration_s if self.duration_s is not None else FIG54_DURATIONS.get((K, D), 4.0)
+            res = one_axis_run(r, K, D, FIG54_k, FIG54_xc, FIG54_xr, duration=duration,
                                force_gain=self.force_gain, Ti_s=self.Ti_s, lateral_K=self.lateral_K,
                                lateral_D=self.lateral_D, joint_friction_Nm=self.joint_friction_Nm)
             x_pred, F_pred = impedance_equilibrium(K, FIG54_k, FIG54_xr, FIG54_xc)
@@ -269,19 +276,21 @@ class ArmOneAxisStudy:
                        status="assumption", assumption=assumption),
             ]
             shown.append((label, res.t, res.x, res.force, float(x_pred), float(F_pred)))
+            finals.append((label, x, F, float(x_pred), float(F_pred)))
             if progress is not None:
                 progress(1)
         notes = (f"The untilted board (k = {FIG54_k / r:g} N/m on its spring) 7 r in front of the tool at "
                  f"the home pose; CartesianImpedance with K'/r along the normal and {self.lateral_K:g} N/m "
-                 f"in the board's plane, reference 10 r along the normal, {self.duration_s:g} s from rest, "
+                 f"in the board's plane, reference 10 r along the normal, from rest ("
+                 + ", ".join(f"{t[-1]:g} s" for _, t, *_ in shown) + "), "
                  f"force gain Kc = {self.force_gain:g}: (5.5)-(5.6) hold whatever Kc at the final "
                  "equilibrium, but the integral of (5.4) winds up during the approach in free space "
                  "(no force, f_imp > 0) and unwinds with a time constant of about Ti/Kc (100 s for "
                  "the thesis' Kc = 0.02, Ti = 2 s: 0.2 % of force left after 5 s). Without joint friction, "
-                 "as in Fig 5.4's model; with the arm's default friction (0.5, 0.5, 0.2 N m) the force of K = 5 "
-                 "settles 2.8 % short of (5.6) (7.29 N after 5 s: friction's deadband, sec. 7.2). Final values (mean of the last 0.1 s): "
-                 + "; ".join(f"{lab}: x = {x[-1]:.5f} r vs {xp:.4f}, F = {f[-1]:.5f} N vs {fp:.4f}"
-                             for lab, _, x, f, xp, fp in shown) + ".")
+                 "as in Fig 5.4's model; the arm's default friction (0.5, 0.5, 0.2 N m) would stop the "
+                 "tool within friction's deadband short of (5.6) (sec. 7.2). Final values (mean of the "
+                 "last 0.1 s): " + "; ".join(f"{lab}: x = {x:.5f} r vs {xp:.4f}, F = {F:.5f} N vs {Fp:.4f}"
+                                            for lab, x, F, xp, Fp in finals) + ".")
         figure = FigureSpec(self.name, "arm-one-axis", {"runs": shown, "xc": FIG54_xc, "r_m": r})
         return ScenarioOutcome(self.name, self.title, self.source, (), tuple(checks), (figure,),
                                notes=notes)
