@@ -44,6 +44,8 @@ FIGURE_KINDS: dict[str, tuple[str, str]] = {
     "arm-push": ("._arm_figures", "plot_arm_push"),
     "arm-one-axis": ("._arm_figures", "plot_arm_one_axis"),
     "arm-observers": ("._arm_figures", "plot_arm_observers"),
+    # wrench sensing: raw vs compensated wrench along the tool's sweep (arm-tool-gravity)
+    "tool-gravity": ("._wrench_figures", "plot_tool_gravity"),
 }
 
 
