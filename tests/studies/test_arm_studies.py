@@ -14,7 +14,7 @@ from forcekit.studies import STUDIES, list_scenarios, load_scenario
 from forcekit.studies._arm_runs import PushRun, fit_release, measured_stiffness, push_schedule
 
 ARM_STUDIES = ("arm-gravity-hold", "arm-push", "arm-one-axis", "arm-observers")
-SHORT_PRESS_S = 1.5
+SHORT_PRESS_S = 2.0
 
 
 # --- the helpers, on records with known answers (no simulation) -------------------------------

@@ -51,7 +51,7 @@ def plot_arm_gravity_hold(holds, fall, bound_m: float):
 def plot_arm_push(t, tool, push, windows, K, measured, title: str = "", damping=()):
     """Tool displacement and the applied push per axis; measured against commanded stiffness.
 
-    ``damping``: per axis (D fitted to the release, D expected: the law's plus the joints'),
+    ``damping``: per axis (D fitted to the release, D commanded),
     N s/m, written under the bars.
     """
     fig = _figure((9.5, 5.2))
@@ -78,7 +78,7 @@ def plot_arm_push(t, tool, push, windows, K, measured, title: str = "", damping=
     ax_k.set_ylabel("Stiffness (N/m)")
     ax_k.legend(frameon=False, fontsize="small", loc="upper left")
     if damping:
-        ax_k.set_xlabel("release D (N s/m), fitted / expected:\n"
+        ax_k.set_xlabel("release D (N s/m), fitted / commanded:\n"
                         + ", ".join(f"{ax} {dm:.0f}/{de:.0f}" for ax, (dm, de) in zip("xyz", damping)),
                         fontsize="small")
     for ax in (ax_x, ax_f, ax_k):

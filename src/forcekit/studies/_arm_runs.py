@@ -27,7 +27,7 @@ from .._core.errors import ParameterError
 
 __all__ = ["PushRun", "HoldRun", "OneAxisRun", "push_schedule", "run_pushes", "hold_run", "push_run",
            "one_axis_run", "measured_stiffness", "task_inertia", "fit_release", "critical_damping",
-           "joint_damping_task", "friction_ratio", "ARM_KINDS", "make_arm"]
+           "ARM_KINDS", "make_arm"]
 
 AXES = ("x", "y", "z")
 #: the arms the studies use: rigid (the default) and the two-mass flexible joints of (4.7)
@@ -52,34 +52,11 @@ def task_inertia(arm, q) -> np.ndarray:
     return np.linalg.inv(J @ np.linalg.solve(np.asarray(kin.mass_matrix), J.T))
 
 
-def joint_damping_task(arm, q) -> np.ndarray:
-    """The joints' viscous damping seen at the tool, J^-T B J^-1 (N s/m, 3x3), at ``q``.
-
-    The arm's own damping (MuJoCo's ``dof_damping`` B) adds to the law's D; with
-    three joints and a 3-D task J is square.
-    """
-    kin = arm.kinematics()
-    kin.update(np.asarray(q, float))
-    Ji = np.linalg.inv(np.asarray(kin.jacobian)[:3])
-    return Ji.T @ np.diag(np.asarray(arm.model.dof_damping)[:arm.n_joints]) @ Ji
-
-
 def critical_damping(arm, q, K, zeta: float) -> np.ndarray:
-    """The law's D_i (N s/m) per axis so that D_i plus the joints' own damping along axis i is
-    2 zeta sqrt(K_i Lambda_ii) (zero where the joints alone give more)."""
+    """D_i = 2 zeta sqrt(K_i Lambda_ii) (N s/m) per axis at the pose ``q``: the task-space
+    damping of a law that cancels the joints' own viscous damping (the laws' default)."""
     lam = np.diag(task_inertia(arm, q))
-    total = 2.0 * zeta * np.sqrt(np.asarray(K, float) * lam)
-    return np.maximum(0.0, total - np.diag(joint_damping_task(arm, q)))
-
-
-def friction_ratio(arm, q, K, offset) -> float:
-    """How hard the stiffness pulls against the joints' Coulomb friction at a tool ``offset``:
-    max_j |J^T K offset|_j / friction_j (<= 1: friction can hold it there)."""
-    kin = arm.kinematics()
-    kin.update(np.asarray(q, float))
-    J = np.asarray(kin.jacobian)[:3]
-    friction = np.asarray(arm.model.dof_frictionloss)[:arm.n_joints]
-    return float(np.max(np.abs(J.T @ (np.asarray(K, float) * np.asarray(offset, float))) / friction))
+    return 2.0 * zeta * np.sqrt(np.asarray(K, float) * lam)
 
 
 # --- the sampled loop with scheduled pushes ------------------------------------------------

@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..control import impedance_equilibrium
-from ._arm_runs import (AXES, critical_damping, fit_release, friction_ratio, hold_run, joint_damping_task,
-                        make_arm, measured_stiffness, one_axis_run, push_run, task_inertia)
+from ._arm_runs import (AXES, critical_damping, fit_release, hold_run, make_arm, measured_stiffness,
+                        one_axis_run, push_run, task_inertia)
 from ._figure_specs import FigureSpec
 from ._scenario import CheckResult, ScenarioOutcome
 
@@ -45,12 +45,12 @@ _ISSUE = "forcekit issue: force control of whole arms (done-when)"
 #: start poses of the hold: the arm's home and another, reaching out and up (offsets from home, rad);
 #: two, to keep the study's 10 s runs to a few seconds of reproduce
 POSE_OFFSETS = ((0.0, 0.0, 0.0), (0.35, -0.25, 0.3))
-# N/m: anisotropic on purpose, and stiff enough that each level settles in 0.6 s against the
-# joints' own viscous damping (up to 174 N s/m at the tool along x)
+# N/m: anisotropic on purpose, and stiff enough that each level settles in 0.6 s (the task
+# inertia is up to 22 kg along x)
 PUSH_K = (1000.0, 1500.0, 2500.0)
-PUSH_ZETA = 0.7                     # damping ratio, the law's D plus the joints', against Lambda
+PUSH_ZETA = 0.7                     # damping ratio of the law's D against Lambda
 PUSH_FORCE = 10.0                   # N: the full push, reached from half of it
-PUSH_LEVEL_S, PUSH_RELEASE_S = 0.6, 0.7
+PUSH_LEVEL_S, PUSH_RELEASE_S = 0.6, 0.8
 _NO_GRAVITY = ("the thesis' joint 1 turns about a vertical axis: it has no gravity to compensate; "
                "the bound is the issue's")
 
@@ -119,8 +119,8 @@ class ArmGravityHoldStudy:
 def push_setup(K=PUSH_K, zeta: float = PUSH_ZETA):
     """The push test's pose (home), K, the law's D and the task-space inertia Lambda (3x3).
 
-    D tops the joints' own damping along each axis up to ``zeta`` times the
-    critical damping 2 sqrt(K_i Lambda_ii).
+    D is ``zeta`` times the critical damping 2 sqrt(K_i Lambda_ii) along each axis
+    (the law cancels the joints' own viscous damping, its default).
     """
     q0 = _pose((0.0, 0.0, 0.0))
     rigid = make_arm("rigid")
@@ -128,8 +128,7 @@ def push_setup(K=PUSH_K, zeta: float = PUSH_ZETA):
     return q0, tuple(float(k) for k in K), D, task_inertia(rigid, q0)
 
 
-def push_checks(scenario: str, run, windows, K, force_N: float, label: str, *, release: bool,
-                kind: str = "rigid"):
+def push_checks(scenario: str, run, windows, K, force_N: float, label: str, *, release: bool):
     """The stiffness per axis (within 5 %) and, with ``release``, the return to the reference."""
     per_axis, full, deflection, residual = measured_stiffness(run, force_N, windows)
     checks = []
@@ -141,21 +140,15 @@ def push_checks(scenario: str, run, windows, K, force_N: float, label: str, *, r
             status="consistency", reason="the commanded stiffness of the arm's own law; the thesis' "
             "stiffness is along one joint"))
     if release:
-        arm = make_arm(kind)
-        held = max(friction_ratio(arm, run_q0(run), K, residual[:, a]) for a in range(3))
+        back = float(np.max(np.linalg.norm(residual, axis=0) / np.linalg.norm(deflection, axis=0)))
         checks.append(_check(
             f"returns after release ({label})", scenario,
-            "offset after each release: max_j |J^T K dx|_j / joint friction_j", held, None,
-            {"bound": 1.1}, held <= 1.1, "impedance: the deflection springs back to the reference, "
-            "up to Coulomb friction's deadband", label, status="consistency",
-            reason="the tool stops where the joints' friction (0.5, 0.5, 0.2 N m) holds the spring "
-            "(ratio 1); MuJoCo's soft friction constraint lets it slightly beyond"))
+            "largest offset after a release / the push's deflection", back, None, {"bound": 0.1},
+            back <= 0.1, "impedance: the deflection springs back to the reference, up to Coulomb "
+            "friction's deadband", label, status="consistency",
+            reason="the joints' friction (0.5, 0.5, 0.2 N m) stops the tool short of the reference, "
+            "as it stops it short of F/K under the push (the plain F/x is off by as much)"))
     return checks, per_axis, full, deflection, residual
-
-
-def run_q0(run) -> np.ndarray:
-    """The run's start pose (its first measured angles)."""
-    return np.asarray(run.q[0], float)
 
 
 class ArmPushStudy:
@@ -181,16 +174,14 @@ class ArmPushStudy:
         checks, per_axis, full, deflection, residual = push_checks(
             self.name, run, windows, K, self.force_N, label, release=True)
         damping = [fit_release(run, a, w[1], w[2], per_axis[a]) for a, w in enumerate(windows)]
-        D_joints = np.diag(joint_damping_task(make_arm("rigid"), q0))
-        zeta_cmd = [(D[a] + D_joints[a]) / (2 * np.sqrt(K[a] * lam[a, a])) for a in range(3)]
+        zeta_cmd = [D[a] / (2 * np.sqrt(K[a] * lam[a, a])) for a in range(3)]
         coupling = float(np.max(np.abs(full - np.diag(np.diag(full)))) / np.min(np.diag(full)))
         if progress is not None:
             progress(1)
         notes = (
             f"CartesianImpedance at the home pose, {label}, D = ({', '.join(f'{d:.1f}' for d in D)}) "
-            f"N s/m: with the joints' own viscous damping at the tool, diag(J^-T B J^-1) = "
-            f"({', '.join(f'{d:.1f}' for d in D_joints)}) N s/m, a damping ratio {self.zeta:g} against "
-            f"the task-space inertia diag(Lambda) = ({', '.join(f'{x:.2f}' for x in np.diag(lam))}) kg "
+            f"N s/m (the law cancels the joints' own viscous damping: D is the task damping), a damping "
+            f"ratio {self.zeta:g} against the task-space inertia diag(Lambda) = ({', '.join(f'{x:.2f}' for x in np.diag(lam))}) kg "
             f"(Lambda = (J M^-1 J^T)^-1); velocities from the {self.velocity}. MujocoArm.apply_force "
             f"pushes the tool with {self.force_N / 2:g} N then {self.force_N:g} N along each axis "
             f"({self.level_s:g} s each), then releases it for {self.release_s:g} s. Measured stiffness "
@@ -210,13 +201,14 @@ class ArmPushStudy:
                         for a, ax in enumerate(AXES))
             + ". Release transient along the push (least squares of x'' + a x' + b x = 0): damping "
             "ratio " + ", ".join(
-                f"{ax} {z:.2f} (expected {zc:.2f}); D {dm:.0f} N s/m vs the law's {dc:.0f} plus the "
-                f"joints' {dj:.0f}" for ax, (z, dm), zc, dc, dj in zip(AXES, damping, zeta_cmd, D, D_joints))
-            + " (one axis of a coupled system: Lambda and the joints' damping have off-diagonal terms).")
+                f"{ax} {z:.2f} (commanded {zc:.2f}; D {dm:.0f} N s/m vs {dc:.0f})"
+                for ax, (z, dm), zc, dc in zip(AXES, damping, zeta_cmd, D))
+            + " (one axis of a coupled system: Lambda has off-diagonal terms, and friction adds to "
+            "the damping).")
         figure = FigureSpec(self.name, "arm-push", {
             "t": run.t, "tool": run.tool - run.reference, "push": run.push, "windows": windows,
             "K": K, "measured": tuple(float(k) for k in per_axis), "title": label,
-            "damping": tuple((float(dm), float(dc + dj)) for (_, dm), dc, dj in zip(damping, D, D_joints))})
+            "damping": tuple((float(dm), float(dc)) for (_, dm), dc in zip(damping, D))})
         return ScenarioOutcome(self.name, self.title, self.source, (), tuple(checks), (figure,),
                                notes=notes)
 
@@ -241,7 +233,7 @@ class ArmOneAxisStudy:
 
     def __init__(self, *, r_m: float = 0.01, runs=FIG54_RUNS, duration_s: float | None = None,
                  force_gain: float = 0.0, Ti_s: float = float("inf"), lateral_K: float = 2000.0,
-                 lateral_D: float = 150.0, joint_friction_Nm: float = 0.0) -> None:
+                 lateral_D: float = 400.0, joint_friction_Nm: float = 0.0) -> None:
         self.r_m, self.runs, self.duration_s = r_m, tuple(runs), duration_s
         self.force_gain, self.Ti_s, self.lateral_K, self.lateral_D = force_gain, Ti_s, lateral_K, lateral_D
         self.joint_friction_Nm = joint_friction_Nm
