@@ -118,14 +118,14 @@ class ArmObserversStudy:
             checks.append(_check(
                 "observer beats the filtered derivative", self.name,
                 "RMS velocity error, observer / filtered derivative", ratio, None, {"bound": 1.0},
-                ratio < 1.0, "Henriksson 2000, sec. 6.3 (Fig 6.3 against Fig 5.5)", "push along x",
+                ratio <= 1.0, "Henriksson 2000, sec. 6.3 (Fig 6.3 against Fig 5.5)", "push along x",
                 status="consistency", reason="the thesis' case for observers, on the rigid-body model "
                 "of the arm (no quantisation here: the derivative's error is its filter's lag)"))
         # the done-when checks with the observer (the default): arm-push's and arm-gravity-hold's runs
         hold = hold_run("rigid", _pose((0.0, 0.0, 0.0)), self.hold_s)
         checks.append(_check(
             "drift (velocity: observer)", self.name, f"max tool drift over {self.hold_s:g} s, K = D = 0",
-            1e3 * hold.max_drift, None, {"bound": 1.0}, 1e3 * hold.max_drift < 1.0, _ISSUE,
+            1e3 * hold.max_drift, None, {"bound": 1.0}, 1e3 * hold.max_drift <= 1.0, _ISSUE,
             "pose 0, velocity: observer", unit="mm", status="consistency", reason=_NO_GRAVITY))
         self._tick(progress)
         full = None

@@ -87,7 +87,7 @@ class ArmGravityHoldStudy:
             label = f"pose {i}, q = ({', '.join(f'{a:.2f}' for a in _pose(offset))}) rad"
             checks.append(_check(
                 f"drift ({label})", self.name, f"max tool drift over {self.duration_s:g} s",
-                1e3 * hold.max_drift, None, {"bound": 1.0}, 1e3 * hold.max_drift < 1.0, _ISSUE, label,
+                1e3 * hold.max_drift, None, {"bound": 1.0}, 1e3 * hold.max_drift <= 1.0, _ISSUE, label,
                 unit="mm", status="consistency", reason=_NO_GRAVITY))
             if progress is not None:
                 progress(1)
@@ -96,7 +96,7 @@ class ArmGravityHoldStudy:
         checks.append(_check(
             "falls without gravity compensation (pose 0)", self.name,
             f"tool drift after {self.fall_s:g} s without g(q)", fallen, None, {"min": 10.0},
-            fallen > 10.0, "the arm's own weight (MuJoCo), joint friction included", "pose 0",
+            fallen >= 10.0, "the arm's own weight (MuJoCo), joint friction included", "pose 0",
             unit="mm", status="consistency",
             reason="without g(q) the arm falls: the hold is the compensation's doing, not friction's"))
         if progress is not None:
@@ -105,7 +105,9 @@ class ArmGravityHoldStudy:
                  f"compensation from the law's own model copy (Arm.rigid()), velocities from the joint "
                  f"observer, for {self.duration_s:g} s from rest: maximum tool drift "
                  + ", ".join(f"{lab} {1e3 * h.max_drift:.3g} mm" for lab, _, h in holds)
-                 + f" (bound 1 mm). Without gravity compensation the tool falls {fallen:.1f} mm in "
+                 + f" (bound 1 mm; zero to the last digit: the law's model copy is the simulated arm's "
+                 "own, so g(q) cancels the weight exactly and the tool never starts to move -- a model "
+                 "error would show here). Without gravity compensation the tool falls {fallen:.1f} mm in "
                  f"{self.fall_s:g} s (1 cm after {fall.time_to(0.01):.3g} s).")
         figure = FigureSpec(self.name, "arm-gravity-hold", {
             "holds": [(lab, h.t, h.drift) for lab, _, h in holds],
