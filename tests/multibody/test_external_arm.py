@@ -78,11 +78,14 @@ def test_gravity_compensation_holds_it_still(iiwa):
     assert np.abs(b.true_velocity[-1]).max() > 1e-3
 
 
-def test_a_cartesian_impedance_holds_it_with_the_commanded_stiffness(iiwa):
+@pytest.mark.parametrize("velocity", ["observer", "derivative"])
+def test_a_cartesian_impedance_holds_it_with_the_commanded_stiffness(iiwa, velocity):
     from forcekit.multibody import CartesianImpedance
 
+    # the default observer too: the iiwa's last joint is light (1e-3 kg m^2 against 0.5 N m s/rad
+    # of damping), so its damping must be taken implicitly over the period or the estimate diverges
     K, push = 1000.0, 10.0
-    law = CartesianImpedance(iiwa, K_N_per_m=K, D_Ns_per_m=150.0, velocity="derivative")
+    law = CartesianImpedance(iiwa, K_N_per_m=K, D_Ns_per_m=150.0, velocity=velocity)
     assert law.task == "pose"                            # seven joints: the full pose
     backend = MujocoArm(iiwa)
     backend.apply_force([push, 0.0, 0.0])

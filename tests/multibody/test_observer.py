@@ -45,6 +45,16 @@ def test_model_acceleration_solves_the_rigid_body_equation():
     np.testing.assert_allclose(M @ a, tau - b - J.T @ f - np.array([0.1, 0.4]))
 
 
+def test_model_acceleration_takes_the_damping_implicitly_over_a_period():
+    # a light joint: period * d / M = 2, where the explicit held prediction w + Ts a = -w overshoots
+    M, d, w, Ts = np.array([[1e-3]]), np.array([1.0]), np.array([1.0]), 0.002
+    explicit = model_acceleration(M, np.zeros(1), np.zeros(1), damping=d, velocity=w)
+    implicit = model_acceleration(M, np.zeros(1), np.zeros(1), damping=d, velocity=w, period=Ts)
+    assert w + Ts * explicit == pytest.approx(-1.0)
+    # implicit Euler: w+ = w / (1 + Ts d / M), decaying without overshoot
+    assert w + Ts * implicit == pytest.approx(1.0 / 3.0)
+
+
 @pytest.mark.parametrize("kwargs, word", [
     (dict(n_joints=2, Ts=0.002, bandwidth_hz=300.0), "Nyquist"),
     (dict(n_joints=2, Ts=0.002, bandwidth_hz=(30.0, -1.0)), "observer_bandwidth_hz"),

@@ -185,23 +185,30 @@ class JointObserver:
 
 def model_acceleration(mass_matrix: np.ndarray, bias: np.ndarray, torque: np.ndarray,
                        jacobian: np.ndarray | None = None, wrench_exerted: np.ndarray | None = None,
-                       damping: np.ndarray | None = None, velocity: np.ndarray | None = None
-                       ) -> np.ndarray:
+                       damping: np.ndarray | None = None, velocity: np.ndarray | None = None,
+                       period: float = 0.0) -> np.ndarray:
     """The rigid-body model's joint acceleration ``M^-1 (tau - b - J^T f - d_v w)`` (rad/s^2).
 
     ``jacobian`` (6, n) or (3, n) at the tool site, ``wrench_exerted`` the
     wrench the tool exerts (base frame, its first rows matching the
     Jacobian's); ``damping`` the model's joint damping (N m s/rad) at
-    ``velocity``.
+    ``velocity``.  With ``period`` > 0 the damping is taken implicitly over
+    that period, ``(M + period d_v)^-1 (...)``, as MuJoCo's ``implicitfast``
+    integrator takes it: a light joint with ``period d_v / M`` near 1 or above
+    (the last joint of many arms) would otherwise make the held prediction
+    overshoot and the estimate diverge.
     """
     rhs = np.asarray(torque, dtype=float) - bias
     if jacobian is not None and wrench_exerted is not None:
         f = np.asarray(wrench_exerted, dtype=float)[: jacobian.shape[0]]
         if math.isfinite(float(f.sum())):
             rhs = rhs - jacobian.T @ f
+    M = mass_matrix
     if damping is not None and velocity is not None:
         rhs = rhs - damping * velocity
+        if period > 0.0:
+            M = mass_matrix + np.diag(period * np.asarray(damping, dtype=float))
     try:
-        return np.linalg.solve(mass_matrix, rhs)
+        return np.linalg.solve(M, rhs)
     except np.linalg.LinAlgError:
         return np.zeros_like(rhs)

@@ -565,7 +565,7 @@ class TaskLaw:
             tau = np.where(np.isfinite(tau), tau, 0.0)
         np.clip(tau, -model.torque_limits, model.torque_limits, out=tau)
         if self.velocity == "observer":
-            acc = model_acceleration(M, kin.bias, tau, J, f, model.damping, w)
+            acc = model_acceleration(M, kin.bias, tau, J, f, model.damping, w, self.Ts)
             self.observer.drive(state[o:o + 3 * n], acc)
         return tau
 
