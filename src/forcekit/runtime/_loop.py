@@ -3,8 +3,8 @@
 Each cycle, in period slot j (loop time ``t = j Ts``)::
 
     wait for the deadline t0 + j Ts         (realtime clock: sleep, then spin)
-    fresh = backend.read(m)                 measured positions and forces
-    supervisor checks the measurement       limits, stale-measurement watchdog
+    fresh = backend.read(m)                 measured positions and forces (and wrench)
+    supervisor checks the measurement       limits, task-space force limits, watchdog
     u = controller.step(state, m)           the very same step() the simulator calls
     torque = supervisor.command(u)          saturation, slew-rate limit, plausibility
     backend.write(torque); log the cycle
@@ -16,6 +16,14 @@ the law returns a float, an array or a :class:`~forcekit.control.Command`),
 the supervisor's per-joint limits and the log's channels (``position[j]``,
 ``force[j]``, ``reference[j]``, ``command[j]``, ``torque[j]``; with one joint
 the names stay ``position``, ``force``, ...).  A stop writes zero to every joint.
+
+**Wrench.** With a backend whose layout has a six-axis wrench, the raw
+measured wrench goes to the supervisor every cycle before the law runs (its
+task-space force limits: :attr:`~forcekit.runtime.SafetyLimits.wrench_force`
+and ``wrench_torque``), and the log gains the columns ``wrench.Fx`` ...
+``wrench.Tz`` after the others (:func:`log_columns` with ``wrench=True``), so
+the columns of a run without a wrench, and the logs written before, are as
+they were.
 
 **Before the clock starts** every first-call cost is paid: the controller is
 stepped a few times on a throw-away state (compiled kernels loaded), the
@@ -69,7 +77,7 @@ import numpy as np
 
 from .. import __version__
 from .._core.errors import ParameterError
-from ..control import Command, SignalLayout, put_joint, put_time, put_true_state
+from ..control import Command, SignalLayout, put_joint, put_time, put_true_state, put_wrench
 from ..signals import Signal, as_signal
 from ..simulation import sample_count
 from ._backend import RobotBackend
@@ -95,17 +103,25 @@ JOINT_CHANNELS = ("position", "force", "reference", "command", "torque")
 _NO_STATE = (math.nan,) * 4
 
 
-def log_columns(n_joints: int = 1) -> tuple[tuple[str, str], ...]:
+#: The wrench columns of the log (a backend with a six-axis wrench), after all the others.
+WRENCH_COLUMNS = tuple((f"wrench.{c}", "float64") for c in ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"))
+
+
+def log_columns(n_joints: int = 1, wrench: bool = False) -> tuple[tuple[str, str], ...]:
     """The flight log's columns for ``n_joints`` joints: :data:`LOG_COLUMNS` for one joint,
-    and for several each per-joint channel once per joint (``position[0]``, ``position[1]``, ...)."""
+    and for several each per-joint channel once per joint (``position[0]``, ``position[1]``, ...);
+    with ``wrench`` the six measured wrench components (``wrench.Fx`` ... ``wrench.Tz``) last."""
+    extra = WRENCH_COLUMNS if wrench else ()
     if n_joints == 1:
-        return LOG_COLUMNS
+        return LOG_COLUMNS + extra
     joints = tuple((f"{name}[{j}]", "float64") for name in JOINT_CHANNELS for j in range(n_joints))
-    return LOG_COLUMNS[:2] + joints + LOG_COLUMNS[7:]
+    return LOG_COLUMNS[:2] + joints + LOG_COLUMNS[7:] + extra
 
 
-def _log_units(n_joints: int, reference_unit) -> dict[str, str]:
+def _log_units(n_joints: int, reference_unit, wrench: bool = False) -> dict[str, str]:
     units = dict(LOG_UNITS)
+    if wrench:
+        units.update((name, "N" if name[-2] == "F" else "Nm") for name, _ in WRENCH_COLUMNS)
     if isinstance(reference_unit, str):
         reference_unit = (reference_unit,) * n_joints
     if len(reference_unit) != n_joints:
@@ -169,6 +185,10 @@ class LoopReport:
         rows and only the latest were kept).
     n_joints : int
         Number of joints of the backend.
+    wrench : ndarray (rows, 6)
+        The raw measured wrench per row (N, N m) as the law received it (a held
+        reading over a dropout), with a backend whose layout has one; (rows, 0)
+        otherwise.
     """
 
     status: str
@@ -192,6 +212,7 @@ class LoopReport:
     first_row: int = 0
     max_late: float = 0.0
     n_joints: int = 1
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def completed(self) -> bool:
@@ -330,6 +351,8 @@ def _warm_up(controller, backend, layout, refs, progress) -> None:
     put_time(m, 0.0)
     for j in range(n):
         put_joint(m, n, j, 0.0, 0.0, r0[j])
+    if layout.wrench:                   # a law that reads the wrench is warmed on a finite one
+        put_wrench(m, n, (0.0,) * 6)
     q0, r0 = (0.0, r0[0]) if n == 1 else (np.zeros(n), np.array(r0))
     scratch = copy.deepcopy(controller.initial_state(q0, r0))   # never the run's state
     for _ in range(_WARMUP_STEPS):
@@ -405,8 +428,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     tuner = prepare_parameters(parameters, controller, duration=duration, Ts=Ts, limits=limits,
                                references=refs, n_joints=nj)
     meta = dict(meta or {})
-    units = _log_units(nj, getattr(controller, "reference_unit", "rad"))
-    columns = log_columns(nj)
+    has_wrench = layout.wrench
+    units = _log_units(nj, getattr(controller, "reference_unit", "rad"), has_wrench)
+    columns = log_columns(nj, has_wrench)
     meta.update(forcekit=__version__, Ts=Ts, cycles=n, clock=clock, limits=limits.to_dict(),
                 controller=type(controller).__name__, units=units,
                 deadline_policy="skip to the next period boundary; missed periods counted")
@@ -419,6 +443,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     recorder = FlightRecorder(log, columns, meta=meta) if log is not None else None
     m = np.full(layout.size, np.nan)
     P, F = layout.position, layout.force
+    W = m[layout.wrench_slice] if has_wrench else None     # a view: what read() filled
     zero = 0.0 if one else np.zeros(nj)
     truth = backend.provides_true_state
     every = max(1, round(0.1 / Ts))
@@ -477,10 +502,12 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             fresh = backend.read(m)
             if watchdog is not None:
                 watchdog.disarm()
+            # the raw wrench is checked here, before the law: a force limit broken by this
+            # reading stops the robot in this very cycle (no step, zero torque)
             if one:
-                q, f = supervisor.measurement(k, t, float(m[1]), float(m[2]), bool(fresh))
+                q, f = supervisor.measurement(k, t, float(m[1]), float(m[2]), bool(fresh), W)
             else:
-                q, f = supervisor.measurement(k, t, m[P].tolist(), m[F].tolist(), bool(fresh))
+                q, f = supervisor.measurement(k, t, m[P].tolist(), m[F].tolist(), bool(fresh), W)
             code = supervisor.dropout
             if code and dropout_from < 0:
                 dropout_from, dropout_t = k, t
@@ -540,6 +567,8 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             else:
                 row = (k, t, *q, *f, *r, *u, *torque, late, missed, code,
                        0 if fault is None else fault.code)
+            if W is not None:
+                row = (*row, *W.tolist())
             rows[k % size] = row
             row_done = True
             if recorder is not None:
@@ -616,7 +645,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                       log=None if log is None else Path(log), wall_seconds=wall, meta=meta,
                       missed=kept[:, tail + 1].astype(np.int64),
                       dropout=kept[:, tail + 2].astype(np.int8),
-                      counts=counts, first_row=first, max_late=max_late, n_joints=nj)
+                      counts=counts, first_row=first, max_late=max_late, n_joints=nj,
+                      wrench=kept[:, tail + 4: tail + 10].copy() if has_wrench
+                      else np.zeros((kept.shape[0], 0)))
 
 
 def _references(reference, n_joints: int) -> list:

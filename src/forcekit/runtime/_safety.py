@@ -9,6 +9,18 @@ sees every measurement before the controller and every command after it.
   motor position outside its window, motor velocity (a backward difference of
   the measured position: the robot measures no velocity) above its limit, a
   command that is not finite.
+* **Task-space force limits** (a backend whose layout has a six-axis wrench):
+  the magnitude of the RAW measured wrench's force part ``|(Fx, Fy, Fz)|``
+  above :attr:`SafetyLimits.wrench_force`, or of its torque part above
+  :attr:`SafetyLimits.wrench_torque`, is the fault "force limit".  The loop
+  checks it every cycle before the law runs, so the cycle whose reading breaks
+  the limit is the one that commands zero torque and stops the robot.  The
+  reading is the sensor's own (sensor frame, tool gravity and inertia
+  included, as on a real arm): set the limit above the tool's weight.  A
+  wrench with a non-finite component is a non-finite reading like a joint's
+  (below): the whole measurement is held, the dropout counted, and the stale
+  watchdog stops the robot after ``stale_cycles`` of them; an infinite
+  component is no force-limit trip (it is a sensor fault, not a force).
 * **Watchdogs**: too many consecutive cycles without a fresh, finite
   measurement (libfranka stops after consecutive lost packets); too many
   consecutive periods missed by overruns (the loop skips a missed period, it
@@ -143,6 +155,12 @@ class SafetyLimits:
         is a protective stop ("encoder stuck").
     encoder_resolution : float
         Position change (rad) that counts as motion (0: any change).
+    wrench_force : float
+        Protective stop ("force limit") when the magnitude of the force part
+        of the measured six-axis wrench exceeds it (N), > 0; checked only with
+        a backend whose layout has a wrench.
+    wrench_torque : float
+        The same for the magnitude of the wrench's torque part (N m), > 0.
     io_timeout : float, optional
         Longest a backend ``read`` or ``write`` may take with the realtime clock
         (s); default ``(stale_cycles + 1) Ts``, as long as the stale watchdog
@@ -162,6 +180,8 @@ class SafetyLimits:
     stuck_cycles: int = 20
     encoder_resolution: float = 0.0
     io_timeout: float | None = None
+    wrench_force: float = math.inf
+    wrench_torque: float = math.inf
 
     def __post_init__(self) -> None:
         positive = lambda name, x: v.positive(name, x, allow_inf=True)  # noqa: E731
@@ -185,6 +205,8 @@ class SafetyLimits:
                                                            self.stuck_force, allow_inf=True))
         object.__setattr__(self, "encoder_resolution", v.nonnegative(
             "SafetyLimits.encoder_resolution", self.encoder_resolution))
+        for name in ("wrench_force", "wrench_torque"):     # one number: the wrench is the tool's
+            object.__setattr__(self, name, positive(f"SafetyLimits.{name}", getattr(self, name)))
 
     @property
     def stuck_torque_effective(self) -> float | tuple[float, ...]:
@@ -224,7 +246,8 @@ class SafetyLimits:
                 "missed_deadlines": self.missed_deadlines,
                 "stuck_torque": fin(self.stuck_torque_effective), "stuck_force": fin(self.stuck_force),
                 "stuck_cycles": self.stuck_cycles, "encoder_resolution": self.encoder_resolution,
-                "io_timeout": None if self.io_timeout is None else fin(self.io_timeout)}
+                "io_timeout": None if self.io_timeout is None else fin(self.io_timeout),
+                "wrench_force": fin(self.wrench_force), "wrench_torque": fin(self.wrench_torque)}
 
 
 @dataclass(frozen=True)
@@ -289,7 +312,8 @@ class Supervisor:
     """
 
     __slots__ = ("limits", "Ts", "n_joints", "fault", "counts", "dropout", "_last_q", "_last_f",
-                 "_last_u", "_stale", "_late", "_velocity", "_stuck", "_stuck_q", "_joints")
+                 "_last_u", "_stale", "_late", "_velocity", "_stuck", "_stuck_q", "_joints",
+                 "_last_w", "_wrench_limits")
 
     def __init__(self, limits: SafetyLimits, Ts: float, n_joints: int = 1) -> None:
         if not isinstance(limits, SafetyLimits):
@@ -316,6 +340,8 @@ class Supervisor:
         self._stale = self._late = 0
         self._velocity = [0.0] * n_joints
         self._stuck, self._stuck_q = [0] * n_joints, [math.nan] * n_joints
+        self._last_w = np.zeros(6)      # the last good wrench (held over a dropout)
+        self._wrench_limits = (limits.wrench_force, limits.wrench_torque)
 
     @property
     def velocity(self) -> float | tuple[float, ...]:
@@ -342,11 +368,16 @@ class Supervisor:
     def _out(self, values: list[float]):
         return values[0] if self.n_joints == 1 else list(values)
 
-    def measurement(self, cycle: int, t: float, position, force, fresh: bool):
+    def measurement(self, cycle: int, t: float, position, force, fresh: bool, wrench=None):
         """Check one measurement; returns (position, force) to give the controller.
 
-        A stale or non-finite measurement (of any joint) is replaced by the last
-        good one (counted by the watchdog); a limit broken latches :attr:`fault`.
+        A stale or non-finite measurement (of any joint, or of the wrench) is
+        replaced by the last good one (counted by the watchdog); a limit broken
+        latches :attr:`fault`.  ``wrench``, with a backend whose layout has one,
+        is the measurement vector's six wrench slots (a view, N and N m): its
+        force and torque magnitudes are checked against
+        :attr:`SafetyLimits.wrench_force` / ``wrench_torque``, and when the
+        measurement is held the last good wrench is written back into it.
         """
         one = self.n_joints == 1
         if one:                         # the common case without building lists
@@ -355,6 +386,9 @@ class Supervisor:
             qs = self._joint_values("positions", position)
             fs = self._joint_values("forces", force)
             finite = all(math.isfinite(x) for x in qs) and all(math.isfinite(x) for x in fs)
+        if wrench is not None:
+            ws = wrench.tolist()
+            finite = finite and all(math.isfinite(x) for x in ws)
         if not (fresh and finite):
             lim = self.limits
             self.dropout = 1 if not fresh else 2
@@ -367,6 +401,8 @@ class Supervisor:
             if math.isnan(self._last_q[0]):
                 self._trip("stale measurement", cycle, t, math.nan, math.nan,
                            "no valid measurement to start from")
+            if wrench is not None:
+                wrench[:] = self._last_w
             return self._out(self._last_q), self._out(self._last_f)
         self._stale = 0
         self.dropout = 0
@@ -375,7 +411,29 @@ class Supervisor:
         else:
             for j in range(self.n_joints):
                 self._check_joint(j, qs[j], fs[j], cycle, t)
+        if wrench is not None:
+            self._last_w[:] = ws
+            self._check_wrench(ws, cycle, t)
         return position, force
+
+    def _check_wrench(self, w: list[float], cycle: int, t: float) -> None:
+        """The task-space force limits on the raw wrench's force and torque magnitudes."""
+        force_limit, torque_limit = self._wrench_limits
+        f = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+        if f > force_limit:
+            self._trip("force limit", cycle, t, f, force_limit,
+                       f"measured wrench force |F| = {f:.6g} N exceeds the limit {force_limit:g} N "
+                       "(SafetyLimits.wrench_force)")
+        tau = math.sqrt(w[3] * w[3] + w[4] * w[4] + w[5] * w[5])
+        if tau > torque_limit:
+            self._trip("force limit", cycle, t, tau, torque_limit,
+                       f"measured wrench torque |T| = {tau:.6g} N m exceeds the limit "
+                       f"{torque_limit:g} N m (SafetyLimits.wrench_torque)")
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """The last good wrench measurement (6,) (N, N m; zeros before the first)."""
+        return self._last_w.copy()
 
     def _check_joint(self, j: int, q: float, f: float, cycle: int, t: float) -> None:
         """Joint ``j``'s velocity estimate and its force, position and velocity limits."""
