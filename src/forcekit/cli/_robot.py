@@ -25,8 +25,10 @@ _CLOCKS = ("realtime", "simulated", "locked")
 
 
 def run_backend(url: str | None, clock: str, scenario, spec):
-    """The backend of ``forcekit run``: the scenario's simulated joint in process, or the
-    robot at ``--backend udp://HOST:PORT`` (with the loop's ``--clock``)."""
+    """The backend of ``forcekit run``: the run's own backend when its spec has one (the
+    arm studies' ``backend()``: a fresh MuJoCo arm at its board), else the scenario's
+    simulated joint in process; or the robot at ``--backend udp://HOST:PORT`` (with the
+    loop's ``--clock``)."""
     from ..runtime import SimulatedJoint, UdpBackend
 
     if clock not in _CLOCKS:
@@ -36,6 +38,9 @@ def run_backend(url: str | None, clock: str, scenario, spec):
             raise ParameterError("--clock locked: expected --backend udp://HOST:PORT (a robot "
                                  "process locked to the loop's packets, e.g. forcekit robot-sim "
                                  "--clock locked); the in-process joint runs with --clock simulated")
+        make = getattr(spec, "backend", None)
+        if callable(make):              # duck typing: the run spec builds its own robot
+            return make()
         return SimulatedJoint(scenario.model, **scenario.world(spec))
     if clock == "simulated":
         raise ParameterError("--clock simulated steps the in-process joint: with --backend "

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
+import numpy as np
 import typer
 from rich.markup import escape
 from rich.table import Table
@@ -147,17 +148,20 @@ def run_command(
         if run is not None and run not in runs:
             raise ParameterError(f"--run = {run!r}: expected one of {', '.join(map(repr, runs))}")
         spec = runs[run] if run is not None else next(iter(runs.values()))
-        torque_limit = (float(getattr(spec.controller, "torque_limit", math.inf))
+        joint = run_backend(backend, clock, sc, spec)
+        torque_limit = (_law_torque_limit(spec.controller)
                         if math.isnan(torque_given) else torque_given)
+        # a backend with a six-axis sensor: --force-limit is the task-space limit on |F| too
+        has_wrench = bool(getattr(joint.layout, "wrench", False))
         limits = SafetyLimits(torque=torque_limit, torque_rate=torque_rate, force=force_limit,
                               position=_limits_range(position), velocity=velocity,
-                              stale_cycles=stale, missed_deadlines=missed)
-        if not math.isfinite(limits.torque):
+                              stale_cycles=stale, missed_deadlines=missed,
+                              wrench_force=force_limit if has_wrench else math.inf)
+        if not all(math.isfinite(x) for x in np.atleast_1d(limits.torque)):
             _warn_off("--torque-limit", "the torque command is not saturated by the supervisor "
                       "(and the stuck-encoder check, set from it, is off)")
         if not math.isfinite(limits.force):
             _warn_off("--force-limit", "no protective stop on the measured contact force")
-        joint = run_backend(backend, clock, sc, spec)
         T = spec.duration if duration is None else duration
         # run-time parameters: --set and --schedule, checked (by run_loop) before anything moves
         parameters = Schedule.parse(set_ or [])
@@ -178,7 +182,7 @@ def run_command(
             typer.echo(f"error: the flight log could not be written: {exc}", err=True)
             raise typer.Exit(code=EXIT_IO_FAULT) from None
     doc = report.to_dict()
-    doc["final"] = {"position": report.position[-1], "force": report.force[-1]}
+    doc["final"] = _final(report, joint)
     if as_json:
         typer.echo(json.dumps(_plain(doc), allow_nan=False))
     else:
@@ -186,6 +190,60 @@ def run_command(
     if report.fault is not None and report.fault.kind == "log error":
         raise typer.Exit(code=EXIT_IO_FAULT)
     raise typer.Exit(code=0 if report.completed else 1)
+
+
+def _law_torque_limit(controller) -> float | tuple[float, ...]:
+    """The supervisor's default torque saturation: the law's ``torque_limit``, else its arm's
+    per-joint ``torque_limits`` (N m), else none (inf)."""
+    limit = getattr(controller, "torque_limit", None)
+    if limit is None:
+        arm = getattr(controller, "arm", None)
+        limit = getattr(arm, "torque_limits", getattr(arm, "torque_limit", None))
+    if limit is None:
+        return math.inf
+    values = np.atleast_1d(np.asarray(limit, dtype=float))
+    return float(values[0]) if values.size == 1 else tuple(float(x) for x in values)
+
+
+def _final(report, joint) -> dict:
+    """The run's last measurement: the joints' positions and forces; with a wrench its raw
+    reading and force magnitude; with an arm backend (duck typing: ``tool_position``,
+    ``normal_force``) where the tool ended and the contact force it pressed with."""
+    final = {"position": report.position[-1], "force": report.force[-1]}
+    if report.wrench.size:
+        w = report.wrench[-1]
+        final.update(wrench=w, wrench_force_N=float(np.linalg.norm(w[:3])))
+    for name, key in (("tool_position", "tool_position_m"), ("normal_force", "normal_force_N")):
+        try:
+            value = getattr(joint, name, None)
+        except Exception:               # noqa: BLE001 - a backend that recorded nothing
+            value = None
+        if value is not None and len(value):
+            final[key] = value[-1]
+    return final
+
+
+def _numbers(value, digits: str = ".6g") -> str:
+    """One number, or several as ``[a, b, c]``."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    if values.size == 1:
+        return _fmt(float(values[0]))
+    return "[" + ", ".join(f"{x:{digits}}" for x in values) + "]"
+
+
+def _final_rows(final: dict) -> list[tuple[str, str]]:
+    rows = [("final position", f"{_numbers(final['position'])} rad")]
+    if "tool_position_m" in final:
+        rows.append(("final tool position", f"{_numbers(final['tool_position_m'])} m (base frame)"))
+    if "normal_force_N" in final:
+        rows.append(("final contact force", f"{_numbers(final['normal_force_N'])} N (normal, "
+                                             "tool on the surface)"))
+    if "wrench_force_N" in final:
+        rows.append(("final sensor |F|", f"{_numbers(final['wrench_force_N'])} N (raw wrench: "
+                                         f"{_numbers(final['wrench'], '.4g')})"))
+    else:
+        rows.append(("final force", f"{_numbers(final['force'])} N"))
+    return rows
 
 
 def _print_run(doc: dict) -> None:
@@ -199,8 +257,7 @@ def _print_run(doc: dict) -> None:
             ("late start", f"median {timing['median'] * 1e6:.3g} us, p99 {timing['p99'] * 1e6:.3g} us, "
                            f"max {timing['max'] * 1e6:.3g} us; {timing['missed']} periods missed "
                            f"(skipped, never caught up)"),
-            ("final position", f"{_fmt(doc['final']['position'])} rad"),
-            ("final force", f"{_fmt(doc['final']['force'])} N")]
+            *_final_rows(doc["final"])]
     counts = doc.get("counts") or {}
     if counts:
         rows.append(("dropouts", f"{counts.get('dropouts', 0)} ({counts.get('stale', 0)} stale, "
