@@ -30,9 +30,22 @@ design, the laws in between blends of the two (near either design, not
 themselves LQR designs).  A change that arrives during a ramp starts from
 where the ramp is, and the ramp takes at least the cycles the earlier one had
 left (never faster than asked).  A reference ramps the same way.  A law
-without packed kernel parameters (a user's object with only ``step``) changes
-at the boundary without a ramp.  Run-time parameters are for one joint (a
-run of several is refused).
+without packed kernel parameters but with ``with_parameters`` (the task-space
+laws of :mod:`forcekit.multibody`, whose gains live in Python) ramps by
+blending its torques instead: on each of the ramp's ``m`` cycles the old law
+is stepped on a copy of the state (the copy is then dropped) and the new law
+on the state itself, and the loop commands ``(1 - f) u_old + f u_new`` with
+``f = 1/m, 2/m, ..., 1``; for a law whose torque is affine in the changed gain
+(a stiffness, a damping, a force reference) that is the torque of the law
+with the linearly ramped gain.  It costs a second step per cycle while a ramp
+lasts.  A law with neither (a user's object with only ``step``) changes at the
+boundary without a ramp.
+
+**Several joints.**  The gains of a law of several joints change as those of
+one: the names are its :meth:`tunable` ones.  The references of a run of
+several joints are not run-time parameters (``reference`` is offered for one
+joint only): a task-space law's references are its own (e.g. its force
+reference ``F_ref``, a tunable parameter).
 
 **Validated before anything moves.**  A schedule is checked when the loop
 starts, before the backend is started: an unknown name (the message lists the
@@ -62,6 +75,7 @@ PID Control*, ISA, 2006 (bumpless parameter changes of a running controller).
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import time
@@ -80,14 +94,18 @@ __all__ = ["ParameterChannel", "Schedule", "Change", "DEFAULT_RAMP_PERIODS", "ru
 DEFAULT_RAMP_PERIODS = 5
 
 
-def run_time_parameters(controller, limits=None, reference: float = math.nan) -> dict[str, Tunable]:
-    """What may change while ``controller`` runs: its :meth:`tunable` ones and ``reference``.
+def run_time_parameters(controller, limits=None, reference: float = math.nan,
+                        n_joints: int = 1) -> dict[str, Tunable]:
+    """What may change while ``controller`` runs: its :meth:`tunable` ones and, with one
+    joint (``n_joints``), ``reference``.
 
     The reference's safe range is the supervisor's: inside the position window
     (rad) or below the force limit (N, either sign) of ``limits``
     (:class:`~forcekit.runtime.SafetyLimits`); a finite number without limits.
     """
     tunables = dict(getattr(controller, "tunable", dict)())
+    if n_joints != 1:                   # the references of several joints are the law's own
+        return tunables
     unit = getattr(controller, "reference_unit", "rad")
     if unit == "N":
         bound = math.inf if limits is None else float(limits.force)
@@ -189,6 +207,43 @@ class _Blend:
         return self.law.step_packed(self.p, state, m)
 
 
+class _TorqueBlend:
+    """A ramp's cycle for a law without packed parameters: ``(1 - f) u_old + f u_new``.
+
+    The old law steps a copy of the state (dropped: the state evolves under the new law);
+    ``f`` is the ramp's buffer (one value), advanced by the tuner.
+    """
+
+    __slots__ = ("old", "new", "f")
+
+    def __init__(self, old, new, f: np.ndarray) -> None:
+        self.old, self.new, self.f = old, new, f
+
+    @property
+    def Ts(self) -> float:
+        return self.new.Ts
+
+    def initial_state(self, position0, reference0):
+        return self.new.initial_state(position0, reference0)
+
+    def frozen(self) -> _TorqueBlend:
+        """This blend held where it is (the start of a ramp that interrupts it)."""
+        return _TorqueBlend(self.old, self.new, self.f.copy())
+
+    def step(self, state, m):
+        scratch = state.copy() if isinstance(state, np.ndarray) else copy.deepcopy(state)
+        u_old = _torque(self.old.step(scratch, m))
+        u_new = _torque(self.new.step(state, m))
+        f = float(self.f[0])
+        return (1.0 - f) * u_old + f * u_new
+
+
+def _torque(u):
+    """A law's output as torques (a float, or an array of one per joint)."""
+    u = getattr(u, "torque", u)             # a Command
+    return u if isinstance(u, float) else np.asarray(u, dtype=float)
+
+
 class _Ramp:
     """A linear move from ``start`` to ``start + delta`` over ``cycles`` cycles from ``first``."""
 
@@ -218,11 +273,12 @@ class _Tuner:
     """The loop's side: takes the due changes at each cycle boundary and ramps them."""
 
     def __init__(self, controller, changes: Schedule, channel: ParameterChannel | None, *,
-                 duration: float, Ts: float, limits, reference_signal) -> None:
+                 duration: float, Ts: float, limits, reference_signal, n_joints: int = 1) -> None:
         self.base = controller
         self.owner = type(controller).__name__
         self.Ts = Ts
-        self.tunables = run_time_parameters(controller, limits, float(reference_signal.value(0.0)))
+        self.tunables = run_time_parameters(controller, limits, float(reference_signal.value(0.0)),
+                                            n_joints)
         changes.check(self.tunables, duration, self.owner, Ts)
         own = {n: t.value for n, t in self.tunables.items() if n != REFERENCE}
         self.base_values = dict(own)
@@ -247,6 +303,8 @@ class _Tuner:
         self.ref_ramp: _Ramp | None = None
         self.r_last = math.nan
         self.can_blend = hasattr(controller, "step_packed") and hasattr(controller, "parameters")
+        # no packed parameters, but a law per value: the ramp blends the two laws' torques
+        self.can_fade = not self.can_blend and hasattr(controller, "with_parameters")
         if channel is not None and channel.running:
             raise ParameterError("parameters: the ParameterChannel is in use by another run; "
                                  "expected one run per channel at a time")
@@ -344,6 +402,9 @@ class _Tuner:
             self._start_reference(ref_changes, k, t, r, recorder)
 
     def _start_law(self, changes, k: int, t: float, recorder) -> None:
+        if self.can_fade:
+            self._start_fade(changes, k, t, recorder)
+            return
         target = self.law_for(self.values)
         cycles = max(self._cycles(c.ramp_s) for c, _ in changes) if self.can_blend else 1
         old_ramp = self.law_ramp
@@ -367,6 +428,29 @@ class _Tuner:
         ramp = _Ramp(k, cycles, start, target.parameters(), entries)
         self.law_ramp = ramp
         self.active = _Blend(target, ramp.now)
+
+    def _start_fade(self, changes, k: int, t: float, recorder) -> None:
+        """A ramp of a law without packed parameters: its torques blended from the law now."""
+        target = self.law_for(self.values)
+        cycles = max(self._cycles(c.ramp_s) for c, _ in changes)
+        old_ramp, carried = self.law_ramp, []
+        old = self.active
+        if old_ramp is not None:
+            cycles = max(cycles, old_ramp.left(k))
+            carried = old_ramp.changes
+            old = old.frozen()                       # the blend where the last cycle left it
+        for c, before in changes:
+            self._event(recorder, "started", cycle=k, t=t, name=c.name, old=_jsonable(before),
+                        new=_jsonable(c.value), ramp_s=cycles * self.Ts, cycles=cycles)
+        self.law = target
+        entries = carried + [(c.name, before, c.value) for c, before in changes]
+        if cycles <= 1:
+            self.law_ramp, self.active = None, target
+            self._finished(_Ramp(k, 1, 0.0, 0.0, entries), k, t, recorder)
+            return
+        ramp = _Ramp(k, cycles, 0.0, 1.0, entries)
+        self.law_ramp = ramp
+        self.active = _TorqueBlend(old, target, ramp.now)
 
     def _start_reference(self, changes, k: int, t: float, r: float, recorder) -> None:
         c = changes[-1]                            # the last one asked wins
@@ -416,9 +500,6 @@ def prepare(parameters, controller, *, duration: float, Ts: float, limits, refer
         else:
             raise ParameterError(f"parameters = {item!r}: expected a Schedule, a ParameterChannel "
                                  "(at most one), or a list of them")
-    if n_joints != 1:
-        raise ParameterError(f"parameters: run-time parameters are for one joint; the backend has "
-                             f"{n_joints}")
     return _Tuner(controller, schedule, channel, duration=duration, Ts=Ts, limits=limits,
-                  reference_signal=references[0])
+                  reference_signal=references[0], n_joints=n_joints)
 
