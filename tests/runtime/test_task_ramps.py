@@ -16,7 +16,7 @@ from forcekit.control import Tunable
 from forcekit.multibody import PlanarArm, SimulatedArm, TaskSpaceImpedance
 from forcekit.runtime import ParameterChannel, Schedule, run_loop
 
-K0, K1, T_CHANGE, RAMP = 200.0, 400.0, 1.5, 0.5
+K0, K1, T_CHANGE, RAMP = 200.0, 400.0, 1.0, 0.3
 DEPTH = 0.05                         # the reference behind the screen (m)
 
 
@@ -55,7 +55,7 @@ class _TunableImpedance:
 def _run(parameters, log=None):
     arm = PlanarArm()
     backend = SimulatedArm(arm)
-    rep = run_loop(_TunableImpedance(arm), backend, duration=2.5, clock="simulated", log=log,
+    rep = run_loop(_TunableImpedance(arm), backend, duration=1.8, clock="simulated", log=log,
                    reference=(arm.screen_position + DEPTH, 0.0), parameters=parameters)
     assert rep.completed, rep.fault
     return rep, backend
@@ -116,11 +116,71 @@ def test_a_channel_changes_a_law_of_several_joints_at_once():
 
 
 def test_a_change_during_a_ramp_starts_from_where_the_ramp_is():
-    rep, arm = _run(Schedule.parse([f"K={K1:g}@{T_CHANGE:g}s~{RAMP:g}s", "K=300@1.7s~0.1s"]))
+    rep, arm = _run(Schedule.parse([f"K={K1:g}@{T_CHANGE:g}s~{RAMP:g}s", "K=300@1.15s~0.1s"]))
     k = PlanarArm().screen_stiffness
     assert arm.force[-1] == pytest.approx(k * 300.0 * DEPTH / (300.0 + k), rel=2e-3)
-    first, second = round(T_CHANGE / rep.Ts), round(1.7 / rep.Ts)
+    first, second = round(T_CHANGE / rep.Ts), round(1.15 / rep.Ts)
     # no step where the second change starts: the blend is held where it was and faded from
     steps = np.abs(np.diff(rep.torque[first: first + 120], axis=0)).max(axis=1)
     assert steps[second - first - 1] <= 1.25 * steps[second - first - 3]
     assert steps.max() < 0.1                                  # N m per cycle: never a jump
+
+
+# --- the Cartesian impedance of the three-joint arm against its whiteboard ---------------------
+ARM_K_N_PER_M, ARM_FIRST, ARM_CYCLES = (3000.0, 500.0, 3000.0), 250, 100
+
+
+@pytest.fixture(scope="module")
+def arm_runs(tmp_path_factory):
+    """The pen held 5 N deep into the board (eq. (5.6) along its normal), the stiffness scale K
+    ramped 1 -> 2 at 0.5 s over 0.2 s (100 cycles), and the same change as a step."""
+    from forcekit.multibody import CartesianImpedance, Hold, MujocoArm, Whiteboard, irb2000_arm
+    from forcekit.runtime import SafetyLimits
+    from forcekit.studies._circle_setup import inverse_kinematics
+
+    board = Whiteboard()
+    arm = irb2000_arm(board=board)
+    d, k = np.asarray(board.push_direction), board.stiffness_N_per_m
+    Kn = ARM_K_N_PER_M[1]                                   # the board's normal is y
+    depth = 5.0 * (Kn + k) / (Kn * k)
+    surface = np.asarray(board.surface_point)
+    law = CartesianImpedance(arm, trajectory=Hold(surface + depth * d), K_N_per_m=ARM_K_N_PER_M,
+                             D_Ns_per_m=(120.0, 30.0, 120.0))
+    q0 = inverse_kinematics(arm.kinematics(), surface, arm.home)
+    log = tmp_path_factory.mktemp("arm") / "arm.fklog"
+    out = []
+    for ramp, path in (("0.2s", log), ("0s", None)):
+        backend = MujocoArm(arm, q0=q0)
+        rep = run_loop(law, backend, duration=1.2, clock="simulated", log=path,
+                       limits=SafetyLimits(wrench_force=50.0),
+                       parameters=Schedule.parse([f"K=2@0.5s~{ramp}"]))
+        assert rep.completed, rep.fault
+        out.append((rep, backend))
+    return out, log, Kn * k * depth / (Kn + k), 2 * Kn * k * depth / (2 * Kn + k)
+
+
+def test_a_stiffness_ramp_of_the_arm_against_the_board_is_bumpless(arm_runs):
+    ((rep, arm), (step_rep, step_arm)), _, F_before, F_after = arm_runs
+    first, m = ARM_FIRST, ARM_CYCLES
+    assert arm.normal_force[first - 1] == pytest.approx(F_before, rel=0.03)
+    assert arm.normal_force[-1] == pytest.approx(F_after, rel=0.01)       # (5.6) with 2 K
+    # the torque: the step jumps once; the ramp takes the same jump in m equal pieces
+    jump = np.abs(step_rep.torque[first] - step_rep.torque[first - 1]).max()
+    steps = np.abs(np.diff(rep.torque[first - 1: first + m + 1], axis=0)).max()
+    assert jump > 1.0
+    assert steps <= 1.25 * jump / m
+    # the force rises at about the ramp's mean rate, never by a step (the step change's does)
+    rate = (arm.normal_force[first + m] - arm.normal_force[first - 1]) / m
+    assert np.abs(np.diff(arm.normal_force[first - 1: first + m + 1])).max() <= 2.0 * rate
+    assert np.abs(np.diff(step_arm.normal_force[first - 1: first + m + 1])).max() > 2.0 * rate
+
+
+def test_the_arms_stiffness_ramp_is_in_the_flight_log(arm_runs):
+    _, log, _, _ = arm_runs
+    events = [json.loads(line) for line in open(str(log) + ".events.jsonl")]
+    kinds = {e["event"]: e for e in events if e["event"].startswith("parameter")}
+    assert set(kinds) == {"parameter requested", "parameter started", "parameter finished"}
+    started = kinds["parameter started"]
+    assert (started["name"], started["old"], started["new"]) == ("K", 1.0, 2.0)
+    assert started["cycle"] == ARM_FIRST and started["cycles"] == ARM_CYCLES
+    assert kinds["parameter finished"]["cycle"] == ARM_FIRST + ARM_CYCLES - 1
