@@ -117,7 +117,8 @@ class Variants:
         self._joint_qpos = np.array([self.model.jnt_qposadr[self.mj.mj_name2id(
             self.model, self.mj.mjtObj.mjOBJ_JOINT, name)] for name in
             (arm.motor_joints or arm.joints)])
-        self._actuators = np.arange(len(arm.joints))
+        self._actuators = np.array([self.mj.mj_name2id(self.model, self.mj.mjtObj.mjOBJ_ACTUATOR, a)
+                                    for a in arm.actuators])
         self._sensor = _wrench_sensor_slice(self.mj, self.model, arm)
         self.limits = np.asarray(arm.torque_limits, dtype=float)
 
@@ -226,15 +227,14 @@ class _Recorder:
 
 
 def _wrench_sensor_slice(mj, model, arm) -> np.ndarray:
-    """The sensordata indices of the arm's force then torque sensors (at its sensor site)."""
-    site = mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, arm.sensor_site)
-    idx = {}
-    for s in range(model.nsensor):
-        if model.sensor_objid[s] == site and model.sensor_type[s] in (mj.mjtSensor.mjSENS_FORCE,
-                                                                     mj.mjtSensor.mjSENS_TORQUE):
-            adr = model.sensor_adr[s]
-            idx[int(model.sensor_type[s])] = np.arange(adr, adr + 3)
-    return np.concatenate([idx[int(mj.mjtSensor.mjSENS_FORCE)], idx[int(mj.mjtSensor.mjSENS_TORQUE)]])
+    """The sensordata indices of the arm's force then torque sensor (those MujocoArm reads)."""
+    from forcekit.multibody._mujoco_arm import FORCE_SENSOR, TORQUE_SENSOR   # the sensors' names
+
+    out = []
+    for name in (FORCE_SENSOR, TORQUE_SENSOR):
+        adr = int(model.sensor_adr[mj.mj_name2id(model, mj.mjtObj.mjOBJ_SENSOR, name)])
+        out.append(np.arange(adr, adr + 3))
+    return np.concatenate(out)
 
 
 # --- the tables --------------------------------------------------------------------------

@@ -78,7 +78,7 @@ import numpy as np
 from .. import __version__
 from .._core.errors import ParameterError
 from ..control import Command, SignalLayout, put_joint, put_time, put_true_state, put_wrench
-from ..signals import Signal, as_signal
+from ..signals import Constant, Signal, as_signal
 from ..simulation import sample_count
 from ._backend import RobotBackend
 from ._log import FlightRecorder
@@ -425,6 +425,9 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     one = nj == 1
     supervisor = Supervisor(limits, Ts, nj)
     refs = _references(reference, nj)
+    # constant references (the task-space laws' 0.0, a set point) read once, not every cycle
+    levels = (None if not all(isinstance(s, Constant) for s in refs)
+              else float(refs[0].level) if one else [float(s.level) for s in refs])
     tuner = prepare_parameters(parameters, controller, duration=duration, Ts=Ts, limits=limits,
                                references=refs, n_joints=nj)
     meta = dict(meta or {})
@@ -521,7 +524,10 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                                    **_dropout_fields(dropout_from, dropout_t, k, dropout_kinds))
                 dropout_from, dropout_kinds = -1, set()
             phase = "reference"
-            r = float(refs[0].value(t)) if one else [float(s.value(t)) for s in refs]
+            if levels is not None:      # constant references: the same numbers every cycle
+                r = levels if one else list(levels)
+            else:
+                r = float(refs[0].value(t)) if one else [float(s.value(t)) for s in refs]
             if tuner is not None:       # run-time parameters: changes start between two steps
                 controller, r = tuner.boundary(k, t, r, recorder)
             u = math.nan

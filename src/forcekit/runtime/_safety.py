@@ -363,7 +363,9 @@ class Supervisor:
             return [values]
         if len(values) != self.n_joints:
             raise ParameterError(f"{what}: {len(values)} values; expected {self.n_joints}, one per joint")
-        return [float(x) for x in values]
+        if isinstance(values, np.ndarray):
+            return values.tolist()          # Python floats, at C speed
+        return list(map(float, values))
 
     def _out(self, values: list[float]):
         return values[0] if self.n_joints == 1 else list(values)
