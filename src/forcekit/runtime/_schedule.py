@@ -230,8 +230,11 @@ def check_value(change: Change, tunables: Mapping[str, Tunable], owner: str) -> 
     t = tunables.get(change.name)
     if t is None:
         names = ", ".join(f"{x.name} ({x.unit})" if x.unit else x.name for x in tunables.values())
+        hint = ("; the references of a run of several joints are not run-time parameters (a "
+                "task-space law's are its own, e.g. its force reference F_ref)"
+                if change.name == REFERENCE else "")
         raise ParameterError(f"{change.where()}: {owner} has no run-time parameter {change.name!r}: "
-                             f"expected one of {names}")
+                             f"expected one of {names}{hint}")
     try:
         return t.check(change.value, owner)
     except ParameterError as exc:
