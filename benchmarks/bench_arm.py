@@ -237,6 +237,77 @@ def _wrench_sensor_slice(mj, model, arm) -> np.ndarray:
     return np.concatenate(out)
 
 
+def _best_us(fn, n: int = 1000, repeats: int = 7) -> float:
+    """The best over ``repeats`` of the mean time of ``n`` calls (us): a floor, not a median."""
+    for _ in range(100):
+        fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t) / n)
+    return best * 1e6
+
+
+def parts_table(v: Variants) -> None:
+    """4. Where one cycle's time goes: each part timed alone (best of 7 x 1000 calls) on a
+    measurement of the run in contact, mid-circle.  Reads some of the law's and the backend's
+    private parts (a benchmark, not an API): a part that is not there is left out."""
+    import mujoco as mj
+
+    law = v.law
+    m = v.measurements[len(v.measurements) * 3 // 4]
+    t = float(m[0])
+    n = law.n_joints
+    state = law.initial_state(m[1:1 + n].copy(), np.zeros(n))
+    q, w = m[1:1 + n].copy(), np.full(n, 0.1)
+    raw = m[law.layout.wrench_slice].copy()
+    rows = [("law.step(state, m), the whole step", lambda: law.step(state, m), "laws")]
+    try:
+        from forcekit.multibody import model_acceleration
+        from forcekit.multibody._trajectory import acceleration_of
+
+        model = law._model
+        kin, wp, obs, traj = model.kin, model.wrench, law.observer, law.trajectory
+        ws = state[law._wrench_offset:law._wrench_offset + int(wp.state_size)].copy()
+        os_ = state[law._velocity_offset:law._velocity_offset + 3 * n].copy()
+        rows += [
+            ("  model copy: ArmKinematics.update(q, w)", lambda: kin.update(q, w), "arm"),
+            ("  WrenchProcessing.process", lambda: wp.process(ws, raw, kin.sensor_rotation), "wrench"),
+            ("  trajectory position, velocity, acceleration",
+             lambda: (traj.position(t), traj.velocity(t), acceleration_of(traj, t)), "laws"),
+            ("  observer correct + model_acceleration + drive",
+             lambda: (obs.correct(os_, q), obs.drive(os_, model_acceleration(
+                 kin.mass_matrix, kin.bias, q, kin.jacobian, raw, model.damping, w))), "laws"),
+            ("  np.all(np.isfinite(x)) x 4 (q, w, raw, f)",
+             lambda: [np.all(np.isfinite(x)) for x in (q, w, raw, raw)], "laws"),
+        ]
+    except (AttributeError, ImportError):
+        pass
+    backend = v.make()
+    backend.start(v.Ts, 10 ** 6)
+    mm = np.full(law.layout.size, np.nan)
+    tau = np.asarray(v.torques[len(v.torques) * 3 // 4])
+    rows.append(("MujocoArm.write + read (no contact: the start pose)",
+                 lambda: (backend.write(tau), backend.read(mm)), "arm"))
+    data, model_ = getattr(backend, "_data", None), getattr(backend, "_model", None)
+    if data is not None:
+        rows.append(("  mujoco.mj_step x 2 (one period)",
+                     lambda: (mj.mj_step(model_, data), mj.mj_step(model_, data)), "mujoco"))
+    if hasattr(backend, "_record"):
+        rows.append(("  MujocoArm._record (the per-cycle records)", backend._record, "arm"))
+    a3, b3 = np.array([1.0, 2.0, 3.0]), np.array([3.0, 2.0, 1.0])
+    rows.append(("  np.cross of two 3-vectors (once per pen-board contact in _record)",
+                 lambda: np.cross(a3, b3), "arm"))
+    table = Table("part", "us (floor)", "share of a 2 ms period", "in the files of",
+                  title="4. where a cycle's time goes (each part alone, best of 7 x 1000 calls)")
+    for name, fn, owner in rows:
+        us = _best_us(fn)
+        table.add_row(name, f"{us:.1f}", f"{us * 1e-6 / v.Ts:.1%}", owner)
+    console.print(table)
+
+
 # --- the tables --------------------------------------------------------------------------
 def interleaved(fns: dict, rounds: int) -> dict[str, np.ndarray]:
     """Wall times of each variant over ``rounds`` rounds, the order rotated every round."""
@@ -314,6 +385,7 @@ def main() -> None:
     steps_table.add_row("forcekit's whole cycle (run_loop / periods)", f"{cycle * 1e6:.1f}", "-",
                         f"{cycle / v.Ts:.1%}", "100%")
     console.print(steps_table)
+    parts_table(v)
     peak = python_peak(v.forcekit)
     load = os.getloadavg()
     console.print(f"Peak Python allocations of one {args.seconds:g} s forcekit run (tracemalloc): "

@@ -363,6 +363,8 @@ class Supervisor:
             return [values]
         if len(values) != self.n_joints:
             raise ParameterError(f"{what}: {len(values)} values; expected {self.n_joints}, one per joint")
+        if type(values) is list:            # the loop's own lists of floats (from tolist())
+            return values
         if isinstance(values, np.ndarray):
             return values.tolist()          # Python floats, at C speed
         return list(map(float, values))
@@ -387,10 +389,10 @@ class Supervisor:
         else:
             qs = self._joint_values("positions", position)
             fs = self._joint_values("forces", force)
-            finite = all(math.isfinite(x) for x in qs) and all(math.isfinite(x) for x in fs)
+            finite = all(map(math.isfinite, qs)) and all(map(math.isfinite, fs))
         if wrench is not None:
             ws = wrench.tolist()
-            finite = finite and all(math.isfinite(x) for x in ws)
+            finite = finite and all(map(math.isfinite, ws))
         if not (fresh and finite):
             lim = self.limits
             self.dropout = 1 if not fresh else 2
