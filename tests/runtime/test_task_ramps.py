@@ -136,7 +136,6 @@ def arm_runs(tmp_path_factory):
     ramped 1 -> 2 at 0.5 s over 0.2 s (100 cycles), and the same change as a step."""
     from forcekit.multibody import CartesianImpedance, Hold, MujocoArm, Whiteboard, irb2000_arm
     from forcekit.runtime import SafetyLimits
-    from forcekit.studies._circle_setup import inverse_kinematics
 
     board = Whiteboard()
     arm = irb2000_arm(board=board)
@@ -146,7 +145,7 @@ def arm_runs(tmp_path_factory):
     surface = np.asarray(board.surface_point)
     law = CartesianImpedance(arm, trajectory=Hold(surface + depth * d), K_N_per_m=ARM_K_N_PER_M,
                              D_Ns_per_m=(120.0, 30.0, 120.0))
-    q0 = inverse_kinematics(arm.kinematics(), surface, arm.home)
+    q0 = arm.kinematics().solve_position(surface, arm.home)         # the pen on the board
     log = tmp_path_factory.mktemp("arm") / "arm.fklog"
     out = []
     for ramp, path in (("0.2s", log), ("0s", None)):
