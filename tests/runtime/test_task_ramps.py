@@ -144,7 +144,9 @@ def arm_runs(tmp_path_factory):
     depth = 5.0 * (Kn + k) / (Kn * k)
     surface = np.asarray(board.surface_point)
     law = CartesianImpedance(arm, trajectory=Hold(surface + depth * d), K_N_per_m=ARM_K_N_PER_M,
-                             D_Ns_per_m=(120.0, 30.0, 120.0))
+                             D_Ns_per_m=(120.0, 30.0, 120.0), force_gain=1.0)
+    # force feedback (5.3) divides the joints' Coulomb friction's share of the force by 1 + Kc:
+    # without it the pen sticks ~9 % short of (5.6), within the friction band
     q0 = arm.kinematics().solve_position(surface, arm.home)         # the pen on the board
     log = tmp_path_factory.mktemp("arm") / "arm.fklog"
     out = []
