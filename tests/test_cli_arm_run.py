@@ -22,11 +22,13 @@ def test_the_circle_study_runs_under_the_runtime_with_the_simulated_clock(tmp_pa
     r = invoke("run", STUDY, "--clock", "simulated", "--duration", "2", "--json")
     assert r.exit_code == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["status"] == "completed" and doc["cycles"] == 1000 and doc["Ts"] == 0.002
-    # the supervisor has the arm's torque limits and --force-limit's default on the wrench
     from forcekit.studies import load_scenario
 
-    arm = load_scenario(STUDY).runs[0].controller.arm
+    law = load_scenario(STUDY).runs[0].controller
+    assert doc["status"] == "completed" and doc["Ts"] == law.Ts
+    assert doc["cycles"] == round(2.0 / law.Ts)
+    # the supervisor has the arm's torque limits and --force-limit's default on the wrench
+    arm = law.arm
     assert doc["meta"]["limits"]["torque"] == list(arm.torque_limits)
     assert doc["meta"]["limits"]["wrench_force"] == 100.0
     final = doc["final"]
