@@ -44,6 +44,12 @@ __all__ = ["MujocoArm"]
 _SERVO_HZ, _SERVO_ZETA = 15.0, 0.8     # the position servo of command_mode="position"
 
 
+
+def _cross(a, b) -> np.ndarray:
+    """The cross product of two 3-vectors (``np.cross`` costs ~20 us a call: it is in every
+    physics step)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
 class MujocoArm(RobotBackend):
     """The arm of an :class:`Arm` (and its board), stepped by MuJoCo.
 
@@ -212,7 +218,7 @@ class MujocoArm(RobotBackend):
                 f = c.frame.reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
                 f = f if g2 == self._plate else -f            # on the board: the tool exerts it
                 wrench[:3] += f
-                wrench[3:] += np.cross(c.pos - site, f)
+                wrench[3:] += _cross(c.pos - site, f)
         self._FN[k], self._CW[k] = normal, wrench
         self._B[k] = data.qpos[self._board_q] if self._board_q >= 0 else 0.0
 
@@ -246,8 +252,10 @@ class MujocoArm(RobotBackend):
         # would; a joint-space force (qfrc_applied) would bypass the sensor
         f, t = self._push
         b = self._site_body
+        if not (f.any() or t.any() or data.xfrc_applied[b].any()):
+            return                                     # nothing pushes, nothing to clear
         data.xfrc_applied[b, :3] = f
-        data.xfrc_applied[b, 3:] = t + np.cross(data.site_xpos[self._site] - data.xipos[b], f)
+        data.xfrc_applied[b, 3:] = t + _cross(data.site_xpos[self._site] - data.xipos[b], f)
 
     def write(self, command) -> None:
         data = self._started()
