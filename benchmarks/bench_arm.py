@@ -2,7 +2,8 @@
 
 The case is the thesis' circle on the tilted whiteboard (``circle-hybrid-5deg``): the
 three-joint irb2000-shaped arm at a 1 ms physics step, hybrid force/position control
-with the joint observer at Ts = 2 ms, 5 N along the board's normal.  When the study is
+with the joint observer at the study's Ts = 5 ms (``--Ts`` for another rate), 5 N along the
+board's normal.  When the study is
 registered its run spec is used as it is (``spec.controller``, ``spec.backend()``: the
 very objects ``forcekit run circle-hybrid-5deg`` runs), otherwise the same case is built
 from ``forcekit.multibody``.
@@ -33,6 +34,7 @@ Run:  PYTHONPATH=src python benchmarks/bench_arm.py [--seconds 4] [--rounds 7] [
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import cProfile
 import datetime
 import os
@@ -300,7 +302,7 @@ def parts_table(v: Variants) -> None:
     a3, b3 = np.array([1.0, 2.0, 3.0]), np.array([3.0, 2.0, 1.0])
     rows.append(("  np.cross of two 3-vectors (once per pen-board contact in _record)",
                  lambda: np.cross(a3, b3), "arm"))
-    table = Table("part", "us (floor)", "share of a 2 ms period", "in the files of",
+    table = Table("part", "us (floor)", "share of a period", "in the files of",
                   title="4. where a cycle's time goes (each part alone, best of 7 x 1000 calls)")
     for name, fn, owner in rows:
         us = _best_us(fn)
@@ -339,8 +341,13 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
     ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
     ap.add_argument("--profile", action="store_true", help="print where a forcekit run's time goes")
+    ap.add_argument("--Ts", type=float, default=None,
+                    help="controller period (s); default the study's (5 ms, the thesis' rate)")
     args = ap.parse_args()
     label, law, make, arm = case()
+    if args.Ts is not None:                  # the same law at another rate (a whole number of physics steps)
+        law = dataclasses.replace(law, Ts=args.Ts)
+        label += f", Ts = {args.Ts * 1e3:g} ms"
     header(label)
     t = time.perf_counter()
     v = Variants(law, make, arm, args.seconds)
