@@ -66,6 +66,8 @@ def test_the_listed_studies_are_the_registered_ones():
         study = getattr(importlib.import_module(module, "forcekit.studies"), factory)()
         assert (study.name, study.title, study.source) == (name, title, source)
         assert (listed[name].title, listed[name].source, listed[name].kind) == (title, source, "study")
+        # the commands listed without loading are the study's own
+        assert listed[name].commands == tuple(getattr(study, "commands", ("reproduce",))), name
         assert load_scenario(name).name == name
     assert listed["fig5.4"].kind == "file" and listed["fig5.4"].load().name == "fig5.4"
 

@@ -55,8 +55,10 @@ __all__ = [
 class _Study:
     """Registers a study by name, title and source; builds it from its module when loaded."""
 
-    def __init__(self, module: str, factory: str, title: str, source: str) -> None:
+    def __init__(self, module: str, factory: str, title: str, source: str,
+                 commands: tuple[str, ...] = ("reproduce",)) -> None:
         self.module, self.factory, self.title, self.source = module, factory, title, source
+        self.commands = commands
 
     def __call__(self) -> Any:
         return getattr(importlib.import_module(self.module, __name__), self.factory)()
@@ -167,15 +169,16 @@ STUDIES: dict[str, tuple[str, str, str, str]] = {
                            ("parallel", "parallel force/position control"))
        for _tilt in (0, 5, 10)},
 }
+#: the studies that take more than `forcekit reproduce`, listed so without loading them
+#: (tests/test_cli_startup.py checks them against each study's own ``commands``)
+STUDY_COMMANDS: dict[str, tuple[str, ...]] = {
+    **{name: ("reproduce", "simulate", "run") for name in STUDIES if name.startswith("circle-")},
+    **{name: ("reproduce", "simulate") for name in ("arm-gravity-hold", "arm-push", "arm-one-axis",
+                                                   "arm-observers", "arm-tool-gravity")},
+}
 for _name, (_module, _factory, _title, _source) in STUDIES.items():
-    register_scenario(_name, _Study(_module, _factory, _title, _source), replace=True)
-# the circle studies also take `forcekit simulate` and `forcekit run`: listed so without loading them
-for _name, (_module, _factory, _title, _source) in STUDIES.items():
-    if _name.startswith("circle-"):
-        _circle = _Study(_module, _factory, _title, _source)
-        _circle.commands = ("reproduce", "simulate", "run")
-        register_scenario(_name, _circle, replace=True)
-
+    register_scenario(_name, _Study(_module, _factory, _title, _source,
+                                    STUDY_COMMANDS.get(_name, ("reproduce",))), replace=True)
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
