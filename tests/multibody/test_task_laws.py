@@ -250,3 +250,32 @@ def test_task_inertia_is_exact_away_from_singularities_and_bounded_at_one(free_a
     L = task_inertia(singular, M)
     assert np.all(np.isfinite(L)) and np.allclose(L, L.T)
     assert np.abs(L).max() < 1e6
+
+
+def _task_inertia_by_eigenvalues(J, M, damping=0.05):
+    # the rule of task_inertia, always through the eigenvalues of J J^T (no shortcut)
+    A = J @ np.linalg.solve(M, J.T)
+    A = 0.5 * (A + A.T)
+    s2 = np.linalg.eigvalsh(J @ J.T)
+    t = 2.0 * damping
+    s_min, s_max = math.sqrt(max(s2[0], 0.0)), math.sqrt(max(s2[-1], 0.0))
+    if s_max <= 0.0:
+        return np.zeros_like(A)
+    if s_min < t:
+        lam2 = damping ** 2 * (1.0 - (s_min / t) ** 2)
+        A = A + (np.linalg.eigvalsh(A)[-1] * lam2 / s_max ** 2) * np.eye(A.shape[0])
+    return np.linalg.inv(A)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_task_inertia_shortcut_is_the_eigenvalue_rule_bit_for_bit(seed):
+    from forcekit.multibody import task_inertia
+
+    rng = np.random.default_rng(seed)
+    # regular, near-singular and singular Jacobians (a row scaled towards zero)
+    J = 3.0 * np.eye(3) + rng.normal(size=(3, 3))
+    if seed % 2:
+        J[2] *= 10.0 ** -rng.uniform(0, 4)
+    B = rng.normal(size=(3, 3))
+    M = B @ B.T + 0.1 * np.eye(3)
+    assert np.array_equal(task_inertia(J, M), _task_inertia_by_eigenvalues(J, M))

@@ -128,6 +128,17 @@ def _pinv(J: np.ndarray, damping: float) -> np.ndarray:
     return damped_pinv(J, damping=damping)
 
 
+def _clearly_regular(G: np.ndarray, floor: float) -> bool:
+    """True when the 3x3 positive semi-definite ``G``'s smallest eigenvalue is provably at
+    least ``floor``: ``l_min = det / (l_mid l_max) >= det / trace^2`` (each eigenvalue is at
+    most the trace), a few multiplications where ``eigvalsh`` costs ~20 us."""
+    a, b, c = G[0, 0], G[0, 1], G[0, 2]
+    e, f, i = G[1, 1], G[1, 2], G[2, 2]
+    det = a * (e * i - f * f) - b * (b * i - f * c) + c * (b * f - e * c)
+    trace = a + e + i
+    return trace > 0.0 and det >= floor * trace * trace * (1.0 + 1e-9)   # a margin for rounding
+
+
 def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndarray:
     """The task-space inertia ``Lambda = (J M^-1 J^T)^-1`` (Khatib 1987), damped near singularities.
 
@@ -141,9 +152,15 @@ def task_inertia(J: np.ndarray, M: np.ndarray, damping: float = 0.05) -> np.ndar
     """
     A = J @ np.linalg.solve(M, J.T)
     A = 0.5 * (A + A.T)
-    # the singular values of J from the (small, symmetric) J J^T: cheaper than an SVD
-    s2 = np.linalg.eigvalsh(J @ J.T)
     threshold = 2.0 * damping
+    G = J @ J.T
+    if G.shape == (3, 3) and _clearly_regular(G, threshold ** 2):
+        try:
+            return np.linalg.inv(A)          # the exact branch below, without the eigenvalues
+        except np.linalg.LinAlgError:
+            pass
+    # the singular values of J from the (small, symmetric) J J^T: cheaper than an SVD
+    s2 = np.linalg.eigvalsh(G)
     s_min, s_max = math.sqrt(max(float(s2[0]), 0.0)), math.sqrt(max(float(s2[-1]), 0.0))
     if s_max <= 0.0:
         return np.zeros_like(A)
