@@ -3,7 +3,9 @@
 A :class:`World` (the plant, contact, surface, friction, sensors, external
 force, physics step and initial state) and a controller make a run:
 :func:`simulate`, :func:`simulate_batch`, or the runtime's simulated joint, which
-steps the same :func:`prepare`-d run with :class:`PlantStepper`.
+steps the same :func:`prepare`-d run with :class:`PlantStepper`.  :func:`plan` prepares
+a compiled run once (:class:`Plan`, ``.run()``); :func:`simulate` keeps the plans of
+its recent calls, so a repeated call pays little more than the compiled loop.
 
 The names below load on first use (PEP 562), so that importing the package
 does not compile the kernels.  Scenarios and studies are in :mod:`forcekit.studies`.
@@ -22,10 +24,12 @@ _LAZY = {
     "World": "._world", "as_world": "._world",
     "prepare": "._simulator", "PlantStepper": "._stepper",
     "sample_count": "._plan", "substeps": "._plan",
+    "plan": "._setup", "Plan": "._setup", "clear_plan_cache": "._setup",
 }
 
 __all__ = ["simulate", "replay", "SimulationResult", "simulate_batch", "BatchResult", "STATUS_NAMES",
-           "World", "as_world", "prepare", "PlantStepper", "sample_count", "substeps"]
+           "World", "as_world", "prepare", "PlantStepper", "sample_count", "substeps",
+           "plan", "Plan", "clear_plan_cache"]
 
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

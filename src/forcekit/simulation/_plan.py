@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
 
 from .._core.errors import SamplingError
 
-__all__ = ["mode_matrices", "friction_modes", "discretise", "substeps", "sample_count"]
+__all__ = ["mode_matrices", "friction_modes", "discretise", "step_matrices", "substeps", "sample_count"]
 
 
 def mode_matrices(A, B, B_load, k, damping, lever_arm):
@@ -68,6 +69,57 @@ def discretise(Maug, h, n):
     """(Phi, Gam) for every stacked augmented generator, exact at step h."""
     T = expm(Maug * h)
     return np.ascontiguousarray(T[..., :n, :n]), np.ascontiguousarray(T[..., :n, n:])
+
+
+@dataclass(frozen=True)
+class StepMatrices:
+    """The exact internal-step matrices of one plant, contact, friction and step h (read-only)."""
+
+    Am: np.ndarray
+    E: np.ndarray
+    Maug: np.ndarray
+    Phi: np.ndarray
+    Gam: np.ndarray
+    Phi_stick: np.ndarray | None
+    Gam_stick: np.ndarray | None
+    Maug_stick: np.ndarray | None
+    hold_row: np.ndarray | None
+
+
+def step_matrices(A, B, B_load, k, damping, lever_arm, viscous, h) -> StepMatrices:
+    """:func:`mode_matrices`, :func:`friction_modes` and :func:`discretise`, computed once per value.
+
+    Keyed by the exact bits of every input (the plant's arrays and the scalars; ``viscous``
+    None without friction), so that an equal plant at an equal step reuses the matrix
+    exponentials and any change, even of one bit, computes them anew.  The arrays are
+    read-only and shared: copy them before handing them to code that may write.
+    """
+    A, B, B_load = (np.ascontiguousarray(a, dtype=float) for a in (A, B, B_load))
+    scalars = np.array([k, damping, lever_arm, 0.0 if viscous is None else viscous, h], dtype=float)
+    key = (A.shape, A.tobytes(), B.shape, B.tobytes(), B_load.shape, B_load.tobytes(),
+           viscous is None, scalars.tobytes())
+    return _step_matrices(key)
+
+
+@lru_cache(maxsize=64)   # a few plants x contacts x steps; each entry is a few hundred bytes
+def _step_matrices(key) -> StepMatrices:
+    a_shape, a_bytes, b_shape, b_bytes, l_shape, l_bytes, no_friction, scalar_bytes = key
+    A = np.frombuffer(a_bytes).reshape(a_shape)
+    B, B_load = np.frombuffer(b_bytes).reshape(b_shape), np.frombuffer(l_bytes).reshape(l_shape)
+    k, damping, lever_arm, viscous, h = np.frombuffer(scalar_bytes).tolist()
+    n = A.shape[0]
+    Am, E = mode_matrices(A, B, B_load, k, damping, lever_arm)
+    stick, hold_row = (None, None, None), None
+    if not no_friction:
+        Am, Ms, hold_row = friction_modes(Am, E, viscous)
+        stick = (*discretise(Ms, h, n), Ms)
+    Maug = augmented(Am, E)
+    Phi, Gam = discretise(Maug, h, n)
+    out = StepMatrices(Am, E, Maug, Phi, Gam, *stick, hold_row)
+    for value in vars(out).values():
+        if value is not None:
+            value.setflags(write=False)
+    return out
 
 
 def substeps(Ts: float, dt: float | None) -> tuple[int, float]:

@@ -61,6 +61,20 @@ class SimulationResult:
                      "reference", "surface", "events"):
             object.__setattr__(self, name, frozen(getattr(self, name), float))
 
+    @classmethod
+    def _owned(cls, **fields: Any) -> SimulationResult:
+        """A result of float64 arrays the caller hands over (no one else holds them writable).
+
+        They are made read-only in place instead of copied; arrays already read-only may
+        be shared between results (a plan's time grid), as neither can change.
+        """
+        obj = cls.__new__(cls)
+        for name, value in fields.items():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(obj, name, value)
+        return obj
+
     # --- named views ------------------------------------------------------
     @property
     def motor_position(self) -> np.ndarray:

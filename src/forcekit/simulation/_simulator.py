@@ -24,12 +24,14 @@ from .._core import validate as v
 from .._core.errors import DivergenceError, ParameterError
 from ..control import Controller, SignalLayout, put_joint, put_time, put_true_state
 from ..control.kernels import kernel_arguments
-from ..models import ContactSpring, ForceSensor, JointFriction, PlantConversion, PositionSensor, SensorModel
-from ..signals import Signal, as_signal, describe
+from ..models import (ContactSpring, ForceSensor, JointFriction, PlantConversion, PositionSensor, SensorModel,
+                      TwoMassJoint)
+from ..signals import Constant, Signal, Sinusoid, Steps, as_signal, describe
 from . import _kernel
 from .._core.budget import check_run_size
-from ._plan import Grid, augmented, discretise, friction_modes, mode_matrices, sample_count, substeps
+from ._plan import Grid, sample_count, step_matrices, substeps
 from ._result import SimulationResult
+from ._setup import cached_plan
 from ._stepper import PlantStepper
 from ._world import SignalLike, World, as_world
 
@@ -125,13 +127,14 @@ def prepare(world: World, Ts: float, *, duration: float, uses_true_state: bool =
     A, B, B_load = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     n = A.shape[0]
     x0 = np.zeros(n) if world.x0 is None else np.array(world.x0, dtype=float)
-    Am, E = mode_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.lever_arm)
+    # the matrix exponentials, once per plant, contact, friction and step (copied: the run is the caller's)
+    mats = step_matrices(A, B, B_load, contact_used.k, contact_used.damping, contact_used.lever_arm,
+                         None if friction is None else friction.viscous, h)
+    Am, E, Maug, Phi, Gam = (np.array(a) for a in (mats.Am, mats.E, mats.Maug, mats.Phi, mats.Gam))
     stick, hold_row = None, None
     if friction is not None:
-        Am, Ms, hold_row = friction_modes(Am, E, friction.viscous)
-        stick = (*discretise(Ms, h, n), Ms)
-    Maug = augmented(Am, E)
-    Phi, Gam = discretise(Maug, h, n)
+        stick = tuple(np.array(a) for a in (mats.Phi_stick, mats.Gam_stick, mats.Maug_stick))
+        hold_row = np.array(mats.hold_row)
     t_int, t_smp = grid.t_internal, grid.t_samples
     xc = _sampled(surface, t_int, "surface")
     xcd = _sampled(surface, t_int, "surface", deriv=True)
@@ -182,9 +185,49 @@ class _NotGiven:
 
 _NOT_GIVEN: Any = _NotGiven()
 def world_of(world_or_model, keywords: dict[str, Any], where: str) -> World:
-    """The World of a call: given, or built from the model and the keywords passed."""
+    """The World of a call: given, or built from the model and the keywords passed.
+
+    The older form's World is built once per plant and keywords of immutable values
+    (the same objects, or equal numbers), so that its repeated calls find their plan.
+    """
     given = {name: value for name, value in keywords.items() if value is not _NOT_GIVEN}
-    return as_world(world_or_model, given, where=where)
+    if type(world_or_model) is not TwoMassJoint:
+        return as_world(world_or_model, given, where=where)
+    try:
+        key = (id(world_or_model), *((name, _keyword_key(value)) for name, value in given.items()))
+    except TypeError:
+        return as_world(world_or_model, given, where=where)
+    hit = _WORLDS.get(key)
+    if hit is not None and hit[0] is world_or_model and all(
+            hit[1].get(name) is value or type(value) in _BY_VALUE for name, value in given.items()):
+        return hit[2]
+    world = as_world(world_or_model, given, where=where)
+    # the plant and keyword objects are held so that their ids are not reused while kept
+    _WORLDS[key] = (world_or_model, given, world)
+    if len(_WORLDS) > _WORLD_CACHE_SIZE:
+        del _WORLDS[next(iter(_WORLDS))]
+    return world
+
+
+_WORLD_CACHE_SIZE = 32
+_WORLDS: dict[tuple, tuple] = {}
+_NUMBERS = (float, int, bool, type(None))
+_BY_VALUE = (*_NUMBERS, tuple)   # keyed by value (tuples: of numbers only)
+_FROZEN_KEYWORDS = (ContactSpring, JointFriction, PositionSensor, ForceSensor, Constant, Steps, Sinusoid)
+
+
+def _keyword_key(value):
+    """Numbers by value (with their type, and -0.0 apart from 0.0), frozen values by identity."""
+    t = type(value)
+    if t is float:
+        return (t, value, math.copysign(1.0, value))
+    if t in _NUMBERS:
+        return (t, value)
+    if t in _FROZEN_KEYWORDS:
+        return (t, id(value))
+    if t is tuple and all(type(x) in _NUMBERS for x in value):
+        return (t, tuple(_keyword_key(x) for x in value))
+    raise TypeError("not cached")
 
 
 def simulate(world, controller, *, duration: float, reference: SignalLike = 0.0,
@@ -257,22 +300,18 @@ def simulate(world, controller, *, duration: float, reference: SignalLike = 0.0,
     world = world_of(world, dict(contact=contact, surface=surface, friction=friction,
                                  position_sensor=position_sensor, force_sensor=force_sensor,
                                  external_force=external_force, dt=dt, x0=x0), "simulate")
+    if engine == "compiled" and type(max_events) is int and max_events >= 0:
+        # set-up paid once: the plan of these (immutable) inputs, built or found
+        found = cached_plan(world, controller, duration, reference, torque_limit, divergence_limit,
+                            allow_true_state)
+        if found is not None:
+            return found.run(max_events=max_events, meta=meta)
     run = prepare(world, getattr(controller, "Ts", None), duration=duration,
                   uses_true_state=bool(getattr(controller, "uses_true_state", False)),
                   reference=reference, torque_limit=torque_limit,
                   divergence_limit=divergence_limit, allow_true_state=allow_true_state)
     if engine == "compiled":
-        if not getattr(controller, "has_kernel", False):
-            raise ParameterError(
-                f"controller = {type(controller).__name__}: the compiled engine takes laws with a "
-                "registered kernel (forcekit.control.register_kernel); use engine='python' for your own"
-            )
-        custom = [n for n, s in (("position_sensor", run.position_sensor), ("force_sensor", run.force_sensor))
-                  if type(s) not in (PositionSensor, ForceSensor)]
-        if custom:
-            raise ParameterError(
-                f"{custom[0]}: the compiled engine takes the built-in sensor models; "
-                "use engine='python' for your own")
+        check_compiled(controller, run)
         out = _run_compiled(run, controller, max_events)
     elif engine == "python":
         out = _run_python(run, controller, max_events)
@@ -287,6 +326,21 @@ def simulate(world, controller, *, duration: float, reference: SignalLike = 0.0,
         reference=np.broadcast_to(run.ref, t.shape), surface=np.broadcast_to(xc_s, t.shape),
         events=out["events"], Ts=g.Ts, meta=_meta(run, meta),
     )
+
+
+def check_compiled(controller, run: _Run) -> None:
+    """ParameterError unless the compiled engine can run this controller and these sensors."""
+    if not getattr(controller, "has_kernel", False):
+        raise ParameterError(
+            f"controller = {type(controller).__name__}: the compiled engine takes laws with a "
+            "registered kernel (forcekit.control.register_kernel); use engine='python' for your own"
+        )
+    custom = [n for n, s in (("position_sensor", run.position_sensor), ("force_sensor", run.force_sensor))
+              if type(s) not in (PositionSensor, ForceSensor)]
+    if custom:
+        raise ParameterError(
+            f"{custom[0]}: the compiled engine takes the built-in sensor models; "
+            "use engine='python' for your own")
 
 
 def _meta(run: _Run, meta: dict[str, Any] | None) -> dict[str, Any]:

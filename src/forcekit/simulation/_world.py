@@ -123,7 +123,7 @@ class World:
             sensor = getattr(self, name)
             if sensor is None:
                 object.__setattr__(self, name, default())
-            elif not isinstance(sensor, SensorModel):
+            elif type(sensor) is not default and not isinstance(sensor, SensorModel):  # Protocol check: ~9 us
                 raise ParameterError(f"World.{name} = {sensor!r}: expected a sensor model "
                                      "(with start(Ts, n)), e.g. a PositionSensor or ForceSensor")
         object.__setattr__(self, "external_force", as_signal("external_force", self.external_force))
