@@ -9,7 +9,10 @@ control (5.4) with K = 5, D = 1, Kc = 0.02, Ti = 2, |u| <= 0.6 Nm; one-sided
 contact spring (5.1), k = 5 N/rad, load torque 0.006 F on the arm (the scenarios' lever); surface at
 7 rad, reference 10 rad; Ts = 5 ms, 5 s = 1000 controller steps).
 
-Run:  PYTHONPATH=src python benchmarks/bench_simulator.py [--skip-cold]
+Section 4 times the per-call cost of ``simulate()`` of a short (0.5 s) run: the median of
+1,000 calls timed one by one (interleaved with the kernel alone), with the load average.
+
+Run:  PYTHONPATH=src python benchmarks/bench_simulator.py [--skip-cold] [--only-setup]
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import argparse
 import dataclasses
 import datetime
 import os
+import time
 
 # One BLAS thread unless the caller chose otherwise (set before numpy/scipy load
 # OpenBLAS).  The matrices here are 4x4 to 7x7: a second BLAS thread buys nothing,
@@ -330,16 +334,109 @@ def bench_friction():
                   "bisection on the exact solution (compiled) or brentq (python)\n")
 
 
+def _per_call_medians(cases, calls: int, rounds: int = 10):
+    """Median seconds per call of each case, over ``calls`` calls timed one by one, interleaved.
+
+    Each round runs every case ``calls // rounds`` times in turn, so that a burst of load
+    on the shared machine falls on all of them alike.
+    """
+    times = {label: [] for label, _ in cases}
+    per_round = calls // rounds
+    clock = time.perf_counter
+    for _ in range(rounds):
+        for label, call in cases:
+            out = times[label]
+            for _ in range(per_round):
+                t0 = clock()
+                call()
+                out.append(clock() - t0)
+    return {label: float(np.median(t)) for label, t in times.items()}
+
+
+def bench_setup():
+    """Section 4: the per-call cost of simulate() of a short (0.5 s) run, beside the kernel alone."""
+    from forcekit.simulation import World, clear_plan_cache, plan, prepare
+    from forcekit.simulation import _kernel, _simulator
+
+    duration = 0.5
+    world = World(MODEL, contact=CONTACT, surface=XC)
+    short = dict(duration=duration, reference=XR)
+    first = simulate(world, CTRL, **short)
+    compiled = plan(world, CTRL, **short)
+    compiled.run()
+    # the kernel alone: the compiled loop on prepared arrays, through numba's dispatcher
+    run = prepare(world, TS, duration=duration, reference=XR)
+    captured = []
+    real_core = _kernel.run_core
+    # (the loop writes the final plant and controller states back: keep the starting ones)
+    _kernel.run_core = lambda *a: captured.append((a, a[3].copy(), a[13].copy())) or real_core(*a)
+    try:
+        _simulator._run_compiled(run, CTRL, 10_000)
+    finally:
+        _kernel.run_core = real_core
+    args, x0, cs = list(captured[0][0]), captured[0][1], captured[0][2]
+
+    def kernel_alone():
+        args[3][:], args[13][:] = x0, cs   # the same start every call (it writes both back)
+        real_core(*args)
+
+    entry = compiled._entry   # the overload the plan resolved (None: it keeps dispatching)
+
+    def kernel_resolved():
+        args[3][:], args[13][:] = x0, cs
+        (entry or real_core)(*args)
+
+    def uncached():   # the plain path: no plan, no World and no step-matrix cache
+        clear_plan_cache()
+        _simulator._WORLDS.clear()
+        return simulate(MODEL, CTRL, contact=CONTACT, surface=XC, **short)
+
+    cases = [("simulate(world, ctrl, duration=0.5, reference=10)", lambda: simulate(world, CTRL, **short)),
+             ("simulate(model, ctrl, contact=..., surface=7, ...)",
+              lambda: simulate(MODEL, CTRL, contact=CONTACT, surface=XC, **short)),
+             ("plan(world, ctrl, ...).run()", compiled.run),
+             ("kernel alone (run_core, dispatcher)", kernel_alone),
+             ("kernel alone (run_core, resolved overload)", kernel_resolved),
+             ("uncached set-up + run (the old per-call path)", uncached)]
+    for _, call in cases:
+        call()
+    load0 = os.getloadavg()
+    med = _per_call_medians(cases, 1000)
+    load1 = os.getloadavg()
+    same = all(np.array_equal(getattr(first, f), getattr(simulate(world, CTRL, **short), f), equal_nan=True)
+               for f in ("x", "u", "force", "events"))
+    n = round(duration / TS)
+    t_kernel = med["kernel alone (run_core, dispatcher)"]
+    table = Table(title=f"4. Per-call cost of simulate() of a {duration} s run ({n} controller steps, one "
+                        "located contact switch): median of 1,000 calls after the first")
+    for col in ("call", "µs/call", "vs kernel alone", "target"):
+        table.add_column(col, justify="left" if col == "call" else "right")
+    for label, t in med.items():
+        target = "< 80 µs" if label.startswith("simulate(") else ""
+        table.add_row(label, f"{1e6 * t:.1f}", f"{t / t_kernel:.2f}x", target)
+    console.print(table)
+    console.print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after "
+                  f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}; cached result == first call bit for bit: "
+                  f"{same}")
+    console.print("The plan resolves the kernel's compiled overload once, so a cached call skips numba's "
+                  "per-argument type dispatch (37 arguments) that the kernel-alone line still pays.\n")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--skip-cold", action="store_true",
                     help="skip the compile time with an empty numba cache (a ~15 s subprocess)")
+    ap.add_argument("--only-setup", action="store_true", help="run section 4 (per-call set-up) only")
     args = ap.parse_args()
     header()
+    if args.only_setup:
+        bench_setup()
+        return
     warm_up(cold=not args.skip_cold)
     bench_single()
     bench_batch()
     bench_friction()
+    bench_setup()
 
 
 if __name__ == "__main__":

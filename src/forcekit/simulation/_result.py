@@ -69,10 +69,10 @@ class SimulationResult:
         be shared between results (a plan's time grid), as neither can change.
         """
         obj = cls.__new__(cls)
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
+        for value in fields.values():
+            if isinstance(value, np.ndarray) and value.flags.writeable:
                 value.setflags(write=False)
-            object.__setattr__(obj, name, value)
+        obj.__dict__.update(fields)   # what object.__setattr__ does for each field, at once
         return obj
 
     # --- named views ------------------------------------------------------
