@@ -135,3 +135,27 @@ def test_the_caches_are_bounded():
     long = simulate(world, CTRL, duration=0.005 * 45_000, reference=10.0)
     assert all(entry[1].nbytes <= _setup._MAX_PLAN_BYTES for entry in _setup._PLANS.values())
     assert not any(p.run_data.grid.n_samples == long.t.size - 1 for _, p in _setup._PLANS.values())
+
+
+def test_one_plan_runs_in_several_threads_at_once():
+    import threading
+
+    world = World(MODEL, contact=CONTACT, surface=7.0)
+    first = simulate(world, CTRL, **CASE)
+    results, errors = [], []
+
+    def work():
+        try:
+            for _ in range(20):
+                results.append(simulate(world, CTRL, **CASE))
+        except Exception as exc:   # reported below, not lost in the thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert not errors and len(results) == 60
+    for r in results:
+        assert_bit_identical(first, r)

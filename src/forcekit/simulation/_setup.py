@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from collections import OrderedDict
 from typing import Any
 
@@ -157,13 +158,15 @@ def plan(world: World, controller, *, duration: float, reference=0.0, torque_lim
 # --- the cache of simulate() ---------------------------------------------------
 
 _PLANS: OrderedDict[tuple, tuple[tuple, Plan]] = OrderedDict()
+_LOCK = threading.Lock()   # runs may come from several threads (studies, the runtime)
 
 
 def clear_plan_cache() -> None:
     """Forget every cached plan (and the step matrices)."""
     from ._plan import _step_matrices
 
-    _PLANS.clear()
+    with _LOCK:
+        _PLANS.clear()
     _step_matrices.cache_clear()
 
 
@@ -182,22 +185,24 @@ def cached_plan(world: World, controller, duration, reference, torque_limit, div
                _number_key(torque_limit), _number_key(divergence_limit), _number_key(allow_true_state))
     except _Uncacheable:
         return None
-    hit = _PLANS.get(key)
-    if hit is not None:
-        held, found = hit
-        if held[0] is world and held[1] is controller and (
-                held[2] is reference or type(reference) in _SCALARS):
-            _PLANS.move_to_end(key)
-            return found
+    with _LOCK:
+        hit = _PLANS.get(key)
+        if hit is not None:
+            held, found = hit
+            if held[0] is world and held[1] is controller and (
+                    held[2] is reference or type(reference) in _SCALARS):
+                _PLANS.move_to_end(key)
+                return found
     if not (_cacheable_world(world) and _cacheable_law(controller)):
         return None
     built = plan(world, controller, duration=duration, reference=reference, torque_limit=torque_limit,
                  divergence_limit=divergence_limit, allow_true_state=allow_true_state)
     if built.nbytes <= _MAX_PLAN_BYTES:
         # the key's objects are held so that their ids cannot be reused while the entry lives
-        _PLANS[key] = ((world, controller, reference), built)
-        if len(_PLANS) > _CACHE_SIZE:
-            _PLANS.popitem(last=False)
+        with _LOCK:
+            _PLANS[key] = ((world, controller, reference), built)
+            while len(_PLANS) > _CACHE_SIZE:
+                _PLANS.popitem(last=False)
     return built
 
 

@@ -15,6 +15,7 @@ C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -203,14 +204,16 @@ def world_of(world_or_model, keywords: dict[str, Any], where: str) -> World:
         return hit[2]
     world = as_world(world_or_model, given, where=where)
     # the plant and keyword objects are held so that their ids are not reused while kept
-    _WORLDS[key] = (world_or_model, given, world)
-    if len(_WORLDS) > _WORLD_CACHE_SIZE:
-        del _WORLDS[next(iter(_WORLDS))]
+    with _WORLDS_LOCK:
+        _WORLDS[key] = (world_or_model, given, world)
+        while len(_WORLDS) > _WORLD_CACHE_SIZE:
+            del _WORLDS[next(iter(_WORLDS))]
     return world
 
 
 _WORLD_CACHE_SIZE = 32
 _WORLDS: dict[tuple, tuple] = {}
+_WORLDS_LOCK = threading.Lock()
 _NUMBERS = (float, int, bool, type(None))
 _BY_VALUE = (*_NUMBERS, tuple)   # keyed by value (tuples: of numbers only)
 _FROZEN_KEYWORDS = (ContactSpring, JointFriction, PositionSensor, ForceSensor, Constant, Steps, Sinusoid)
