@@ -61,6 +61,20 @@ class SimulationResult:
                      "reference", "surface", "events"):
             object.__setattr__(self, name, frozen(getattr(self, name), float))
 
+    @classmethod
+    def _owned(cls, **fields: Any) -> SimulationResult:
+        """A result of float64 arrays the caller hands over (no one else holds them writable).
+
+        They are made read-only in place instead of copied; arrays already read-only may
+        be shared between results (a plan's time grid), as neither can change.
+        """
+        obj = cls.__new__(cls)
+        for value in fields.values():
+            if isinstance(value, np.ndarray) and value.flags.writeable:
+                value.setflags(write=False)
+        obj.__dict__.update(fields)   # what object.__setattr__ does for each field, at once
+        return obj
+
     # --- named views ------------------------------------------------------
     @property
     def motor_position(self) -> np.ndarray:
