@@ -84,6 +84,39 @@ def test_asymmetric_form_is_the_symmetric_one_reparameterised(synthetic):
     assert asym.params_["M"] == pytest.approx(sym.params_["M"], rel=1e-12)
 
 
+def per_channel_observation(data, cutoff_hz, q, asymmetric, trim):
+    """The parallel filtering as written before the stacked call: one decimate per channel."""
+    from scipy import signal
+
+    force, pos, Ts = np.asarray(data.u, float).ravel(), np.asarray(data.y, float).ravel(), data.Ts
+    b, a = signal.butter(4, cutoff_hz / (0.5 / Ts))
+    qf = signal.filtfilt(b, a, pos)
+    qd, qdd = np.empty_like(qf), np.empty_like(qf)
+    qd[1:-1] = (qf[2:] - qf[:-2]) / (2 * Ts)
+    qdd[1:-1] = (qf[2:] - 2 * qf[1:-1] + qf[:-2]) / Ts ** 2
+    qd[0], qd[-1], qdd[0], qdd[-1] = qd[1], qd[-2], qdd[1], qdd[-2]
+    cols = ([qdd, qd, (qd > 0).astype(float), -(qd < 0).astype(float)] if asymmetric
+            else [qdd, qd, np.sign(qd), np.ones_like(qd)])
+    W, y = np.column_stack(cols), force
+    if q > 1:
+        W = np.column_stack([signal.decimate(c, q, ftype="iir", zero_phase=True) for c in W.T])
+        y = signal.decimate(force, q, ftype="iir", zero_phase=True)
+    return W[trim:-trim], y[trim:-trim]
+
+
+@pytest.mark.parametrize("asymmetric, q", [(False, None), (True, None), (False, 3), (False, 1)])
+def test_stacked_decimation_is_the_per_channel_one_bit_for_bit(synthetic, asymmetric, q):
+    est = RigidJointIDIM(decimate=q, asymmetric=asymmetric)
+    W, y, info = est.observation(synthetic)
+    W_ref, y_ref = per_channel_observation(synthetic, info["cutoff_hz"], info["decimate"],
+                                           asymmetric, info["trim"])
+    assert W.flags.c_contiguous and W.shape == W_ref.shape and y.shape == y_ref.shape
+    assert np.array_equal(W, W_ref) and np.array_equal(y, y_ref)
+    fitted = est.fit(synthetic)
+    theta_ref = np.linalg.lstsq(W_ref, y_ref, rcond=None)[0]
+    assert np.array_equal(np.array([fitted.params_[n] for n in fitted.param_names_]), theta_ref)
+
+
 def test_exact_integration_against_a_fine_step_reference():
     # open loop (kp = kv = 0): the pulses alone drive the joint, with sticking phases
     model = RigidJointModel(M=2.0, Fv=1.5, Fc_pos=0.8, Fc_neg=1.1, offset=0.2)

@@ -256,12 +256,14 @@ class RigidJointIDIM(Estimator):
             cols = [qdd, qd, (qd > 0).astype(float), -(qd < 0).astype(float)]
         else:
             cols = [qdd, qd, np.sign(qd), np.ones_like(qd)]
-        W = np.column_stack(cols)
-        y = force
         if q > 1:
-            W = np.column_stack([signal.decimate(c, q, ftype="iir", zero_phase=True) for c in W.T])
-            y = signal.decimate(force, q, ftype="iir", zero_phase=True)
-        W, y = W[trim:-trim], y[trim:-trim]
+            # one stacked call: decimate designs its Chebyshev filter and zero-phase set-up
+            # once for all the channels (each row is filtered exactly as on its own)
+            Z = signal.decimate(np.stack(cols + [force]), q, ftype="iir", zero_phase=True,
+                                axis=-1)
+            W, y = np.ascontiguousarray(Z[:-1, trim:-trim].T), Z[-1, trim:-trim]
+        else:
+            W, y = np.column_stack(cols)[trim:-trim], force[trim:-trim]
         info = {"cutoff_hz": fc, "decimate": q, "trim": trim, "position": qf, "velocity": qd,
                 "acceleration": qdd}
         return W, y, info
