@@ -17,7 +17,7 @@ Cases (Henriksson 2000, sec. 4.2-4.4 and Appendix B; Janot et al. 2019):
 * IDIM-LS of the EMPS rigid joint (DATA_EMPS.mat, 24841 samples at 1 kHz) and
   of shortened and decimated records.
 
-Run:  PYTHONPATH=src python benchmarks/bench_identification.py [--skip-cold]
+Run:  PYTHONPATH=src python benchmarks/bench_identification.py [--skip-cold] [--dlsim]
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import platform
+import time
 from pathlib import Path
 
 import numba
@@ -75,6 +76,30 @@ def header():
                   f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     console.print(f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
                   f"numba {numba.__version__}, forcekit {getattr(forcekit, '__version__', '?')}\n")
+
+
+def load_now():
+    """The 1-minute load average now (printed with every line: the machine is shared)."""
+    return f"{os.getloadavg()[0]:.2f}"
+
+
+def machine_line():
+    """The machine and the load, printed under every table."""
+    return (f"machine: {os.cpu_count()} cores ({len(os.sched_getaffinity(0))} usable), {cpu_name()}; "
+            f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())} at the end of the table")
+
+
+def interleaved(fns, rounds):
+    """Median wall time (s) and last result of each of ``fns`` (name -> callable), called in
+    turn round after round (the order rotating), so a burst of load meets every line alike."""
+    names = list(fns)
+    times, out = {n: [] for n in names}, {}
+    for r in range(rounds):
+        for n in names[r % len(names):] + names[:r % len(names)]:
+            t0 = time.perf_counter()
+            out[n] = fns[n]()
+            times[n].append(time.perf_counter() - t0)
+    return {n: (float(np.median(times[n])), out[n]) for n in names}
 
 
 def new_table(title, columns):
@@ -148,8 +173,18 @@ def armax_jacobian(theta, y0, Phi, n_ab):
     return J
 
 
+#: forcekit's ARMAX stops when the relative decrease of V = sum e^2 that a full Gauss-Newton
+#: step predicts, g^T (J^T J)^-1 g / V, is below ``tol``. MINPACK's ftol test is the same
+#: quantity (its predicted relative reduction of the sum of squares, the Gauss-Newton one
+#: as the damping vanishes, together with the actual one): ftol = forcekit's tol, and the
+#: x and gradient tests, which forcekit does not have, at 1e-15 (MINPACK needs them > eps).
+ARMAX_FTOL = ARMAX(*ARMAX_ORDERS).tol
+ARMAX_OFF = 1e-15
+
+
 def armax_scipy(data, analytic=False, orders=ARMAX_ORDERS):
-    """ARMAX by scipy.optimize.least_squares (MINPACK Levenberg-Marquardt) from the ARX start.
+    """ARMAX by scipy.optimize.least_squares (MINPACK Levenberg-Marquardt) from the ARX start,
+    at forcekit's stopping rule (``ARMAX_FTOL``).
 
     Returns (theta, V = sum e^2, number of residual evaluations).
     """
@@ -159,7 +194,7 @@ def armax_scipy(data, analytic=False, orders=ARMAX_ORDERS):
     theta0 = np.concatenate([theta_arx, np.zeros(nc)])
     res = optimize.least_squares(armax_errors, theta0, jac=armax_jacobian if analytic else "2-point",
                                  args=(y0, Phi, na + nb), method="lm", x_scale="jac",
-                                 ftol=1e-10, xtol=1e-10, gtol=1e-10)
+                                 ftol=ARMAX_FTOL, xtol=ARMAX_OFF, gtol=ARMAX_OFF)
     return res.x, 2 * res.cost, res.nfev
 
 
@@ -228,14 +263,25 @@ def pem_scipy(data, start, output):
 
 # --- baseline: IDIM-LS ------------------------------------------------------------------
 
-def idim_unfiltered(data):
-    """Least squares on the raw regressor [qdd, qd, sign(qd), 1] by central differences of the
-    measured position (no filtering, no decimation): a lower bound on the work of IDIM-LS."""
-    f, q, Ts = np.asarray(data.u, float).ravel(), np.asarray(data.y, float).ravel(), data.Ts
-    qd = (q[2:] - q[:-2]) / (2 * Ts)
-    qdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / Ts**2
-    W = np.column_stack([qdd, qd, np.sign(qd), np.ones_like(qd)])
-    return np.linalg.lstsq(W, f[1:-1], rcond=None)[0]
+def idim_scipy(data, cutoff_hz=100.0):
+    """The same IDIM-LS estimate written directly in SciPy, as a capable user would: the position
+    through a 4th-order zero-phase Butterworth at ``cutoff_hz``, central differences, the force
+    and the 4 columns [qdd, qd, sign(qd), 1] decimated in ONE stacked ``scipy.signal.decimate``
+    (by floor(fs / cutoff_hz), ends trimmed by 4 cut-off periods), ONE ``lstsq``.
+    Only the estimate: none of forcekit's checks, condition numbers or covariance."""
+    f, p, Ts = np.asarray(data.u, float).ravel(), np.asarray(data.y, float).ravel(), data.Ts
+    q = int(np.floor(1.0 / (Ts * cutoff_hz)))
+    b, a = signal.butter(4, cutoff_hz * 2 * Ts)
+    pf = signal.filtfilt(b, a, p)
+    v, acc = np.empty_like(pf), np.empty_like(pf)
+    v[1:-1] = (pf[2:] - pf[:-2]) / (2 * Ts)
+    acc[1:-1] = (pf[2:] - 2 * pf[1:-1] + pf[:-2]) / Ts**2
+    v[0], v[-1], acc[0], acc[-1] = v[1], v[-2], acc[1], acc[-2]
+    Z = signal.decimate(np.stack([acc, v, np.sign(v), np.ones_like(v), f]), q, ftype="iir",
+                        zero_phase=True, axis=-1)
+    trim = int(np.ceil(4.0 / (cutoff_hz * Ts * q)))
+    Z = Z[:, trim:-trim]
+    return np.linalg.lstsq(Z[:4].T, Z[4], rcond=None)[0]
 
 
 # --- warm-up ----------------------------------------------------------------------------
@@ -267,6 +313,8 @@ def warm_up(cold, armax_data, pem_data, emps):
     # the baselines' first calls (scipy's own lazy imports), not reported
     armax_scipy(armax_data[n_a])
     pem_scipy(pem_data[n_p], initial_model(pem_data[n_p]), output_lfilter)
+    if emps is not None:
+        idim_scipy(emps)
     if cold:
         imp, armax_first, pem_first = cold_run(_COLD_SNIPPET)
         rows += [("imports in a fresh interpreter (numpy, scipy, numba, forcekit, rich)", imp),
@@ -286,13 +334,12 @@ def bench_armax(sets):
         f"1. ARMAX {list(ARMAX_ORDERS)} at 10 ms: forcekit ARMAX.fit vs scipy least_squares "
         "('lm', ARX start) on the same prediction errors",
         ["N", "forcekit ms", "iters", "lm 2-point ms", "forcekit is", "nfev", "lm analytic ms",
-         "forcekit is ", "nfev ", "max|dtheta|", "V_lm/V_fk - 1"])
+         "forcekit is ", "nfev ", "max|dtheta|", "V_lm/V_fk - 1", "load"])
     t_fk, t_fd, t_an = [], [], []
     for N, data in sets.items():
-        reps = 5 if N <= 5000 else 3
-        tf, m = best_of(lambda: armax_forcekit(data), reps)
-        td, (th_d, V_d, nf_d) = best_of(lambda: armax_scipy(data), reps)
-        ta, (th_a, V_a, nf_a) = best_of(lambda: armax_scipy(data, analytic=True), reps)
+        r = interleaved({"fk": lambda: armax_forcekit(data), "fd": lambda: armax_scipy(data),
+                         "an": lambda: armax_scipy(data, analytic=True)}, 9 if N <= 5000 else 5)
+        (tf, m), (td, (th_d, V_d, nf_d)), (ta, (th_a, V_a, nf_a)) = r["fk"], r["fd"], r["an"]
         y0, Phi = _armax_problem(data)
         V_fk = float(np.sum(armax_errors(m.params_, y0, Phi, ARMAX_ORDERS[0] + ARMAX_ORDERS[1]) ** 2))
         dth = max(np.max(np.abs(th_d - m.params_)), np.max(np.abs(th_a - m.params_)))
@@ -300,11 +347,15 @@ def bench_armax(sets):
         t_fk.append(tf), t_fd.append(td), t_an.append(ta)
         table.add_row(f"{N}", f"{1e3 * tf:.1f}", f"{m.n_iter_}", f"{1e3 * td:.1f}",
                       ratio_text(td, tf), f"{nf_d}", f"{1e3 * ta:.1f}", ratio_text(ta, tf),
-                      f"{nf_a}", f"{dth:.1e}", f"{dV:+.1e}")
+                      f"{nf_a}", f"{dth:.1e}", f"{dV:+.1e}", load_now())
     sizes = list(sets)
     table.add_row("slope", f"{slope(sizes, t_fk):.2f}", "", f"{slope(sizes, t_fd):.2f}", "", "",
-                  f"{slope(sizes, t_an):.2f}", "", "", "", "")
+                  f"{slope(sizes, t_an):.2f}", "", "", "", "", "")
     console.print(table)
+    console.print(machine_line())
+    console.print(f"Times: medians of interleaved rounds (9 up to N = 5000, then 5). Both lm lines "
+                  f"stop by forcekit's rule: ftol = {ARMAX_FTOL:g} (forcekit's ARMAX tol: the relative "
+                  f"decrease of V a Gauss-Newton step predicts), xtol = gtol = {ARMAX_OFF:g} (off).")
     d = sets[ARMAX_HEADLINE]
     console.print(f"slope: exponent p of time ~ N^p fitted over N = {sizes[0]}..{sizes[-1]}. "
                   f"max|dtheta|: largest difference of [a1..a4, b1, b2, c1, c2] between a baseline and "
@@ -319,34 +370,47 @@ def bench_armax(sets):
 
 # --- 2. grey-box PEM --------------------------------------------------------------------
 
-def bench_pem(sets):
-    """TwoMassPEM (output error, physical) against least_squares with scipy's sampling."""
+def bench_pem(sets, naive=False):
+    """TwoMassPEM (output error, physical) against least_squares with scipy's sampling and
+    lfilter (the fair baseline); with ``naive``, also dlsim (a Python loop over the samples)."""
+    cols = ["N", "fk, own start ms", "fk ms", "nfev", "c2d+lfilter ms", "forcekit is", "nfev ",
+            "max rel dp", "V_b/V_fk - 1"]
+    if naive:
+        cols[7:7] = ["extra: c2d+dlsim ms", "forcekit is ", "nfev  "]
     table = new_table(
         "2. Grey-box PEM at 5 ms (J1, J2, k, d, D1, D2, output error): forcekit TwoMassPEM.fit vs "
-        "least_squares ('trf', 2-point) with cont2discrete + dlsim or lfilter",
-        ["N", "fk, own start ms", "fk ms", "nfev", "c2d+dlsim ms", "forcekit is", "nfev ",
-         "c2d+lfilter ms", "forcekit is ", "nfev  ", "max rel dp", "V_b/V_fk - 1"])
+        "least_squares ('trf', 2-point) with cont2discrete + lfilter" +
+        (" (and, extra, + dlsim)" if naive else ""), cols + ["load"])
     t_def, t_fk, t_dl, t_lf = [], [], [], []
     for N, data in sets.items():
         start = initial_model(data)                      # the same start for every line
-        reps, reps_dl = (5, 3) if N <= 5000 else (3, 1)
-        t0, _ = best_of(lambda: TwoMassPEM().fit(data), reps)
-        tf, m = best_of(lambda: TwoMassPEM(initial=start).fit(data), reps)
-        tl, (p_l, V_l, nf_l) = best_of(lambda: pem_scipy(data, start, output_lfilter), reps)
-        td, (p_d, V_d, nf_d) = best_of(lambda: pem_scipy(data, start, output_dlsim), reps_dl)
+        r = interleaved({"own": lambda: TwoMassPEM().fit(data),
+                         "fk": lambda: TwoMassPEM(initial=start).fit(data),
+                         "lf": lambda: pem_scipy(data, start, output_lfilter)},
+                        9 if N <= 5000 else 5)
+        (t0, _), (tf, m), (tl, (p_l, V_l, nf_l)) = r["own"], r["fk"], r["lf"]
         p_fk = np.array([m.params_[n] for n in PHYSICAL])
         V_fk = 2 * m.cost_
-        rel = np.maximum(np.abs(p_d / p_fk - 1), np.abs(p_l / p_fk - 1))
-        dp = f"{rel.max():.1e} ({PHYSICAL[int(np.argmax(rel))]})"
-        dV = min(V_d, V_l) / V_fk - 1
-        t_def.append(t0), t_fk.append(tf), t_dl.append(td), t_lf.append(tl)
-        table.add_row(f"{N}", f"{1e3 * t0:.1f}", f"{1e3 * tf:.1f}", f"{m.nfev_}",
-                      f"{1e3 * td:.0f}", ratio_text(td, tf), f"{nf_d}", f"{1e3 * tl:.1f}",
-                      ratio_text(tl, tf), f"{nf_l}", dp, f"{dV:+.1e}")
+        rel, V_b = np.abs(p_l / p_fk - 1), V_l
+        row = [f"{N}", f"{1e3 * t0:.1f}", f"{1e3 * tf:.1f}", f"{m.nfev_}", f"{1e3 * tl:.1f}",
+               ratio_text(tl, tf), f"{nf_l}"]
+        if naive:
+            td, (p_d, V_d, nf_d) = best_of(lambda: pem_scipy(data, start, output_dlsim),
+                                           3 if N <= 5000 else 1)
+            rel, V_b = np.maximum(rel, np.abs(p_d / p_fk - 1)), min(V_b, V_d)
+            row += [f"{1e3 * td:.0f}", ratio_text(td, tf), f"{nf_d}"]
+            t_dl.append(td)
+        t_def.append(t0), t_fk.append(tf), t_lf.append(tl)
+        table.add_row(*row, f"{rel.max():.1e} ({PHYSICAL[int(np.argmax(rel))]})",
+                      f"{V_b / V_fk - 1:+.1e}", load_now())
     sizes = list(sets)
-    table.add_row("slope", f"{slope(sizes, t_def):.2f}", f"{slope(sizes, t_fk):.2f}", "",
-                  f"{slope(sizes, t_dl):.2f}", "", "", f"{slope(sizes, t_lf):.2f}", "", "", "", "")
+    row = ["slope", f"{slope(sizes, t_def):.2f}", f"{slope(sizes, t_fk):.2f}", "",
+           f"{slope(sizes, t_lf):.2f}", "", ""]
+    if naive:
+        row += [f"{slope(sizes, t_dl):.2f}", "", ""]
+    table.add_row(*row, "", "", "")
     console.print(table)
+    console.print(machine_line())
     d = sets[PEM_HEADLINE]
     start = initial_model(d)
     m = TwoMassPEM(initial=start).fit(d)
@@ -355,9 +419,12 @@ def bench_pem(sets):
                   "start from that estimate, computed outside the timing. forcekit's fit also "
                   "computes a central-difference Jacobian and the structural null space for the "
                   "covariance; the baselines take sigma^2 (J^T J)^+ from the optimiser's last Jacobian.")
-    console.print("max rel dp: largest relative difference of a physical parameter between a baseline "
-                  "and forcekit (and which); V: sum of squared output errors at the optimum. The "
-                  "c2d+dlsim baseline is timed once (best of 3 up to N = 5000).")
+    console.print("Times: medians of interleaved rounds (9 up to N = 5000, then 5). max rel dp: largest "
+                  "relative difference of a physical parameter between a baseline and forcekit (and "
+                  "which); V: sum of squared output errors at the optimum. Every line runs "
+                  "least_squares at tolerances 1e-10, forcekit's TwoMassPEM tol." +
+                  (" The extra c2d+dlsim line (a Python loop over the samples, not a fair "
+                   "baseline) is the best of 3 up to N = 5000, then of 1." if naive else ""))
     true = np.array([getattr(JOINT.physical(), n) for n in PHYSICAL])
     fitted = np.array([m.params_[n] for n in PHYSICAL])
     first = np.array([getattr(start.physical(), n) for n in PHYSICAL])
@@ -365,8 +432,7 @@ def bench_pem(sets):
                   f"{np.max(np.abs(fitted / true - 1)):.1e} (start {np.max(np.abs(first / true - 1)):.1e})")
     console.print(f"py peak MiB at N = {PEM_HEADLINE}: forcekit (own start) "
                   f"{python_peak(lambda: TwoMassPEM().fit(d)):.2f}, forcekit "
-                  f"{python_peak(lambda: TwoMassPEM(initial=start).fit(d)):.2f}, c2d+dlsim "
-                  f"{python_peak(lambda: pem_scipy(d, start, output_dlsim)):.2f}, c2d+lfilter "
+                  f"{python_peak(lambda: TwoMassPEM(initial=start).fit(d)):.2f}, c2d+lfilter "
                   f"{python_peak(lambda: pem_scipy(d, start, output_lfilter)):.2f}")
     console.print(f"process peak RSS so far: {rss_mib():.0f} MiB\n")
     bench_pem_evaluation(sets)
@@ -377,74 +443,88 @@ def bench_pem_evaluation(sets):
     """The cost of one residual evaluation: the exactly sampled model's output for N samples."""
     table = new_table(
         "2b. One model output (one residual evaluation) of the true joint, N samples at 5 ms",
-        ["N", "forcekit µs", "c2d+dlsim µs", "forcekit is", "c2d+lfilter µs", "forcekit is ",
-         "max|dy| dlsim", "max|dy| lfilter"])
+        ["N", "forcekit µs", "c2d+lfilter µs", "forcekit is", "max|dy| lfilter",
+         "extra: c2d+dlsim µs", "forcekit is ", "max|dy| dlsim", "load"])
     theta = JOINT.theta
     p = np.array([getattr(JOINT.physical(), n) for n in PHYSICAL])
     t_fk, t_dl, t_lf = [], [], []
     for N, data in sets.items():
         u = np.asarray(data.u, float).ravel()
-        tf, y_fk = best_of(lambda: simulate_two_mass(theta, TS_DATA, u), 50)
-        td, y_dl = best_of(lambda: output_dlsim(p, u, TS_DATA), 5)
-        tl, y_lf = best_of(lambda: output_lfilter(p, u, TS_DATA), 50)
+        r = interleaved({"fk": lambda: simulate_two_mass(theta, TS_DATA, u),
+                         "lf": lambda: output_lfilter(p, u, TS_DATA)}, 51)
+        (tf, y_fk), (tl, y_lf) = r["fk"], r["lf"]
+        td, y_dl = interleaved({"dl": lambda: output_dlsim(p, u, TS_DATA)}, 5)["dl"]
         t_fk.append(tf), t_dl.append(td), t_lf.append(tl)
-        table.add_row(f"{N}", f"{1e6 * tf:.0f}", f"{1e6 * td:.0f}", ratio_text(td, tf),
-                      f"{1e6 * tl:.0f}", ratio_text(tl, tf), f"{np.max(np.abs(y_dl - y_fk)):.1e}",
-                      f"{np.max(np.abs(y_lf - y_fk)):.1e}")
+        table.add_row(f"{N}", f"{1e6 * tf:.0f}", f"{1e6 * tl:.0f}", ratio_text(tl, tf),
+                      f"{np.max(np.abs(y_lf - y_fk)):.1e}", f"{1e6 * td:.0f}", ratio_text(td, tf),
+                      f"{np.max(np.abs(y_dl - y_fk)):.1e}", load_now())
     sizes = list(sets)
-    table.add_row("slope", f"{slope(sizes, t_fk):.2f}", f"{slope(sizes, t_dl):.2f}", "",
-                  f"{slope(sizes, t_lf):.2f}", "", "", "")
+    table.add_row("slope", f"{slope(sizes, t_fk):.2f}", f"{slope(sizes, t_lf):.2f}", "", "",
+                  f"{slope(sizes, t_dl):.2f}", "", "", "")
     console.print(table)
+    console.print(machine_line())
     console.print("forcekit: simulate_two_mass (compiled 5x5 matrix exponential, ss2tf, lfilter), what "
-                  "TwoMassPEM evaluates per residual; c2d: scipy.signal.cont2discrete (scipy.linalg.expm). "
-                  "max|dy|: largest difference of the motor angle (rad) from forcekit's.\n")
+                  "TwoMassPEM evaluates per residual; c2d: scipy.signal.cont2discrete (scipy.linalg.expm); "
+                  "+lfilter: ss2tf and lfilter, the fair baseline; extra +dlsim: scipy.signal.dlsim, a "
+                  "Python loop over the samples, for scale only. Medians of 51 interleaved rounds (dlsim: "
+                  "5). max|dy|: largest difference of the motor angle (rad) from forcekit's.\n")
 
 
 # --- 3. IDIM-LS -------------------------------------------------------------------------
 
 def bench_idim(emps):
-    """RigidJointIDIM on EMPS (full, shortened, decimated) against lstsq on the raw regressor."""
+    """RigidJointIDIM on EMPS (full, shortened, decimated) against the same estimate in SciPy."""
     full, sets = emps
     table = new_table(
         "3. IDIM-LS of the EMPS joint (symmetric Coulomb), 1 kHz: forcekit RigidJointIDIM.fit vs "
-        "numpy.linalg.lstsq on the unfiltered regressor",
-        ["record", "N", "fc / q", "rows", "forcekit ms", "obs. ms", "lstsq raw ms",
-         "forcekit is", "M", "Fv", "Fc", "offset", "raw vs fk"])
-    n_short, t_short, t_full, raw = [], [], None, {}
+        "the same estimate written directly in SciPy (one stacked decimate, one lstsq)",
+        ["record", "N", "fc / q", "rows", "forcekit ms", "obs. ms", "scipy direct ms",
+         "forcekit is", "M", "Fv", "Fc", "offset", "direct vs fk", "load"])
+    n_short, t_short, t_full, t_full_direct = [], [], None, None
     for label, data, settings in sets:
         make = lambda: RigidJointIDIM(**settings)  # noqa: E731
-        tf, m = best_of(lambda: make().fit(data), 20)
-        to, _ = best_of(lambda: make().observation(data), 20)
-        tl, th = best_of(lambda: idim_unfiltered(data), 20)
+        r = interleaved({"fk": lambda: make().fit(data), "obs": lambda: make().observation(data),
+                         "direct": lambda: idim_scipy(data)}, 31)
+        (tf, m), (to, _), (tl, th) = r["fk"], r["obs"], r["direct"]
         p = m.params_
         fk = np.array([p[n] for n in m.param_names_])
-        rel = np.abs(th / fk - 1)
+        if np.array_equal(th, fk):
+            same = "identical"
+        else:
+            rel = np.abs(th / fk - 1)
+            same = f"{rel.max():.1e} ({m.param_names_[int(np.argmax(rel))]})"
         table.add_row(label, f"{data.N}", f"{m.cutoff_hz_:g} Hz / {m.decimate_}", f"{m.n_rows_}",
-                      f"{1e3 * tf:.2f}",
-                      f"{1e3 * to:.2f}", f"{1e3 * tl:.2f}", ratio_text(tl, tf),
+                      f"{1e3 * tf:.2f}", f"{1e3 * to:.2f}", f"{1e3 * tl:.2f}", ratio_text(tl, tf),
                       f"{p['M']:.2f}", f"{p['Fv']:.1f}", f"{p['Fc']:.2f}", f"{p['offset']:.2f}",
-                      f"{rel.max():.1e} ({m.param_names_[int(np.argmax(rel))]})")
-        raw[label] = th
+                      same, load_now())
         if not settings:
             n_short.append(data.N), t_short.append(tf)
             if data is full:
-                t_full = tf
+                t_full, t_full_direct = tf, tl
     table.add_row("slope (rows 1-4)", "", "", "", f"{slope(n_short, t_short):.2f}", "", "", "",
-                  "", "", "", "", "")
+                  "", "", "", "", "", "")
     console.print(table)
-    th = raw["full record"]
-    console.print("obs. ms: RigidJointIDIM.observation alone (filtering, differences, decimation of the "
-                  "force and the 4 columns). M, Fv, Fc, offset: forcekit's estimate (kg, N s/m, N, N); "
-                  "raw vs fk: largest relative difference of the unfiltered least squares from it "
-                  "(noise in the twice-differentiated position: a lower bound on the work, not the same "
-                  f"estimate; full record: M {th[0]:.2f}, Fv {th[1]:.1f}, Fc {th[2]:.2f}, "
-                  f"offset {th[3]:.2f}). The shortest usable record is about a quarter of the data (the first "
-                  "3000 samples hold no velocity reversal: rank-deficient). Decimated records keep the "
-                  "100 Hz cut-off (bandwidth_hz=20).")
+    console.print(machine_line())
+    console.print("Times: medians of 31 interleaved rounds. obs. ms: RigidJointIDIM.observation alone "
+                  "(filtering, differences, one stacked decimation of the force and the 4 columns). "
+                  "M, Fv, Fc, offset: forcekit's estimate (kg, N s/m, N, N). scipy direct: the same "
+                  "estimate written directly in SciPy (idim_scipy: filtfilt, central differences, one "
+                  "stacked decimate, one lstsq), without forcekit's input checks, condition numbers and "
+                  "covariance; direct vs fk: 'identical' (bit for bit) or the largest relative difference. The "
+                  "shortest usable record is about a quarter of the data (the first 3000 samples hold "
+                  "no velocity reversal: rank-deficient). Decimated records keep the 100 Hz cut-off "
+                  "(bandwidth_hz=20).")
+    console.print(f"full record: forcekit / scipy direct = {t_full / t_full_direct:.2f} "
+                  f"(target <= 1.2), load {load_now()}")
+    global IDIM_RATIO
+    IDIM_RATIO = t_full / t_full_direct
     console.print(f"py peak MiB, full record: forcekit {python_peak(lambda: RigidJointIDIM().fit(full)):.2f}, "
-                  f"lstsq raw {python_peak(lambda: idim_unfiltered(full)):.2f}")
+                  f"scipy direct {python_peak(lambda: idim_scipy(full)):.2f}")
     console.print(f"process peak RSS so far: {rss_mib():.0f} MiB\n")
     return t_full
+
+
+IDIM_RATIO = None   # forcekit / scipy direct on the full EMPS record, set by bench_idim
 
 
 def targets(t_armax, t_pem, t_idim):
@@ -458,7 +538,11 @@ def targets(t_armax, t_pem, t_idim):
         else:
             table.add_row(name, f"< {target:g} s", f"{t:.4f} s",
                           f"{target / t:.0f}x under" if t < target else "over")
+    if IDIM_RATIO is not None:
+        table.add_row("IDIM-LS, EMPS: forcekit / the same estimate in SciPy", "<= 1.2",
+                      f"{IDIM_RATIO:.2f}", "met" if IDIM_RATIO <= 1.2 else "missed")
     console.print(table)
+    console.print(machine_line())
 
 
 def main():
@@ -466,6 +550,9 @@ def main():
     ap.add_argument("--skip-cold", action="store_true",
                     help="skip the imports and compile time in a fresh interpreter with an empty "
                          "numba cache (a subprocess of a few seconds)")
+    ap.add_argument("--dlsim", action="store_true",
+                    help="add the naive grey-box PEM line with scipy.signal.dlsim (a Python loop over "
+                         "the samples; not a fair baseline, about a minute)")
     args = ap.parse_args()
     header()
     armax_data, pem_data = armax_sets(), pem_sets()
@@ -474,7 +561,7 @@ def main():
         console.print(f"{EMPS} not found: the IDIM-LS section is skipped.\n")
     warm_up(not args.skip_cold, armax_data, pem_data, None if emps is None else emps[0])
     t_armax = bench_armax(armax_data)
-    t_pem = bench_pem(pem_data)
+    t_pem = bench_pem(pem_data, naive=args.dlsim)
     t_idim = bench_idim(emps) if emps is not None else None
     targets(t_armax, t_pem, t_idim)
 
