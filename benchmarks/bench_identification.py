@@ -18,6 +18,7 @@ Cases (Henriksson 2000, sec. 4.2-4.4 and Appendix B; Janot et al. 2019):
   of shortened and decimated records.
 
 Run:  PYTHONPATH=src python benchmarks/bench_identification.py [--skip-cold] [--dlsim]
+      [--thirdparty] [--thirdparty-python /path/to/other/env/bin/python]
 """
 
 from __future__ import annotations
@@ -368,6 +369,73 @@ def bench_armax(sets):
     return t_fk[i]
 
 
+def bench_thirdparty(sets, python=None):
+    """ARMAX [4 2 2 1] at N = ARMAX_HEADLINE by SIPPY and SysIdentPy (_thirdparty_identification):
+    in this process when they import here, else with ``python``, an interpreter of a separate
+    environment that has them; skipped (with the reason) otherwise."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    import _thirdparty_identification as tp
+
+    N = ARMAX_HEADLINE
+    data = sets[N]
+    u, y = np.asarray(data.u, float).ravel(), np.asarray(data.y, float).ravel()
+    rounds = 3
+    t_fk, m = interleaved({"fk": lambda: armax_forcekit(data)}, 9)["fk"]
+    if tp.available():
+        where, results = "this process", tp.run(u, y, rounds)
+    elif python:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "armax.npz")
+            np.savez(path, **{f"u{N}": u, f"y{N}": y})
+            proc = subprocess.run([python, tp.__file__, path, str(N), str(rounds)],
+                                  capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            console.print(f"1b. third-party ARMAX: {python} failed: {proc.stderr.strip()[-300:]}\n")
+            return
+        where = f"a separate environment ({python})"
+        results = json.loads(proc.stdout.strip().splitlines()[-1])   # the packages print warnings
+        t_after, _ = interleaved({"fk": lambda: armax_forcekit(data)}, 9)["fk"]
+        t_fk = 0.5 * (t_fk + t_after)
+    else:
+        console.print("1b. third-party ARMAX skipped: neither sippy_unipi nor sysidentpy imports here "
+                      "(SysIdentPy 0.9 pins numpy <= 2.3.5); give --thirdparty-python with the "
+                      "interpreter of an environment that has them.\n")
+        return
+    if not results:
+        console.print(f"1b. third-party ARMAX skipped: no package imports in {where}.\n")
+        return
+    table = new_table(f"1b. ARMAX {list(ARMAX_ORDERS)}, N = {N}: third-party packages, run in {where}",
+                      ["package", "estimator", "ms", "rounds", "forcekit ms", "forcekit is",
+                       "max|d a,b|", "max|d c|", "V/V_fk - 1", "load"])
+    y0, Phi = _armax_problem(data)
+    n_ab = ARMAX_ORDERS[0] + ARMAX_ORDERS[1]
+    V_fk = float(np.sum(armax_errors(m.params_, y0, Phi, n_ab) ** 2))
+    for r in results:
+        th = np.array([np.nan if x is None else x for x in r["theta"]])
+        d_ab = np.max(np.abs(th[:n_ab] - m.params_[:n_ab]))
+        has_c = bool(np.all(np.isfinite(th[n_ab:])))
+        stable_c = has_c and bool(np.all(np.abs(np.roots(np.r_[1.0, th[n_ab:]])) < 1))
+        V = float(np.sum(armax_errors(th, y0, Phi, n_ab) ** 2)) if stable_c else np.nan
+        table.add_row(f"{r['package']} {r['version']}", r["estimator"], f"{1e3 * r['t']:.0f}",
+                      f"{r['rounds']}", f"{1e3 * t_fk:.1f}", ratio_text(r["t"], t_fk),
+                      f"{d_ab:.1e}",
+                      f"{np.max(np.abs(th[n_ab:] - m.params_[n_ab:])):.1e}" if has_c else "-",
+                      f"{V / V_fk - 1:+.1e}" if stable_c else ("unstable C" if has_c else "-"),
+                      load_now())
+    console.print(table)
+    console.print(machine_line())
+    numpy_tp = results[0].get("numpy", "?")
+    console.print(f"Third-party times: medians of {rounds} calls (the OPT fit: 1) after a first call on "
+                  f"500 samples, numpy {numpy_tp} there; forcekit: the median of 9 ARMAX fits in this "
+                  "process" + (" before and 9 after (their mean)" if where != "this process" else "") +
+                  ". A ratio across two processes, not interleaved. V: the criterion of table 1 "
+                  "(forcekit's prediction errors) at the package's estimate.\n")
+
+
 # --- 2. grey-box PEM --------------------------------------------------------------------
 
 def bench_pem(sets, naive=False):
@@ -553,6 +621,12 @@ def main():
     ap.add_argument("--dlsim", action="store_true",
                     help="add the naive grey-box PEM line with scipy.signal.dlsim (a Python loop over "
                          "the samples; not a fair baseline, about a minute)")
+    ap.add_argument("--thirdparty", action="store_true",
+                    help="add SIPPY (sippy_unipi) and SysIdentPy on the ARMAX data when they import "
+                         "here (about half a minute)")
+    ap.add_argument("--thirdparty-python", metavar="PYTHON",
+                    help="the interpreter of a separate environment with sippy_unipi and/or "
+                         "sysidentpy, to run them there when they do not import here")
     args = ap.parse_args()
     header()
     armax_data, pem_data = armax_sets(), pem_sets()
@@ -561,6 +635,8 @@ def main():
         console.print(f"{EMPS} not found: the IDIM-LS section is skipped.\n")
     warm_up(not args.skip_cold, armax_data, pem_data, None if emps is None else emps[0])
     t_armax = bench_armax(armax_data)
+    if args.thirdparty or args.thirdparty_python:
+        bench_thirdparty(armax_data, args.thirdparty_python)
     t_pem = bench_pem(pem_data, naive=args.dlsim)
     t_idim = bench_idim(emps) if emps is not None else None
     targets(t_armax, t_pem, t_idim)
