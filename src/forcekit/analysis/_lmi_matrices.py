@@ -42,7 +42,7 @@ from . import _polyhedra as poly
 from ._pwa import PiecewiseAffineSystem
 
 __all__ = ["LMIStructure", "lmi_structure", "cell_bounding", "arrangement", "state_scaling",
-           "shared_facets"]
+           "shared_facets", "shared_facets_lp"]
 
 _SAME_RTOL = 1e-10
 
@@ -159,12 +159,50 @@ def state_scaling(system: PiecewiseAffineSystem, H: np.ndarray,
     return np.append(d, dn)
 
 
-def shared_facets(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray
-                  ) -> list[tuple[int, int, int, np.ndarray, float]]:
-    """(i, j, k, centre, radius) for cells i < j sharing an (n-1)-dimensional facet in hyperplane k.
+#: Two normalised normals count as parallel for the cheap adjacency test beyond this |cos|;
+#: nearer pairs are left to the LP (its tolerances decide there).
+_PARALLEL_COS = 1.0 - 1e-6
+#: Parallel hyperplanes closer than this (unit frame) are left to the LP.
+_SEPARATION_TOL = 1e-6
 
-    ``centre`` is a point in the facet's relative interior and ``radius`` the
-    radius (original units) of a ball around it inside the facet (capped).
+
+def _cheaply_apart(H: np.ndarray, opposite: np.ndarray) -> bool:
+    """True if cells on opposite sides of every hyperplane in ``opposite`` share no facet.
+
+    Two cells on opposite sides of two hyperplanes k, k' meet at most in
+    ``h_k = 0 and h_k' = 0``: of dimension n - 2 if the planes cross, empty if
+    they are parallel and apart.  Nearly parallel or nearly coincident pairs
+    are inconclusive (the LP decides them).
+    """
+    if opposite.size < 2:
+        return False
+    n = H.shape[1] - 1
+    Ho = H[opposite]
+    cos = Ho[:, :n] @ Ho[:, :n].T
+    frame = max(1.0, float(np.max(np.abs(Ho[:, n]))))
+    a, b = np.triu_indices(opposite.size, 1)
+    for p, q in zip(a, b):
+        c = cos[p, q]
+        if abs(c) < _PARALLEL_COS:
+            return True                                   # crossing planes: codimension 2
+        same = Ho[p] - np.sign(c) * Ho[q]
+        if np.max(np.abs(same[:n])) == 0.0 and abs(same[n]) > _SEPARATION_TOL * frame:
+            return True                                   # parallel and apart: empty
+    return False
+
+
+def _facet_lp(system: PiecewiseAffineSystem, H: np.ndarray, i: int, j: int, k: int):
+    ci, cj = system.cells[i], system.cells[j]
+    G = np.vstack([ci.G, cj.G])
+    g = np.concatenate([ci.g, cj.g])
+    return poly.interior_ball(G, g, on=H[k])
+
+
+def shared_facets_lp(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray
+                     ) -> list[tuple[int, int, int, np.ndarray, float]]:
+    """:func:`shared_facets` with one LP per pair of cells and separating hyperplane.
+
+    The reference the cheap test of :func:`shared_facets` is checked against.
     """
     out = []
     m = len(system.cells)
@@ -173,14 +211,45 @@ def shared_facets(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray
             opposite = np.flatnonzero(S[i] * S[j] < 0)
             if system.hyperplanes is not None and opposite.size != 1:
                 continue
-            ci, cj = system.cells[i], system.cells[j]
-            G = np.vstack([ci.G, cj.G])
-            g = np.concatenate([ci.g, cj.g])
             for k in opposite:
-                r, c, s = poly.interior_ball(G, g, on=H[k])
+                r, c, s = _facet_lp(system, H, i, j, int(k))
                 if r > poly.RADIUS_TOL and c is not None:
                     out.append((i, j, int(k), c, r * s))
     return out
+
+
+def shared_facets(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray
+                  ) -> list[tuple[int, int, int, np.ndarray, float]]:
+    """(i, j, k, centre, radius) for cells i < j sharing an (n-1)-dimensional facet in hyperplane k.
+
+    ``centre`` is a point in the facet's relative interior and ``radius`` the
+    radius (original units) of a ball around it inside the facet (capped).
+
+    Adjacency is read from the sign vectors first: cells on opposite sides of
+    two crossing (or two parallel, distinct) hyperplanes share no facet, so
+    only pairs separated by one hyperplane (and the inconclusive ones) get the
+    facet's Chebyshev-centre LP, which also gives the centre.  The answer is
+    kept per partition (the structure, the verification and the sliding
+    analysis all ask for it).
+    """
+    key = (H.tobytes(), H.shape, S.tobytes(), S.shape)
+    cache = system.__dict__.setdefault("_shared_facets", {})
+    if key not in cache:
+        out = []
+        m = len(system.cells)
+        for i in range(m):
+            for j in range(i + 1, m):
+                opposite = np.flatnonzero(S[i] * S[j] < 0)
+                if opposite.size == 0 or (system.hyperplanes is not None and opposite.size != 1):
+                    continue
+                if _cheaply_apart(H, opposite):
+                    continue
+                for k in opposite:
+                    r, c, s = _facet_lp(system, H, i, j, int(k))
+                    if r > poly.RADIUS_TOL and c is not None:
+                        out.append((i, j, int(k), c, r * s))
+        cache[key] = out
+    return [(i, j, k, c.copy(), r) for i, j, k, c, r in cache[key]]
 
 
 def lmi_structure(system: PiecewiseAffineSystem) -> LMIStructure:

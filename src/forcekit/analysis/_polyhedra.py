@@ -20,7 +20,7 @@ import functools
 import numpy as np
 from scipy.optimize import linprog
 
-__all__ = ["normalise", "interior_ball", "side", "RADIUS_TOL", "memoised_lp", "LP_CACHE_SIZE"]
+__all__ = ["normalise", "interior_ball", "side", "side_lp", "implied_side", "RADIUS_TOL", "memoised_lp", "LP_CACHE_SIZE"]
 
 #: A cell (or facet) is empty unless it holds a ball of this radius in the unit frame.
 RADIUS_TOL = 1e-7
@@ -139,8 +139,41 @@ def interior_ball(G: np.ndarray, g: np.ndarray, *, on: np.ndarray | None = None,
     return float(res.x[-1]), res.x[:n] * s, s
 
 
-def side(G: np.ndarray, g: np.ndarray, hyperplane: np.ndarray) -> int:
-    """On which side of ``h.x + h0 = 0`` the cell lies: +1, -1, or 0 if it cuts the cell."""
+def implied_side(G: np.ndarray, g: np.ndarray, hyperplane: np.ndarray) -> int | None:
+    """The side of :func:`side` when a row of the cell parallel to the hyperplane decides it.
+
+    A normalised row ``u . x + g_r >= 0`` with ``u = +-h`` (exactly) puts the
+    whole cell on one side of ``h . x + h0 = 0`` when the plane lies beyond
+    the row (``h0 >= g_r``, resp. ``h0 + g_r <= 0``); the other side then meets
+    the cell in at most a face, and the cell's own Chebyshev ball, in the frame
+    that also holds ``h0``, shows the side holding it is nonempty.  None when
+    no row decides (crossing planes, a plane inside the cell's slab, or a ball
+    too near the tolerance): the LPs of :func:`side` decide then.
+    """
+    h = np.asarray(hyperplane, float)
+    n = G.shape[1]
+    if not G.shape[0]:
+        return None
+    hn = h / np.linalg.norm(h[:n])
+    Gn, gn = normalise(G, g)
+    sign = None
+    for k in range(Gn.shape[0]):
+        if np.array_equal(Gn[k], hn[:n]) and hn[n] >= gn[k]:
+            sign = 1
+        elif np.array_equal(Gn[k], -hn[:n]) and hn[n] + gn[k] <= 0.0:
+            sign = -1
+        if sign is not None:
+            break
+    if sign is None:
+        return None
+    radius, _, frame = interior_ball(G, g)
+    if radius * frame / _frame(np.append(gn, sign * hn[n])) > 2.0 * RADIUS_TOL:
+        return sign
+    return None
+
+
+def side_lp(G: np.ndarray, g: np.ndarray, hyperplane: np.ndarray) -> int:
+    """:func:`side` by its two LPs always (the reference of the cheap test)."""
     h = np.asarray(hyperplane, float)
     n = G.shape[1]
     plus = interior_ball(np.vstack([G, h[None, :n]]), np.append(g, h[n]))[0] > RADIUS_TOL
@@ -148,3 +181,13 @@ def side(G: np.ndarray, g: np.ndarray, hyperplane: np.ndarray) -> int:
     if plus and minus:
         return 0
     return 1 if plus else -1
+
+
+def side(G: np.ndarray, g: np.ndarray, hyperplane: np.ndarray) -> int:
+    """On which side of ``h.x + h0 = 0`` the cell lies: +1, -1, or 0 if it cuts the cell.
+
+    A parallel row of the cell decides it without an LP (:func:`implied_side`);
+    otherwise two LPs (:func:`side_lp`).
+    """
+    cheap = implied_side(G, g, hyperplane)
+    return side_lp(G, g, hyperplane) if cheap is None else cheap
