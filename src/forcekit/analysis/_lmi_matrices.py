@@ -115,21 +115,40 @@ def arrangement(system: PiecewiseAffineSystem) -> tuple[np.ndarray, np.ndarray]:
     if system.hyperplanes is not None:
         H = system.hyperplanes / np.linalg.norm(system.hyperplanes[:, :n], axis=1)[:, None]
         return H, np.array(system.signs, dtype=int)
+    if "_arrangement" not in system.__dict__:
+        # kept on the (immutable) system: the structure, the verification and the refinement ask
+        system.__dict__["_arrangement"] = _explicit_arrangement(system)
+    H, S = system.__dict__["_arrangement"]
+    return H.copy(), S.copy()
+
+
+def _explicit_arrangement(system: PiecewiseAffineSystem) -> tuple[np.ndarray, np.ndarray]:
+    n = system.n
     planes: list[np.ndarray] = []
     for c in system.cells:
         for k in range(c.G.shape[0]):
             r = _canonical(np.append(c.G[k], c.g[k]), n)
-            if not any(np.allclose(r, q, rtol=0, atol=_SAME_RTOL * (1 + abs(q[n]))) for q in planes):
-                planes.append(r)
+            if planes:
+                # allclose(r, q, rtol=0, atol=tol_q) for every plane q at once
+                P = np.array(planes)
+                tol = _SAME_RTOL * (1 + np.abs(P[:, n]))
+                if np.any(np.all(np.abs(r[None, :] - P) <= tol[:, None], axis=1)):
+                    continue
+            planes.append(r)
     H = np.array(planes).reshape(len(planes), n + 1)
+    tol = _SAME_RTOL * (1 + np.abs(H[:, n]))
     S = np.zeros((len(system.cells), len(planes)), dtype=int)
     for i, c in enumerate(system.cells):
-        rows = [np.append(c.G[k], c.g[k]) / np.linalg.norm(c.G[k]) for k in range(c.G.shape[0])]
+        if c.G.shape[0]:
+            R = np.column_stack([c.G, c.g]) / np.linalg.norm(c.G, axis=1)[:, None]
+            same = np.any(np.all(np.abs(R[:, None, :] - H[None]) <= tol[None, :, None], axis=2), axis=0)
+            flipped = np.any(np.all(np.abs(R[:, None, :] + H[None]) <= tol[None, :, None], axis=2), axis=0)
+        else:
+            same = flipped = np.zeros(len(planes), dtype=bool)
         for k, q in enumerate(planes):
-            tol = _SAME_RTOL * (1 + abs(q[n]))
-            if any(np.allclose(r, q, rtol=0, atol=tol) for r in rows):
+            if same[k]:
                 S[i, k] = 1
-            elif any(np.allclose(r, -q, rtol=0, atol=tol) for r in rows):
+            elif flipped[k]:
                 S[i, k] = -1
             else:
                 S[i, k] = poly.side(c.G, c.g, q)

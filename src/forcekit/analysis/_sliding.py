@@ -161,6 +161,8 @@ def sliding_facets(system: PiecewiseAffineSystem, H: np.ndarray, S: np.ndarray) 
         g = np.concatenate([cp.g, cm.g])
         fp, fm = _normal_component(cp, hbar[:-1]), _normal_component(cm, hbar[:-1])
         kinds, witness = [], None
+        if np.array_equal(fp[0], fm[0]) and fp[1] == fm[1]:
+            continue            # one normal component on both sides: never of opposite signs
         for kind, sign in (("attractive", 1.0), ("repulsive", -1.0)):
             s, x, frame = _sliding_lp(G, g, hbar, fp, fm, sign)
             if s > poly.RADIUS_TOL * frame and x is not None:
@@ -188,6 +190,39 @@ def _has_row(rows: np.ndarray, wanted: np.ndarray) -> bool:
     return bool(np.any(d <= 1e-12))
 
 
+def _parallel_cover(system: PiecewiseAffineSystem) -> bool:
+    """True if every row of every cell is normal to one direction u and the cells cover R^n.
+
+    Such cells are slabs ``lo <= u . x <= hi``: they cover R^n iff their
+    intervals cover the line (endpoints touching count), decided by sorting.
+    False means "not decided here" (other partitions, or a gap: the set
+    difference then finds the witness).
+    """
+    rows = [_unit_rows(c.G, c.g) for c in system.cells]
+    if any(not r.shape[0] for r in rows):
+        return True                                             # a cell is the whole space
+    n = system.n
+    u = rows[0][0, :n]
+    spans = []
+    for r in rows:
+        lo, hi = -np.inf, np.inf
+        for row in r:
+            if np.array_equal(row[:n], u):
+                lo = max(lo, -row[n])                           # u.x + g >= 0
+            elif np.array_equal(row[:n], -u):
+                hi = min(hi, row[n])                            # -u.x + g >= 0
+            else:
+                return False
+        spans.append((lo, hi))
+    spans.sort()
+    reach = -np.inf
+    for lo, hi in spans:
+        if lo > reach:
+            return False
+        reach = max(reach, hi)
+    return reach == np.inf
+
+
 def uncovered_point(system: PiecewiseAffineSystem) -> np.ndarray | None:
     """A point of R^n that lies in no cell, or None if the cells cover R^n.
 
@@ -195,6 +230,8 @@ def uncovered_point(system: PiecewiseAffineSystem) -> np.ndarray | None:
     ``RADIUS_TOL`` in the unit frame are dropped): R^n minus each cell in
     turn, ``P minus C = union_k (P, row_1..row_{k-1} of C >= 0, row_k of C <= 0)``.
     """
+    if _parallel_cover(system):
+        return None
     n = system.n
     pieces = [(np.zeros((0, n)), np.zeros(0))]
     for c in system.cells:
