@@ -276,10 +276,16 @@ class SolveResult:
     seconds: float
 
 
+#: Wall-clock limit (s) of the first-order fallback SCS: at its tight tolerances it can run
+#: its whole iteration budget (25 s on a 17-cell partition); a result at the limit is
+#: 'optimal_inaccurate' and still goes through the independent verification.
+SCS_TIME_LIMIT = 5.0
 _SOLVER_OPTIONS = {
     "CLARABEL": {},
-    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 20_000},
+    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 20_000, "time_limit_secs": SCS_TIME_LIMIT},
 }
+#: Option name of each solver's time limit (reported with the reason when reached).
+_TIME_LIMITS = {"SCS": "time_limit_secs"}
 #: Option name and default of each solver's iteration limit.  An 'infeasible_inaccurate'
 #: status counts as (reduced-accuracy) infeasibility only if the solver stopped before it:
 #: Clarabel's "almost primal infeasible" does, while SCS reports that status when it runs
@@ -347,17 +353,40 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
     report.update(status=prob.status, iterations=getattr(stats, "num_iters", None),
                   time=getattr(stats, "solve_time", None),
                   objective=None if prob.value is None else float(prob.value))
+    _report_limits(report, solver, opts)
     st = prob.status
     if st in ("optimal", "optimal_inaccurate") and z.value is not None:
         outcome = "feasible"
     elif st == "infeasible":
         outcome = "infeasible"
-    elif st == "infeasible_inaccurate" and _before_limit(solver, opts, report["iterations"]):
+    elif (st == "infeasible_inaccurate" and _before_limit(solver, opts, report["iterations"])
+          and not report.get("stopped")):
         outcome = "infeasible_inaccurate"
     else:
         outcome = "trouble"
     return SolveResult(outcome, report, None if z.value is None else np.array(z.value),
                        time.perf_counter() - t0)
+
+
+def _report_limits(report: dict, solver: str, opts: dict) -> None:
+    """Add the solver's limits and, if it reached one, ``stopped`` naming it (else None)."""
+    limits = {}
+    if solver in _ITERATION_LIMITS:
+        key, default = _ITERATION_LIMITS[solver]
+        limits[key] = int(opts.get(key, default))
+    if solver in _TIME_LIMITS and opts.get(_TIME_LIMITS[solver]) is not None:
+        limits[_TIME_LIMITS[solver]] = float(opts[_TIME_LIMITS[solver]])
+    if solver not in _TIME_LIMITS:
+        return                                   # the interior-point solver's record is unchanged
+    report["limits"] = limits
+    stopped = None
+    key = _TIME_LIMITS[solver]
+    if key in limits and report.get("time") is not None and report["time"] >= 0.99 * limits[key]:
+        stopped = f"time limit of {limits[key]:g} s reached"
+    it_key = _ITERATION_LIMITS.get(solver, (None,))[0]
+    if it_key in limits and report.get("iterations") is not None and report["iterations"] >= limits[it_key]:
+        stopped = f"iteration limit of {limits[it_key]} reached"
+    report["stopped"] = stopped
 
 
 def _before_limit(solver: str, opts: dict, iterations) -> bool:

@@ -465,6 +465,7 @@ def _reason(status, method, rounds, system, sliding, attempts, ver, notes) -> st
     if ver is not None and not ver.passed:
         first = ver.notes[0] if ver.notes else "the verification failed"
         return f"the solver's matrices did not pass the verification: {first}{facets}"
-    failed = "; ".join(f"{a.get('name')}: {a.get('status')}" for a in attempts[-2:])
+    failed = "; ".join(f"{a.get('name')}: {a.get('status')}"
+                       + (f" ({a['stopped']})" if a.get("stopped") else "") for a in attempts[-2:])
     return f"the solvers failed ({failed}){facets}"
 
