@@ -14,9 +14,18 @@ numbers stay comparable on a shared, noisy machine.  Nothing here asserts.
    processes: local processes (``executor="process"``) and a local Dask cluster
    (``distributed.LocalCluster(n_workers=2, threads_per_worker=1,
    processes=True)``), each with its start-up and without; the in-process
-   (serial) time of 40 points, scaled to 400, as the one-core baseline.
+   (serial) time of a subset of 40 points spread over the grid (every 2nd K,
+   every 5th D), after a warm-up point (kernel loading and imports paid before
+   the clock starts), scaled to 400, as the one-core baseline.
+3. Certificate time against the number of cells: the thesis' loop cut by
+   parallel planes x3 = const into 2, 5, 9 and 17 cells, given as explicit
+   cells two ways (each cell with its own facets only; each cell with every
+   plane as a row, as ``split`` builds them), with the LP caches cleared
+   before every call: median time, number of ``linprog`` calls, the solver's
+   share, against the same certificate with every adjacency, side and
+   coverage question answered by its LP (the previous path), interleaved.
 
-Run:  PYTHONPATH=src python benchmarks/bench_certify.py [--points 400] [--skip-dask]
+Run:  PYTHONPATH=src python benchmarks/bench_certify.py [--points 400] [--skip-dask] [--skip-map]
 """
 
 from __future__ import annotations
@@ -160,11 +169,15 @@ def map_spec(points):
 def bench_map(points, skip_dask):
     spec = map_spec(points)
     rows = []
-    sub = MapSpec("pwq", {"K": spec.axes["K"][:8], "D": spec.axes["D"][:5]}, spec.fixed, model=MODEL)
+    # warm-up: one point in this process (Numba kernels, CVXPY, the LP solver) before the clock
+    run_map(MapSpec("pwq", {"K": spec.axes["K"][:1], "D": spec.axes["D"][:1]}, spec.fixed, model=MODEL),
+            executor="serial")
+    sub = MapSpec("pwq", {"K": spec.axes["K"][::2], "D": spec.axes["D"][::5]}, spec.fixed, model=MODEL)
     t0 = time.perf_counter()
     serial = run_map(sub, executor="serial")
     t_serial = (time.perf_counter() - t0) * spec.size / sub.size
-    rows.append((f"serial, 1 core ({sub.size} points, scaled to {spec.size})", t_serial, "-", rss_mib(), "-"))
+    rows.append((f"serial, 1 core, warmed up ({sub.size} points spread over the grid, scaled to {spec.size})",
+                 t_serial, str(serial.counts), rss_mib(), "-"))
     with tempfile.TemporaryDirectory() as tmp:
         # the executor run_map would make, kept open to ask its workers for their peak memory
         pool = ProcessPoolExecutor(max_workers=2, mp_context=_mp_context())
@@ -194,7 +207,8 @@ def bench_map(points, skip_dask):
             same = all(a["certified"] == b["certified"] and a["simulated"] == b["simulated"]
                        for a, b in zip(m.records, md.records))
             rows.append(("Dask vs processes: same records", float("nan"), str(same), "-", "-"))
-    table = Table(title=f"2. A {spec.size}-point map (K x D), 2 cores (target < 30 s)")
+    table = Table(title=f"2. A {spec.size}-point map (K x D), 2 cores (target < 15 s); "
+                        f"load {load_text()}")
     for col, just in (("engine", "left"), ("s", "right"), ("outcomes", "left"), ("worker peak RSS MiB", "right"),
                       ("vs serial", "right")):
         table.add_column(col, justify=just)
@@ -207,15 +221,130 @@ def bench_map(points, skip_dask):
     del serial
 
 
+# --- certificate time against the number of cells ----------------------------------------
+
+def load_text():
+    return "/".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def parallel_cells(cells: int, own_facets: bool):
+    """The thesis' loop cut by cells - 1 parallel planes x3 = const, as explicit cells."""
+    from forcekit.analysis import Cell, PiecewiseAffineSystem
+    from forcekit.analysis import _polyhedra as poly
+
+    base = impedance_pwa(MODEL, **CASE)
+    system = PiecewiseAffineSystem(cells=base.cells, state_names=base.state_names)
+    h = base.hyperplanes[0]
+    for j in range(cells - 2):
+        cut = h.copy()
+        cut[-1] = h[-1] + (-1) ** j * (1 + j // 2) * 0.5
+        system = system.split(cut)
+    if not own_facets:
+        return system
+    out = []
+    for c in system.cells:                 # drop the rows the others imply (not facets of the cell)
+        keep = [k for k in range(c.G.shape[0])
+                if poly.side_lp(np.delete(c.G, k, 0), np.delete(c.g, k), np.append(c.G[k], c.g[k])) == 0]
+        out.append(Cell(A=c.A, a=c.a, G=c.G[keep], g=c.g[keep], label=c.label))
+    return PiecewiseAffineSystem(cells=tuple(out), state_names=system.state_names)
+
+
+class _LPCounter:
+    """Counts the linprog calls of the polyhedra and sliding helpers (caches cleared first)."""
+
+    def __init__(self):
+        from forcekit.analysis import _polyhedra, _sliding
+        self.mods, self.calls = (_polyhedra, _sliding), 0
+        self.real = _polyhedra.linprog
+
+    def __enter__(self):
+        def counting(*a, **k):
+            self.calls += 1
+            return self.real(*a, **k)
+        for m in self.mods:
+            m.linprog = counting
+        self.mods[0].interior_ball.cache_clear()
+        self.mods[1]._sliding_lp.cache_clear()
+        return self
+
+    def __exit__(self, *exc):
+        for m in self.mods:
+            m.linprog = self.real
+
+
+class _LPEverywhere:
+    """The previous path: every facet, side and coverage question answered by its LP."""
+
+    def __enter__(self):
+        from forcekit.analysis import _lmi_matrices, _polyhedra, _sliding
+        self.saved = [(_lmi_matrices, "shared_facets", _lmi_matrices.shared_facets),
+                      (_polyhedra, "side", _polyhedra.side),
+                      (_sliding, "_parallel_cover", _sliding._parallel_cover)]
+        _lmi_matrices.shared_facets = _lmi_matrices.shared_facets_lp
+        _polyhedra.side = _polyhedra.side_lp
+        _sliding._parallel_cover = lambda system: False
+        return self
+
+    def __exit__(self, *exc):
+        for mod, name, fn in self.saved:
+            setattr(mod, name, fn)
+
+
+def _one_certificate(cells, own, lp_everywhere):
+    """(seconds, LP calls, solver seconds, status, margin) of certify on a fresh system."""
+    import contextlib
+    from forcekit.analysis import PiecewiseAffineSystem
+
+    built = parallel_cells(cells, own)
+    system = PiecewiseAffineSystem(cells=built.cells, state_names=built.state_names)  # nothing kept
+    with (_LPEverywhere() if lp_everywhere else contextlib.nullcontext()), _LPCounter() as lp:
+        t0 = time.perf_counter()
+        cert = certify(system)
+        t = time.perf_counter() - t0
+    solver = sum(a.get("seconds", 0.0) for a in cert.solver.get("attempts", []))
+    return t, lp.calls, solver, cert.status, cert.margin
+
+
+def bench_cells(repeats):
+    sizes = (2, 5, 9, 17)
+    for cells in sizes:                                     # warm-up of every path
+        for own in (True, False):
+            _one_certificate(cells, own, False)
+    table = Table(title=f"3. Certificate vs number of cells (thesis loop, parallel cuts; median of "
+                        f"{repeats}, interleaved; target 17 cells < 1.5 s)")
+    for col, just in (("cells", "right"), ("rows per cell", "left"), ("ms", "right"), ("LPs", "right"),
+                      ("solver ms", "right"), ("LP-everywhere ms", "right"), ("its LPs", "right"),
+                      ("vs LP-everywhere", "right"), ("status, margin", "left"), ("load", "left")):
+        table.add_column(col, justify=just)
+    for own in (True, False):
+        for cells in sizes:
+            new, old = [], []
+            for _ in range(repeats):
+                new.append(_one_certificate(cells, own, False))
+                old.append(_one_certificate(cells, own, True))
+            tn = float(np.median([r[0] for r in new]))
+            to = float(np.median([r[0] for r in old]))
+            same = all(r[3] == new[0][3] and abs(r[4] - new[0][4]) <= 1e-9 for r in new + old)
+            table.add_row(str(cells), "own facets" if own else "every plane", f"{1e3 * tn:.0f}",
+                          str(new[0][1]), f"{1e3 * float(np.median([r[2] for r in new])):.0f}",
+                          f"{1e3 * to:.0f}", str(old[0][1]), ratio_text(to, tn),
+                          f"{new[0][3]}, {new[0][4]:.4g}{'' if same else ' (DIFFERS)'}", load_text())
+    console.print(table)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=400, help="grid points of the map")
     parser.add_argument("--repeats", type=int, default=10, help="repeats of the certificate timing")
     parser.add_argument("--skip-dask", action="store_true", help="only the local process pool")
+    parser.add_argument("--skip-map", action="store_true", help="only the certificate tables")
+    parser.add_argument("--cell-repeats", type=int, default=5, help="repeats per size of table 3")
     args = parser.parse_args()
     header()
     bench_certificate(args.repeats)
-    bench_map(args.points, args.skip_dask)
+    bench_cells(args.cell_repeats)
+    if not args.skip_map:
+        bench_map(args.points, args.skip_dask)
 
 
 if __name__ == "__main__":
