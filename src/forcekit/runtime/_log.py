@@ -189,6 +189,23 @@ class FlightRecorder:
         if self._n == self._batch_rows:
             self._hand_over(sync=False)
 
+    def append_row(self, row: tuple) -> None:
+        """Append one row built by its caller as a tuple of Python numbers, one per column.
+
+        :meth:`append` without its checks of the row's width and values (about
+        half its cost): for a loop whose rows are its own numbers, e.g.
+        :func:`~forcekit.runtime.run_loop`'s.  A row numpy cannot store raises
+        its ``TypeError``/``ValueError``/``OverflowError`` unwrapped, and nothing
+        is appended.
+        """
+        if self._error is not None:
+            raise self._error
+        self._buf[self._n] = row
+        self._n += 1
+        self._rows += 1
+        if self._n == self._batch_rows:
+            self._hand_over(sync=False)
+
     def _hand_over(self, sync: bool) -> None:
         if not self._n:  # nothing to write; still a request to sync
             self._full.put((None, 0, sync))

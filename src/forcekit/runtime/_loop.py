@@ -138,7 +138,8 @@ def _log_units(n_joints: int, reference_unit, wrench: bool = False) -> dict[str,
 
 #: Rows a LoopReport keeps in memory by default (the latest; about 88 MB).
 KEEP_ROWS = 1_000_000
-_SPIN = 2e-4          # the last 0.2 ms before a deadline are spent spinning, not sleeping
+_SPIN = 2e-4          # at most the last 0.2 ms before a deadline are spent spinning, not sleeping
+_MARGIN_STEP = 2e-6  # the waker's quantile step (s), the same up and down: the median
 _WARMUP_STEPS = 3     # controller steps on a throw-away state before the clock starts
 _PHASE_KIND = {"read": "backend error", "write": "backend error", "step": "controller error",
                "reference": "controller error", "warm-up": "controller error", "log": "log error"}
@@ -237,14 +238,41 @@ class LoopReport:
                 "log": None if self.log is None else str(self.log), "meta": self.meta}
 
 
-def _wait_until(deadline: float) -> float:
-    """Sleep, then spin, until ``perf_counter() >= deadline``; returns the time reached."""
-    now = time.perf_counter()
-    if deadline - now > _SPIN:
-        time.sleep(deadline - now - _SPIN)
-    while (now := time.perf_counter()) < deadline:
-        pass
-    return now
+class _Waker:
+    """Sleep until a little before each deadline, then spin the rest; returns the time reached.
+
+    How early it wakes is ``margin``: an estimate of how late the operating
+    system ends a sleep (timer slack, scheduling latency), tracked as the
+    median of the recent wake-up delays by a stochastic quantile step (up
+    :data:`_MARGIN_STEP` when a wake-up came after the deadline, down as much
+    otherwise), kept within ``[0, _SPIN]``.  Half the cycles then start a few
+    microseconds late, the others spin a few microseconds: the spin is a
+    fraction of the wake-up delay's spread, not a fixed 0.2 ms a period, so the
+    loop keeps its schedule at little more CPU than a plain sleep-to-deadline
+    loop's.
+    """
+
+    __slots__ = ("margin", "_clock", "_sleep")
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], Any] = time.sleep, margin: float = _SPIN / 2) -> None:
+        self.margin = margin
+        self._clock, self._sleep = clock, sleep
+
+    def __call__(self, deadline: float) -> float:
+        clock = self._clock
+        now = clock()
+        margin = self.margin
+        wake = deadline - margin
+        if wake > now:
+            self._sleep(wake - now)
+            now = clock()
+            # a wake-up after the deadline: wake a little earlier next time; else later
+            margin = margin + _MARGIN_STEP if now > deadline else margin - _MARGIN_STEP
+            self.margin = min(max(margin, 0.0), _SPIN)
+        while now < deadline:
+            now = clock()
+        return now
 
 
 def _check(controller, backend, duration, clock, keep_rows) -> tuple[float, int]:
@@ -464,6 +492,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
     row_done = False
     gc_was_on = gc.isenabled()
     realtime = clock == "realtime"
+    wait = _Waker()
     t0 = wall0 = time.perf_counter()
     try:
         _warm_up(controller, backend, layout, refs, progress)
@@ -493,7 +522,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
                         slot += skip
                         missed += skip
                         continue
-                    late = _wait_until(deadline) - deadline
+                    late = wait(deadline) - deadline
                     if late < Ts or slot >= n:
                         break
                 max_late = max(max_late, late)
@@ -579,7 +608,7 @@ def run_loop(controller, backend: RobotBackend, *, duration: float, reference=0.
             row_done = True
             if recorder is not None:
                 phase = "log"
-                recorder.append(row)
+                recorder.append_row(row)    # the loop's own numbers: no per-row checks
             if progress is not None and written - reported >= every:
                 progress(written - reported)
                 reported = written
