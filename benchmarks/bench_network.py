@@ -272,9 +272,9 @@ def schedule_table(seconds_by_rate) -> None:
                           f"{x['missed']} of {cycles} ({100 * x['missed'] / cycles:.2f} %)",
                           f"{x['stale']}", ratio, f"{x['rss']:.0f}")
     console.print(table)
-    console.print("Targets at 1 kHz on an idle machine: p99 < 500 us, misses < 0.1 %. run_loop sleeps, then "
-                  "spins the last 0.2 ms before each deadline, so its cycles start within microseconds of "
-                  "their slots unless the process was preempted. 'no fresh state': "
+    console.print("Targets at 1 kHz on an idle machine: p99 < 500 us, misses < 0.1 %. run_loop sleeps until "
+                  "a measured margin (the median wake-up delay) before each deadline, then spins the rest, "
+                  "so its cycles start within microseconds of their slots unless the process was preempted. 'no fresh state': "
                   "cycles whose read found no new STATE (robot and controller keep their own clocks, so "
                   "a phase drift shows here). missed: ours, the periods skipped after overruns; the "
                   "baseline's, the cycles that started more than a period late.")

@@ -87,3 +87,43 @@ def test_append_row_refuses_a_row_numpy_cannot_store(tmp_path: Path):
             rec.append_row((1, 0.0, "x", 0, 0, 0, 0, 0, 0, 0, 0))
         assert rec.rows == 1
     assert read_log(tmp_path / "bad.fklog").rows == 1
+
+
+class _CountingEvent:
+    """An Event that counts the watchdog's timed waits."""
+
+    def __init__(self, event) -> None:
+        self.event, self.waits = event, 0
+
+    def wait(self, timeout=None):
+        self.waits += 1
+        return self.event.wait(timeout)
+
+    def set(self):
+        self.event.set()
+
+
+def test_io_watchdog_wakes_once_per_timeout_not_four_times():
+    from forcekit.runtime._loop import _IoWatchdog
+
+    class Backend:
+        def write(self, torque):
+            pass
+
+        def stop(self):
+            pass
+
+    dog = _IoWatchdog(Backend(), supervisor=None, timeout=0.25, recorder=None, zero=0.0)
+    counting = _CountingEvent(dog._done)
+    dog._done = counting
+    try:
+        for k in range(30):                      # a loop arming and disarming as it runs
+            dog.arm("read", k, 0.0)
+            dog.disarm()
+            counting.event.wait(0.01)
+    finally:
+        dog.close()
+    # ~0.3 s of arming: the first wait was already under way, then at most one more
+    # (the old poll at timeout / 4 woke four times a timeout); a loaded machine wakes less
+    assert counting.waits <= 3
+    assert not dog.fired

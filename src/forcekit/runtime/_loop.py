@@ -139,6 +139,7 @@ def _log_units(n_joints: int, reference_unit, wrench: bool = False) -> dict[str,
 #: Rows a LoopReport keeps in memory by default (the latest; about 88 MB).
 KEEP_ROWS = 1_000_000
 _SPIN = 2e-4          # at most the last 0.2 ms before a deadline are spent spinning, not sleeping
+_WATCH_MIN = 1e-4     # the I/O watchdog's shortest wait (s)
 _MARGIN_STEP = 2e-6  # the waker's quantile step (s), the same up and down: the median
 _WARMUP_STEPS = 3     # controller steps on a throw-away state before the clock starts
 _PHASE_KIND = {"read": "backend error", "write": "backend error", "step": "controller error",
@@ -326,7 +327,6 @@ class _IoWatchdog:
         self._backend, self._supervisor, self._recorder = backend, supervisor, recorder
         self._zero = zero
         self.timeout = timeout
-        self._poll = min(max(timeout / 4, 5e-4), 0.05)
         self._since: float | None = None
         self._what, self._cycle, self._t = "read", 0, 0.0
         self.fired = False
@@ -342,9 +342,15 @@ class _IoWatchdog:
         self._since = None
 
     def _watch(self) -> None:
-        while not self._done.wait(self._poll):
+        # no fixed poll (200 wake-ups a second at the default 20 ms were 0.5 % of a core): the
+        # thread wakes when the call armed last would have blocked too long (a call armed
+        # later cannot expire sooner), or a timeout from now when none is armed
+        wait = self.timeout
+        while not self._done.wait(wait):
             since = self._since
-            if since is None or time.perf_counter() - since <= self.timeout:
+            now = time.perf_counter()
+            if since is None or now - since <= self.timeout:
+                wait = max((now if since is None else since) + self.timeout - now, _WATCH_MIN)
                 continue
             self.fired = True
             what, cycle, t = self._what, self._cycle, self._t
