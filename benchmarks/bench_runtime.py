@@ -184,6 +184,7 @@ def schedule_table(rate: float, cycles: int, block: int, threshold: float) -> di
     for name, parts in runs.items():
         late = np.concatenate([p[0] for p in parts])
         out[name] = _stats(late, sum(p[1] for p in parts), sum(p[2] for p in parts), threshold)
+        out[name]["late_per_block"] = [int(np.sum(p[0] > threshold)) for p in parts]
     load = f"load average {min(loads):.2f}-{max(loads):.2f} (median {np.median(loads):.2f})"
     table = Table("loop", "late cycles", "p50 late us", "p99 late us", "max late us", "CPU",
                   "late / baseline's", "CPU / baseline's",
@@ -197,6 +198,8 @@ def schedule_table(rate: float, cycles: int, block: int, threshold: float) -> di
                       f"{x['late'] / base['late']:.2f}x" if base["late"] else "-",
                       f"{x['cpu'] / base['cpu']:.2f}x")
     console.print(table)
+    for name, label in (("ours", "run_loop"), ("base", "baseline")):
+        console.print(f"late cycles per block, {label}: {out[name]['late_per_block']}")
     console.print("late = start of a cycle minus its deadline t0 + k Ts. The baseline is the same cycle "
                   "body (SimulatedJoint read, the controller's step, saturation, write), warmed up the same "
                   "way, in a plain sleep-to-deadline loop without supervisor or log. CPU = process CPU time "
