@@ -57,6 +57,7 @@ from .._core.errors import ParameterError
 from ..control import Tunable
 from ._impedance import scale_tunables
 from ._task_law import TaskLaw, task_matrix
+from ._trajectory import unit_vector
 
 __all__ = ["DirectForce", "HybridForcePosition", "ParallelForcePosition"]
 
@@ -64,17 +65,8 @@ _INF = math.inf
 
 
 def _direction(name: str, value) -> np.ndarray:
-    try:
-        d = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: expected a direction (3 numbers)") from None
-    norm = float(np.linalg.norm(d)) if d.shape == (3,) and np.all(np.isfinite(d)) else 0.0
-    if norm < 1e-9:
-        raise ParameterError(f"{name} = {np.asarray(value).tolist()!r}: expected a non-zero direction "
-                             "(3 finite numbers), e.g. Whiteboard.push_direction")
-    d = d / norm
-    d.setflags(write=False)
-    return d
+    return unit_vector(name, value, 3, "direction (3 numbers)",
+                       "direction (3 finite numbers), e.g. Whiteboard.push_direction")
 
 
 @dataclass(frozen=True, eq=False)

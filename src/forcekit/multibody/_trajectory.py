@@ -55,20 +55,25 @@ def _vector3(name: str, value) -> np.ndarray:
     return a
 
 
+def unit_vector(name: str, value, size: int, what: str, nonzero: str) -> np.ndarray:
+    """``value`` as a read-only unit vector of ``size`` numbers; ParameterError naming
+    ``what`` was expected (``nonzero``: the message for a zero or non-finite one)."""
+    try:
+        a = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r}: expected a {what}") from None
+    norm = float(np.linalg.norm(a)) if a.shape == (size,) and np.all(np.isfinite(a)) else 0.0
+    if norm < 1e-9:
+        raise ParameterError(f"{name} = {np.asarray(value).tolist()!r}: expected a non-zero {nonzero}")
+    a = a / norm
+    a.setflags(write=False)
+    return a
+
+
 def _quaternion(name: str, value) -> np.ndarray | None:
     if value is None:
         return None
-    try:
-        q = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: expected a quaternion (w, x, y, z)") from None
-    norm = float(np.linalg.norm(q)) if q.shape == (4,) and np.all(np.isfinite(q)) else 0.0
-    if norm < 1e-9:
-        raise ParameterError(f"{name} = {np.asarray(value).tolist()!r}: expected a non-zero "
-                             "quaternion (w, x, y, z)")
-    q = q / norm
-    q.setflags(write=False)
-    return q
+    return unit_vector(name, value, 4, "quaternion (w, x, y, z)", "quaternion (w, x, y, z)")
 
 
 def acceleration_of(trajectory, t: float) -> np.ndarray:
