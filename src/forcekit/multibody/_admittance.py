@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .._core.errors import ParameterError
-from ..control import Measurement, Tunable
+from ..control import Tunable
 from ._impedance import scale_tunables
 from ._task_law import TaskLaw, _pinv
 
@@ -145,10 +145,8 @@ class Admittance(TaskLaw):
 
     def step_packed(self, p, state: np.ndarray, measurement) -> np.ndarray:
         """One sample: the joints' position commands (rad); ``state`` updated in place."""
-        m = measurement.to_array() if isinstance(measurement, Measurement) else np.asarray(measurement)
+        m = self._vector(measurement)
         layout = self.layout
-        if len(m) != layout.size:
-            layout.check(m)
         n, model = self.n_joints, self._model
         kin = model.kin
         lo = self._law_offset

@@ -519,12 +519,16 @@ class TaskLaw:
         p.setflags(write=False)
         return p
 
+    def _vector(self, measurement) -> np.ndarray:
+        """The measurement as the layout's vector (a Measurement or an array), its size checked."""
+        m = measurement.to_array() if isinstance(measurement, Measurement) else np.asarray(measurement)
+        if len(m) != self.layout.size:
+            self.layout.check(m)
+        return m
+
     def step_packed(self, p, state: np.ndarray, measurement) -> np.ndarray:
         """As :meth:`step` with the tunable values ``p`` (:meth:`parameters`' layout)."""
-        m = measurement.to_array() if isinstance(measurement, Measurement) else np.asarray(measurement)
-        layout = self.layout
-        if len(m) != layout.size:
-            layout.check(m)
+        m = self._vector(measurement)
         n, model = self.n_joints, self._model
         kin = model.kin
         true_w, wrench_slice, o, wo, lo = self._slices
