@@ -559,8 +559,12 @@ class TaskLaw:
         F = self._task_command(p, state[lo:], ctx)
         M = kin.mass_matrix
         feedforward = self.acceleration_feedforward and bool(ctx.acceleration_r.any())
+        k_null = self.nullspace_stiffness_Nm_per_rad
+        nullspace = k_null > 0 and n > mt
+        # the task inertia once a step, for whichever of the three uses it
+        Lam = (task_inertia(Jt, M, self.dls_damping)
+               if self.inertia_decoupling or feedforward or nullspace else None)
         if self.inertia_decoupling or feedforward:
-            Lam = task_inertia(Jt, M, self.dls_damping)
             if self.inertia_decoupling:
                 fm = f[:mt]
                 F = Lam @ ((F - fm) / model.task_mass) + fm
@@ -575,12 +579,11 @@ class TaskLaw:
             tau += kin.bias - kin.gravity
         if self.damping_compensation:
             tau += model.damping * w
-        k_null = self.nullspace_stiffness_Nm_per_rad
-        if k_null > 0 and n > mt:
+        if nullspace:
             d_null = (2.0 * math.sqrt(k_null) if self.nullspace_damping_Nms_per_rad is None
                       else self.nullspace_damping_Nms_per_rad)
             tau0 = k_null * (model.posture - q) - d_null * w
-            Jbar = np.linalg.solve(M, Jt.T) @ task_inertia(Jt, M, self.dls_damping)
+            Jbar = np.linalg.solve(M, Jt.T) @ Lam
             tau += tau0 - Jt.T @ (Jbar.T @ tau0)
         if not math.isfinite(float(tau.sum())):
             tau = np.where(np.isfinite(tau), tau, 0.0)

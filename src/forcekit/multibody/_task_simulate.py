@@ -18,7 +18,7 @@ import numpy as np
 from .._core.budget import check_run_size
 from .._core.errors import ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
-from ..control import put_joint, put_time
+from ..control import put_time
 from ..simulation import sample_count, substeps
 from ._description import Arm
 from ._mujoco_arm import MujocoArm
@@ -209,10 +209,8 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
         state = None
         try:
             for k in range(N):
-                outer.read(m)
+                outer.read(m)                  # positions, forces, wrench; the reference NaN
                 put_time(m, k * Ts)
-                for j in range(n):
-                    put_joint(m, n, j, m[1 + j], m[1 + n + j], math.nan)
                 if W is not None:
                     sensed[k] = m[W]
                 if state is None:
