@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import os
 import sys
 import threading
@@ -51,7 +52,7 @@ from scipy import linalg
 
 from ._lmi_matrices import LMIStructure
 
-__all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module",
+__all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module", "clarabel_data",
            "installed_solvers", "solver_output_to_stderr"]
 
 
@@ -327,7 +328,32 @@ def solver_output_to_stderr():
 
 
 def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> SolveResult:
-    """Solve with one CVXPY solver; classify the status without interpreting it further."""
+    """Solve with one CVXPY solver; classify the status without interpreting it further.
+
+    Clarabel is called directly on the conic data of :func:`clarabel_data`,
+    which is what CVXPY would hand it, entry for entry (so the iterates and the
+    result are bit-identical), without CVXPY's canonicalisation (most of a
+    small problem's time).  Any other solver goes through CVXPY.
+    """
+    opts = dict(_SOLVER_OPTIONS.get(solver, {}))
+    opts.update(options or {})
+    if solver == "CLARABEL" and _clarabel_module() is not None:
+        return _solve_clarabel(problem, opts)
+    return _solve_cvxpy(problem, solver, opts)
+
+
+def _outcome(st: str, solver: str, opts: dict, report: dict, has_z: bool) -> str:
+    if st in ("optimal", "optimal_inaccurate") and has_z:
+        return "feasible"
+    if st == "infeasible":
+        return "infeasible"
+    if (st == "infeasible_inaccurate" and _before_limit(solver, opts, report["iterations"])
+            and not report.get("stopped")):
+        return "infeasible_inaccurate"
+    return "trouble"
+
+
+def _solve_cvxpy(problem: LMIProblem, solver: str, opts: dict) -> SolveResult:
     cp = cvxpy_module()
     t0 = time.perf_counter()
     z = cp.Variable(problem.nz)
@@ -335,8 +361,6 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
     if problem.nonneg.stop > problem.nonneg.start:
         cons.append(z[problem.nonneg] >= 0)
     prob = cp.Problem(cp.Minimize(z[problem.nz - 1]), cons)
-    opts = dict(_SOLVER_OPTIONS.get(solver, {}))
-    opts.update(options or {})
     report = {"name": solver, "status": None, "iterations": None, "time": None}
     try:
         with warnings.catch_warnings(), solver_output_to_stderr():
@@ -354,17 +378,123 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
                   time=getattr(stats, "solve_time", None),
                   objective=None if prob.value is None else float(prob.value))
     _report_limits(report, solver, opts)
-    st = prob.status
-    if st in ("optimal", "optimal_inaccurate") and z.value is not None:
-        outcome = "feasible"
-    elif st == "infeasible":
-        outcome = "infeasible"
-    elif (st == "infeasible_inaccurate" and _before_limit(solver, opts, report["iterations"])
-          and not report.get("stopped")):
-        outcome = "infeasible_inaccurate"
-    else:
-        outcome = "trouble"
+    outcome = _outcome(prob.status, solver, opts, report, z.value is not None)
     return SolveResult(outcome, report, None if z.value is None else np.array(z.value),
+                       time.perf_counter() - t0)
+
+
+@functools.cache
+def _clarabel_module():
+    """Clarabel, imported on first use, or None if it is not installed."""
+    try:
+        import clarabel
+    except ImportError:
+        return None
+    return clarabel
+
+
+@functools.cache
+def _svec_rows(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Entries (a, b) of vec(M) (column-major) paired in Clarabel's svec of an N x N block.
+
+    Row r of the svec is the upper-triangle entry (i, j), i <= j, in column-major
+    order; ``a = i + N j`` and ``b = j + N i`` index M_ij and M_ji; ``diag``
+    marks i == j.  Kept per N (the blocks of a problem have one or two sizes).
+    """
+    j, i = np.triu_indices(N)[::-1]
+    order = np.lexsort((i, j))                       # column-major: by j, then by i
+    i, j = i[order], j[order]
+    a, b, diag = i + N * j, j + N * i, i == j
+    for arr in (a, b, diag):
+        arr.flags.writeable = False
+    return a, b, diag
+
+
+#: Clarabel's svec weight of an off-diagonal pair, as CVXPY forms it: sqrt(2) times the 1/2
+#: of the symmetric part (``psd_format_mat``).
+_HALF_SQRT2 = np.sqrt(2) * 0.5
+
+
+def clarabel_data(problem: LMIProblem):
+    """The conic data ``(A, b, q, nonneg, psd)`` of the problem for Clarabel.
+
+    Clarabel solves ``min q^T z`` s.t. ``b - A z`` in the product of cones:
+    ``nonneg`` nonnegative rows (``z >= 0`` on the multipliers), then one
+    scaled upper-triangle PSD cone per LMI (sizes ``psd``), with the symmetric
+    part of ``vec(M) = C z + c`` weighted as CVXPY does (``psd_format_mat``:
+    diagonal 1, each off-diagonal pair ``sqrt(2)/2 (M_ij + M_ji)``), in the
+    order of CVXPY's cone stuffing (nonnegative rows first, the LMIs in
+    order), with exact zeros left out of the sparse A.  The test suite checks
+    this against CVXPY's ``get_problem_data`` entry for entry.
+    """
+    nn = problem.nonneg.stop - problem.nonneg.start
+    rows_A, rows_b = [], []
+    if nn:
+        An = np.zeros((nn, problem.nz))
+        An[np.arange(nn), np.arange(problem.nonneg.start, problem.nonneg.stop)] = -1.0
+        rows_A.append(An)
+        rows_b.append(np.zeros(nn))
+    for _, N, C, c in problem.lmis:
+        a, b, diag = _svec_rows(N)
+        Ca = C[a]
+        off = ~diag
+        Ca[off] = _HALF_SQRT2 * Ca[off] + _HALF_SQRT2 * C[b[off]]
+        ca = c[a]
+        ca[off] = _HALF_SQRT2 * ca[off] + _HALF_SQRT2 * c[b[off]]
+        rows_A.append(-Ca)
+        rows_b.append(ca)
+    sparse = _sparse_module()
+    A = sparse.csc_array(np.vstack(rows_A))
+    q = np.zeros(problem.nz)
+    q[problem.nz - 1] = 1.0
+    return A, np.concatenate(rows_b), q, nn, tuple(N for _, N, _, _ in problem.lmis)
+
+
+@functools.cache
+def _sparse_module():
+    from scipy import sparse
+    return sparse
+
+
+#: CVXPY's reading of Clarabel's statuses (``CLARABEL.STATUS_MAP``); any other is an error.
+_CLARABEL_STATUS = {"Solved": "optimal", "PrimalInfeasible": "infeasible", "DualInfeasible": "unbounded",
+                    "AlmostSolved": "optimal_inaccurate", "AlmostPrimalInfeasible": "infeasible_inaccurate",
+                    "AlmostDualInfeasible": "unbounded_inaccurate", "MaxIterations": "user_limit",
+                    "MaxTime": "user_limit"}
+_SOLUTION_PRESENT = ("optimal", "optimal_inaccurate", "user_limit")
+
+
+def _solve_clarabel(problem: LMIProblem, opts: dict) -> SolveResult:
+    """Clarabel on :func:`clarabel_data`, with the settings and the reading CVXPY applies."""
+    clarabel = _clarabel_module()
+    t0 = time.perf_counter()
+    report = {"name": "CLARABEL", "status": None, "iterations": None, "time": None}
+    try:
+        A, b, q, nn, psd = clarabel_data(problem)
+        cones = ([clarabel.NonnegativeConeT(nn)] if nn else []) + [clarabel.PSDTriangleConeT(N) for N in psd]
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for key, val in opts.items():
+            setattr(settings, key, val)
+        P = _sparse_module().csc_array((problem.nz, problem.nz))
+        with solver_output_to_stderr():
+            sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+        report["status"] = f"solver error: {type(e).__name__}: {e}"
+        return SolveResult("trouble", report, None, time.perf_counter() - t0)
+    st = _CLARABEL_STATUS.get(str(sol.status))
+    if st is None:                                   # CVXPY raises SolverError here
+        report["status"] = ("solver error: Solver 'CLARABEL' failed. Try another solver, or solve "
+                            "with verbose=True for more information.")
+        return SolveResult("trouble", report, None, time.perf_counter() - t0)
+    z = np.array(sol.x, dtype=float) if st in _SOLUTION_PRESENT else None
+    if z is not None:
+        objective = float(z[problem.nz - 1])         # CVXPY's value: the objective at z
+    else:
+        objective = math.inf if st.startswith("infeasible") else -math.inf
+    report.update(status=st, iterations=sol.iterations, time=sol.solve_time, objective=objective)
+    _report_limits(report, "CLARABEL", opts)
+    return SolveResult(_outcome(st, "CLARABEL", opts, report, z is not None), report, z,
                        time.perf_counter() - t0)
 
 
