@@ -299,10 +299,13 @@ def test_map_pwq_table(tmp_path):
 def test_pwq_solver_failure_is_numerical_trouble(monkeypatch):
     import cvxpy
 
+    from forcekit.analysis import _lmi_problem
+
     def fail(self, *args, **kwargs):
         raise cvxpy.error.SolverError("simulated breakdown")
 
     monkeypatch.setattr(cvxpy.Problem, "solve", fail)
+    monkeypatch.setattr(_lmi_problem, "DIRECT_SOLVERS", frozenset())   # Clarabel through CVXPY too
     r = invoke("certify", "pwq", *THESIS_PI, "--json")
     doc = json.loads(r.stdout)
     assert r.exit_code == 1 and doc["status"] == "numerical trouble"

@@ -136,3 +136,10 @@ def test_a_failed_direct_solve_is_trouble_worded_as_cvxpy_words_it(problems, mon
     res = lmi.solve(problems[0][1], "CLARABEL")
     assert res.outcome == "trouble" and res.z is None
     assert res.report["status"].startswith("solver error: Solver 'CLARABEL' failed")
+
+
+def test_direct_solvers_can_be_routed_through_cvxpy(problems, monkeypatch):
+    calls = []
+    monkeypatch.setattr(lmi, "DIRECT_SOLVERS", frozenset())
+    monkeypatch.setattr(lmi, "_solve_cvxpy", lambda p, s, o: calls.append(s) or "cvxpy")
+    assert lmi.solve(problems[0][1], "CLARABEL") == "cvxpy" and calls == ["CLARABEL"]

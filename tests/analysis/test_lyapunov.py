@@ -372,7 +372,7 @@ def test_solver_failure_is_numerical_trouble(pi_example, monkeypatch):
         raise cp.error.SolverError("simulated failure")
 
     monkeypatch.setattr(cp.Problem, "solve", broken)
-    monkeypatch.setattr(_lmi_problem, "_clarabel_module", lambda: None)   # Clarabel through CVXPY too
+    monkeypatch.setattr(_lmi_problem, "DIRECT_SOLVERS", frozenset())   # Clarabel through CVXPY too
     c = certify(pi_example)
     assert c.status == "numerical trouble" and not c.P and c.verification is None
     names = [a["name"] for a in c.solver["attempts"]]

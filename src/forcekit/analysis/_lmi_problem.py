@@ -327,6 +327,11 @@ def solver_output_to_stderr():
                 os.close(saved)
 
 
+#: Solvers called on :func:`clarabel_data` directly rather than through CVXPY (empty: all
+#: through CVXPY, e.g. to simulate a failure of ``cvxpy.Problem.solve``).
+DIRECT_SOLVERS = frozenset({"CLARABEL"})
+
+
 def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> SolveResult:
     """Solve with one CVXPY solver; classify the status without interpreting it further.
 
@@ -337,7 +342,7 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
     """
     opts = dict(_SOLVER_OPTIONS.get(solver, {}))
     opts.update(options or {})
-    if solver == "CLARABEL" and _clarabel_module() is not None:
+    if solver in DIRECT_SOLVERS and _clarabel_module() is not None:
         return _solve_clarabel(problem, opts)
     return _solve_cvxpy(problem, solver, opts)
 
