@@ -53,7 +53,8 @@ from scipy import linalg
 from ._lmi_matrices import LMIStructure
 
 __all__ = ["LMIProblem", "build_problem", "SolveResult", "solve", "decode", "cvxpy_module", "clarabel_data",
-           "installed_solvers", "solver_output_to_stderr"]
+           "installed_solvers", "solver_installed", "solver_output_to_stderr",
+           "DIRECT_SOLVERS"]
 
 
 @functools.cache
@@ -345,6 +346,13 @@ def solve(problem: LMIProblem, solver: str, options: dict | None = None) -> Solv
     if solver in DIRECT_SOLVERS and _clarabel_module() is not None:
         return _solve_clarabel(problem, opts)
     return _solve_cvxpy(problem, solver, opts)
+
+
+def solver_installed(name: str) -> bool:
+    """True if ``name`` (upper case) can be used; a direct solver is asked without importing CVXPY."""
+    if name in DIRECT_SOLVERS and _clarabel_module() is not None:
+        return True
+    return name in installed_solvers()
 
 
 def _outcome(st: str, solver: str, opts: dict, report: dict, has_z: bool) -> str:

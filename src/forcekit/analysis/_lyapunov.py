@@ -56,7 +56,7 @@ from scipy import linalg
 from .._core.errors import ParameterError
 from . import _polyhedra as poly
 from ._lmi_matrices import arrangement, lmi_structure, state_scaling
-from ._lmi_problem import build_problem, decode, installed_solvers, solve
+from ._lmi_problem import build_problem, decode, installed_solvers, solve, solver_installed
 from ._pwa import PiecewiseAffineSystem
 from ._verify import Verification, verify
 
@@ -189,9 +189,9 @@ def check_search_options(method, solver, refine, verify_samples, seed) -> str:
             raise ParameterError(f"{name} = {val!r}: expected an integer >= {lo}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ParameterError(f"seed = {seed!r}: expected an integer")
-    installed = installed_solvers()
     name = solver.upper()
-    if name not in installed:
+    if not solver_installed(name):
+        installed = installed_solvers()
         raise ParameterError(f"solver = {solver!r}: not installed; installed CVXPY solvers: "
                              f"{', '.join(installed)}")
     return name
@@ -306,6 +306,22 @@ def _margin(ver: Verification) -> float:
     return float(m) if math.isfinite(m) else math.nan
 
 
+class _SolverOrder:
+    """The solver asked for, then the fallback if it is installed.
+
+    The fallback is looked up only when the iteration reaches it: CVXPY (slow to
+    import) is then needed anyway, and a certificate Clarabel settles never loads it.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __iter__(self):
+        yield self.name
+        if self.name != FALLBACK_SOLVER and FALLBACK_SOLVER in installed_solvers():
+            yield FALLBACK_SOLVER
+
+
 def _attempt(system, method, solvers, scaling, verify_samples, seed, decay_rate=0.0):
     """One partition: solve (with fallback) and verify.  Returns (status, parts)."""
     struct = lmi_structure(system)
@@ -395,8 +411,7 @@ def certify(system: PiecewiseAffineSystem, method: str = "piecewise", *, solver:
     alpha = float(decay_rate)
     _check_equilibrium(system)
     _check_coverage(system)
-    solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
-                        and FALLBACK_SOLVER in installed_solvers() else [])
+    solvers = _SolverOrder(name)
     t0 = time.perf_counter()
     bad = _interior_unstable(system, alpha)
     if bad is not None:
