@@ -261,3 +261,29 @@ def test_the_old_plot_spellings_warn_and_draw_through_the_report(serial_map):
         again = studies.plot_map(serial_map, title="a map")
     assert [ax.get_xlabel() for ax in fig.axes] == expected == [ax.get_xlabel() for ax in again.axes]
     assert again._suptitle.get_text() == "a map"
+
+
+def test_a_pwq_chunk_simulated_in_one_batch_gives_the_records_of_single_points(preset, monkeypatch):
+    """One batch for the gains, a second group for another k, a bad point: records as one by one."""
+    from forcekit.simulation import _batch
+    from forcekit.studies._map_points import evaluate_points
+    from forcekit.studies._map_values import MAP_KINDS
+
+    fixed = {**MAP_KINDS["pwq"][0], "duration": 2.0}
+    points = [{"K": 5.0, "D": 1.0, "k": 5.0}, {"K": 12.0, "D": 0.3, "k": 5.0},
+              {"K": 20.0, "D": 4.0, "k": 5.0}, {"K": 5.0, "D": 1.0, "k": 50.0},
+              {"K": -1.0, "D": 1.0, "k": 5.0}]
+    calls = []
+    real = _batch.simulate_batch
+    monkeypatch.setattr(_batch, "simulate_batch", lambda *a, **k: calls.append(1) or real(*a, **k))
+    import forcekit.simulation as simulation
+    monkeypatch.setattr(simulation, "simulate_batch", _batch.simulate_batch, raising=False)
+    chunk = evaluate_points("pwq", fixed, points, preset)
+    assert len(calls) == 2                           # the k = 5 gains in one batch, k = 50 alone
+    single = [evaluate_points("pwq", fixed, [pt], preset)[0] for pt in points]
+    timing = {"seconds", "solve_seconds"}
+    for a, b in zip(chunk, single):
+        assert list(a) == list(b)                    # same fields, in the same order
+        assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+    assert chunk[-1]["simulated"] == "error" and "sim_message" in chunk[-1]
+    assert chunk[0]["simulated"] == "settled" and chunk[3]["final_x3"] is not None

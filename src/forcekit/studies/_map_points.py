@@ -60,22 +60,36 @@ def _classify(x3: np.ndarray, t: np.ndarray, status: int) -> dict[str, Any]:
 
 
 def _simulate(model, params: Mapping[str, Any], controller) -> dict[str, Any]:
+    return _simulate_rows(model, params, [controller])[0]
+
+
+def _simulate_rows(model, params: Mapping[str, Any], controllers: Sequence) -> list[dict[str, Any]]:
+    """The runs of :func:`_simulate` for several controllers of one type in one batch (one per row).
+
+    Every row is computed as it would be alone (the batch kernel's rows are
+    independent), so the records are those of one run per point.
+    """
     from ..models import ContactSpring
     from ..simulation import simulate_batch
 
     x0 = float(params["x0"])
-    res = simulate_batch(model, controller, params={"k": [float(params["k"])]},
+    k = float(params["k"])
+    res = simulate_batch(model, controllers[0] if len(controllers) == 1 else list(controllers),
+                         params={"k": [k] * len(controllers)},
                          duration=float(params["duration"]), reference=float(params["xr"]),
-                         contact=ContactSpring.measuring_only(k=float(params["k"])),  # the model the certificate analyses, (5.8)-(5.9)
+                         contact=ContactSpring.measuring_only(k=k),  # the model the certificate analyses, (5.8)-(5.9)
                          surface=float(params["xc"]), x0=[x0, 0.0, x0, 0.0], record=True)
-    x3 = np.asarray(res.signals["x"][0, :, 2])
-    out = _classify(x3, np.asarray(res.t), int(res.status[0]))
-    out["max_force"] = float(res.max_force[0]) if math.isfinite(res.max_force[0]) else None
+    t = np.asarray(res.t)
+    out = []
+    for i in range(len(controllers)):
+        x3 = np.asarray(res.signals["x"][i, :, 2])
+        rec = _classify(x3, t, int(res.status[i]))
+        rec["max_force"] = float(res.max_force[i]) if math.isfinite(res.max_force[i]) else None
+        out.append(rec)
     return out
 
 
-def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
-    from ..control import ImpedanceController
+def _pwq_certificate(model, p: Mapping[str, Any]) -> dict[str, Any]:
     from ..analysis import certify, impedance_pwa
 
     rec: dict[str, Any] = {}
@@ -91,17 +105,92 @@ def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
                    solve_seconds=_float_or_none(getattr(cert, "solve_seconds", None)))
     except ForcekitError as exc:
         rec.update(status="error", certified=None, message=str(exc))
-    try:
-        ctrl = ImpedanceController(K=float(p["K"]), D=float(p["D"]), Kc=float(p["Kc"]),
-                                   Ti=Ti if Ti is not None else math.inf, Ts=float(p["Ts"]),
-                                   velocity="true")
-        rec.update(_simulate(model, p, ctrl))
-    except ForcekitError as exc:
-        rec.update(simulated="error", sim_message=str(exc))
+    return rec
+
+
+def _pwq_controller(p: Mapping[str, Any]):
+    from ..control import ImpedanceController
+
+    Ti = float(p["Ti"]) if p["controller"] == "pi" else None
+    return ImpedanceController(K=float(p["K"]), D=float(p["D"]), Kc=float(p["Kc"]),
+                               Ti=Ti if Ti is not None else math.inf, Ts=float(p["Ts"]),
+                               velocity="true")
+
+
+def _x_inf(p: Mapping[str, Any]) -> float:
     from ..analysis import contact_equilibrium
 
-    rec["x_inf"] = contact_equilibrium(*(float(p[n]) for n in ("K", "k", "xc", "xr")))
+    return contact_equilibrium(*(float(p[n]) for n in ("K", "k", "xc", "xr")))
+
+
+def _pwq_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
+    rec = _pwq_certificate(model, p)
+    try:
+        rec.update(_simulate(model, p, _pwq_controller(p)))
+    except ForcekitError as exc:
+        rec.update(simulated="error", sim_message=str(exc))
+    rec["x_inf"] = _x_inf(p)
     return rec
+
+
+#: The parameters a chunk's pwq points may differ in and still share one simulation batch
+#: (the controller's gains; the plant, contact, surface, run and sampling period are shared).
+_BATCHED = frozenset({"K", "D", "Kc", "Ti"})
+
+
+def _pwq_chunk(model, fixed: Mapping[str, Any], points: Sequence[Mapping[str, float]]) -> list[dict[str, Any]]:
+    """The records of :func:`evaluate_point` for a chunk of pwq points, simulated in batches.
+
+    Certificates are computed point by point; the runs of points that differ
+    only in the controller's gains go to one :func:`simulate_batch` call (one
+    plan for the plant and the run instead of one per point).  A batch that
+    fails is run again point by point, so each point keeps its own message.
+    Each record's ``seconds`` is its certificate's time plus its share of the batch.
+    """
+    recs, params, groups = [], [], {}
+    for pt in points:
+        t0 = time.perf_counter()
+        p = {**fixed, **pt}
+        rec = _pwq_certificate(model, p)
+        try:
+            ctrl = _pwq_controller(p)
+        except ForcekitError as exc:
+            ctrl = None
+            rec["sim_error"] = str(exc)
+        recs.append((rec, ctrl, time.perf_counter() - t0))
+        params.append(p)
+        if ctrl is not None:
+            shared = tuple(sorted((k, repr(v)) for k, v in p.items() if k not in _BATCHED))
+            groups.setdefault(shared, []).append(len(recs) - 1)
+    sims: dict[int, tuple[dict, float]] = {}
+    for members in groups.values():
+        t0 = time.perf_counter()
+        try:
+            rows = _simulate_rows(model, params[members[0]], [recs[i][1] for i in members])
+        except ForcekitError:
+            rows = None
+        share = (time.perf_counter() - t0) / len(members)
+        for j, i in enumerate(members):
+            if rows is not None:
+                sims[i] = (rows[j], share)
+                continue
+            t1 = time.perf_counter()
+            try:
+                sim = _simulate(model, params[i], recs[i][1])
+            except ForcekitError as exc:
+                sim = {"simulated": "error", "sim_message": str(exc)}
+            sims[i] = (sim, share + time.perf_counter() - t1)
+    out = []
+    for i, (pt, (rec, ctrl, seconds)) in enumerate(zip(points, recs)):
+        if ctrl is None:
+            sim, extra = {"simulated": "error", "sim_message": rec.pop("sim_error")}, 0.0
+        else:
+            sim, extra = sims[i]
+        rec.update(sim)
+        rec["x_inf"] = _x_inf(params[i])
+        rec["seconds"] = seconds + extra
+        out.append({"key": point_key(pt), "point": dict(pt), **rec})
+    return out
 
 
 def _popov_point(model, p: Mapping[str, Any]) -> dict[str, Any]:
@@ -168,10 +257,19 @@ def evaluate_points(kind: str, fixed: Mapping[str, Any], points: Sequence[Mappin
                     model=None) -> list[dict[str, Any]]:
     """:func:`evaluate_point` for a chunk of points (the unit of work sent to an executor).
 
+    The simulations of a pwq chunk run in batches (:func:`_pwq_chunk`): the same
+    records, computed with one plan per batch.
+
     The single-row simulations run with one numba thread (numba's thread count is
     per calling thread, so this does not change the worker's other tasks).
     """
     with _one_numba_thread():
+        if kind == "pwq" and len(points) > 1:
+            if model is None:
+                from ..models import irb2000_joint1
+
+                model = irb2000_joint1()
+            return _pwq_chunk(model, fixed, points)
         return [{"key": point_key(pt), **evaluate_point(kind, fixed, pt, model)} for pt in points]
 
 
