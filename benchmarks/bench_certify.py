@@ -23,7 +23,11 @@ numbers stay comparable on a shared, noisy machine.  Nothing here asserts.
    plane as a row, as ``split`` builds them), with the LP caches cleared
    before every call: median time, number of ``linprog`` calls, the solver's
    share, against the same certificate with every adjacency, side and
-   coverage question answered by its LP (the previous path), interleaved.
+   coverage question answered by its LP, and against the same certificate
+   with the LMIs handed to Clarabel through CVXPY (canonicalised on every
+   call: the previous solve path), interleaved.
+
+Sections 1 and 2 also run the previous solve path (through CVXPY) side by side.
 
 Run:  PYTHONPATH=src python benchmarks/bench_certify.py [--points 400] [--skip-dask] [--skip-map]
 """
@@ -31,6 +35,7 @@ Run:  PYTHONPATH=src python benchmarks/bench_certify.py [--points 400] [--skip-d
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import os
 
@@ -58,7 +63,7 @@ MODEL = irb2000_joint1()
 CASE = dict(controller="pi", Kc=0.02, Ti=2.0, K=5.0, D=1.0, k=5.0, xc=7.0, xr=10.0)
 from _harness import best_of, python_peak, ratio_text, rss_mib  # noqa: E402
 
-console = Console(width=120, highlight=False, markup=False)
+console = Console(width=170, highlight=False, markup=False)
 
 
 def header():
@@ -140,6 +145,12 @@ def bench_certificate(repeats):
         rows.append((f"forcekit certify(impedance_pwa(...)), {method}", t,
                      f"{cert.status}, verified {cert.verification.passed}", python_peak(fn),
                      ratio_text(t_base, t)))
+    fn = lambda: certify(impedance_pwa(MODEL, **CASE), method="piecewise")   # noqa: E731
+    with _ThroughCVXPY():
+        t, cert = best_of(fn, repeats)
+        rows.append(("forcekit certify, piecewise, LMIs through CVXPY (previous path)", t,
+                     f"{cert.status}, verified {cert.verification.passed}", python_peak(fn),
+                     ratio_text(t_base, t)))
     fn = lambda: impedance_popov(MODEL, 40.0, 1.0, 1000.0, k=5.0)   # noqa: E731
     t, res = best_of(fn, repeats)
     rows.append(("forcekit impedance_popov (Fig 6.2: sweep + LMI)", t,
@@ -149,7 +160,8 @@ def bench_certificate(repeats):
     t, res = best_of(fn, repeats)
     rows.append(("forcekit impedance_popov, sweep only (as in maps)", t, f"kmax {res.kmax:.4g}",
                  python_peak(fn), ratio_text(t_base, t)))
-    table = Table(title=f"1. One certificate, thesis case (best of {repeats}; target < 100 ms)")
+    table = Table(title=f"1. One certificate, thesis case (best of {repeats}; target < 100 ms); "
+                        f"load {load_text()}")
     for col, just in (("what", "left"), ("ms", "right"), ("result", "left"), ("py peak MiB", "right"),
                       ("vs bare LMIs", "right")):
         table.add_column(col, justify=just)
@@ -169,26 +181,45 @@ def map_spec(points):
 def bench_map(points, skip_dask):
     spec = map_spec(points)
     rows = []
-    # warm-up: one point in this process (Numba kernels, CVXPY, the LP solver) before the clock
-    run_map(MapSpec("pwq", {"K": spec.axes["K"][:1], "D": spec.axes["D"][:1]}, spec.fixed, model=MODEL),
-            executor="serial")
+    # warm-up: one point in this process (Numba kernels, the solver, the LP solver) before the clock
+    warm = MapSpec("pwq", {"K": spec.axes["K"][:1], "D": spec.axes["D"][:1]}, spec.fixed, model=MODEL)
+    run_map(warm, executor="serial")
+    with _ThroughCVXPY():
+        run_map(warm, executor="serial")
     sub = MapSpec("pwq", {"K": spec.axes["K"][::2], "D": spec.axes["D"][::5]}, spec.fixed, model=MODEL)
-    t0 = time.perf_counter()
-    serial = run_map(sub, executor="serial")
-    t_serial = (time.perf_counter() - t0) * spec.size / sub.size
+    times = {"now": [], "cvxpy": []}
+    for _ in range(2):                                   # interleaved: the two paths see the same load
+        for path in times:
+            with (_ThroughCVXPY() if path == "cvxpy" else contextlib.nullcontext()):
+                t0 = time.perf_counter()
+                serial = run_map(sub, executor="serial")
+                times[path].append((time.perf_counter() - t0) * spec.size / sub.size)
+    t_serial, t_cvxpy = min(times["now"]), min(times["cvxpy"])
     rows.append((f"serial, 1 core, warmed up ({sub.size} points spread over the grid, scaled to {spec.size})",
                  t_serial, str(serial.counts), rss_mib(), "-"))
+    rows.append(("the same, LMIs through CVXPY (previous solve path), interleaved", t_cvxpy, "-", "-",
+                 ratio_text(t_serial, t_cvxpy)))
     with tempfile.TemporaryDirectory() as tmp:
         # the executor run_map would make, kept open to ask its workers for their peak memory
         pool = ProcessPoolExecutor(max_workers=2, mp_context=_mp_context())
         t0 = time.perf_counter()
         m = run_map(spec, executor=pool, workers=2, store=os.path.join(tmp, "p.jsonl"))
         t_proc = time.perf_counter() - t0
+        rows.append(("local processes (2), incl. start-up", t_proc, str(m.counts), "-",
+                     ratio_text(t_serial, t_proc)))
+        t0 = time.perf_counter()
+        m2 = run_map(spec, executor=pool, workers=2, store=os.path.join(tmp, "p2.jsonl"))
+        t_warm = time.perf_counter() - t0
         worker_peak = max(pool.submit(resource.getrusage, resource.RUSAGE_SELF).result().ru_maxrss
                           for _ in range(8)) / 1024
         pool.shutdown()
-        rows.append(("local processes (2), incl. start-up", t_proc, str(m.counts), worker_peak,
-                     ratio_text(t_serial, t_proc)))
+        same_runs = all(a["certified"] == b["certified"] and a["simulated"] == b["simulated"]
+                        and a["margin"] == b["margin"] and a["final_x3"] == b["final_x3"]
+                        for a, b in zip(m.records, m2.records))
+        rows.append(("local processes (2), the same pool again (warmed up)", t_warm, str(m2.counts),
+                     worker_peak, ratio_text(t_serial, t_warm)))
+        rows.append(("  start-up and warm-up of the pool (difference)", t_proc - t_warm, "-", "-", "-"))
+        rows.append(("  the two runs: same records", float("nan"), str(same_runs), "-", "-"))
         if not skip_dask:
             from distributed import Client, LocalCluster
 
@@ -216,9 +247,22 @@ def bench_map(points, skip_dask):
         table.add_row(what, "-" if t != t else f"{t:.1f}", res,
                       peak if isinstance(peak, str) else f"{peak:.0f}", ratio)
     console.print(table)
-    console.print(f"per point, serial: {1e3 * t_serial / spec.size:.0f} ms; process peak RSS so far "
-                  f"{rss_mib():.0f} MiB (parent)")
+    console.print(f"per point, serial: {1e3 * t_serial / spec.size:.0f} ms ({1e3 * t_cvxpy / spec.size:.0f} ms "
+                  f"through CVXPY); process peak RSS so far {rss_mib():.0f} MiB (parent)")
     del serial
+
+
+class _ThroughCVXPY:
+    """The previous solve path: Clarabel through CVXPY (the problem canonicalised on every call)."""
+
+    def __enter__(self):
+        from forcekit.analysis import _lmi_problem
+        self.mod, self.saved = _lmi_problem, _lmi_problem.DIRECT_SOLVERS
+        _lmi_problem.DIRECT_SOLVERS = frozenset()
+        return self
+
+    def __exit__(self, *exc):
+        self.mod.DIRECT_SOLVERS = self.saved
 
 
 # --- certificate time against the number of cells ----------------------------------------
@@ -290,14 +334,14 @@ class _LPEverywhere:
             setattr(mod, name, fn)
 
 
-def _one_certificate(cells, own, lp_everywhere):
+def _one_certificate(cells, own, lp_everywhere, through_cvxpy=False):
     """(seconds, LP calls, solver seconds, status, margin) of certify on a fresh system."""
-    import contextlib
     from forcekit.analysis import PiecewiseAffineSystem
 
     built = parallel_cells(cells, own)
     system = PiecewiseAffineSystem(cells=built.cells, state_names=built.state_names)  # nothing kept
-    with (_LPEverywhere() if lp_everywhere else contextlib.nullcontext()), _LPCounter() as lp:
+    with (_LPEverywhere() if lp_everywhere else contextlib.nullcontext()), \
+            (_ThroughCVXPY() if through_cvxpy else contextlib.nullcontext()), _LPCounter() as lp:
         t0 = time.perf_counter()
         cert = certify(system)
         t = time.perf_counter() - t0
@@ -314,20 +358,25 @@ def bench_cells(repeats):
                         f"{repeats}, interleaved; target 17 cells < 1.5 s)")
     for col, just in (("cells", "right"), ("rows per cell", "left"), ("ms", "right"), ("LPs", "right"),
                       ("solver ms", "right"), ("LP-everywhere ms", "right"), ("its LPs", "right"),
-                      ("vs LP-everywhere", "right"), ("status, margin", "left"), ("load", "left")):
+                      ("vs LP-everywhere", "right"), ("via CVXPY ms", "right"), ("vs CVXPY", "right"),
+                      ("status, margin", "left"), ("load", "left")):
         table.add_column(col, justify=just)
     for own in (True, False):
         for cells in sizes:
-            new, old = [], []
+            new, old, via = [], [], []
             for _ in range(repeats):
                 new.append(_one_certificate(cells, own, False))
                 old.append(_one_certificate(cells, own, True))
+                via.append(_one_certificate(cells, own, False, through_cvxpy=True))
             tn = float(np.median([r[0] for r in new]))
             to = float(np.median([r[0] for r in old]))
+            tv = float(np.median([r[0] for r in via]))
             same = all(r[3] == new[0][3] and abs(r[4] - new[0][4]) <= 1e-9 for r in new + old)
+            same = same and all(r[3] == new[0][3] and r[4] == new[0][4] for r in via)   # same bits
             table.add_row(str(cells), "own facets" if own else "every plane", f"{1e3 * tn:.0f}",
                           str(new[0][1]), f"{1e3 * float(np.median([r[2] for r in new])):.0f}",
                           f"{1e3 * to:.0f}", str(old[0][1]), ratio_text(to, tn),
+                          f"{1e3 * tv:.0f}", ratio_text(tv, tn),
                           f"{new[0][3]}, {new[0][4]:.4g}{'' if same else ' (DIFFERS)'}", load_text())
     console.print(table)
 
@@ -338,11 +387,13 @@ def main():
     parser.add_argument("--repeats", type=int, default=10, help="repeats of the certificate timing")
     parser.add_argument("--skip-dask", action="store_true", help="only the local process pool")
     parser.add_argument("--skip-map", action="store_true", help="only the certificate tables")
+    parser.add_argument("--only-map", action="store_true", help="only the map (section 2)")
     parser.add_argument("--cell-repeats", type=int, default=5, help="repeats per size of table 3")
     args = parser.parse_args()
     header()
-    bench_certificate(args.repeats)
-    bench_cells(args.cell_repeats)
+    if not args.only_map:
+        bench_certificate(args.repeats)
+        bench_cells(args.cell_repeats)
     if not args.skip_map:
         bench_map(args.points, args.skip_dask)
 
