@@ -30,7 +30,9 @@ Run:  PYTHONPATH=src python benchmarks/bench_safe_gains.py [--side 20] [--stride
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import math
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # 5 x 5 matrices: a second BLAS thread only contends
@@ -97,15 +99,36 @@ def serial_loops(spec, stride: int):
     fixed = dict(spec.fixed)
     certificate_only(points[0], fixed)                                  # warm-up: imports, first solve
     evaluate_points(spec.kind, fixed, points[:1], MODEL)                # and the simulator's kernels
-    t0 = time.perf_counter()
-    statuses = [str(certificate_only(p, fixed).status) for p in points]
-    t_cert = time.perf_counter() - t0
+    with _through_cvxpy():
+        certificate_only(points[0], fixed)                              # the previous path warmed too
+    t_cert = t_cvxpy = math.inf
+    for _ in range(2):                          # interleaved with the previous solve path, best of 2
+        t0 = time.perf_counter()
+        statuses = [str(certificate_only(p, fixed).status) for p in points]
+        t_cert = min(t_cert, time.perf_counter() - t0)
+        with _through_cvxpy():
+            t0 = time.perf_counter()
+            previous = [str(certificate_only(p, fixed).status) for p in points]
+            t_cvxpy = min(t_cvxpy, time.perf_counter() - t0)
     t0 = time.perf_counter()
     records = evaluate_points(spec.kind, fixed, points, MODEL)
     t_points = time.perf_counter() - t0
     scale = spec.size / len(points)
-    same = statuses == [r["status"] for r in records]
-    return t_cert * scale, t_points * scale, len(points), same
+    same = statuses == [r["status"] for r in records] == previous
+    return t_cert * scale, t_points * scale, len(points), same, t_cvxpy * scale
+
+
+@contextlib.contextmanager
+def _through_cvxpy():
+    """The previous solve path: the LMIs handed to Clarabel through CVXPY (canonicalised each call)."""
+    from forcekit.analysis import _lmi_problem
+
+    saved = _lmi_problem.DIRECT_SOLVERS
+    _lmi_problem.DIRECT_SOLVERS = frozenset()
+    try:
+        yield
+    finally:
+        _lmi_problem.DIRECT_SOLVERS = saved
 
 
 def warm_pool(spec, workers: int) -> ProcessPoolExecutor:
@@ -125,11 +148,13 @@ def worker_peak(pool) -> float:
 
 def bench_map(spec, workers: int, stride: int):
     rows = []
-    t_cert, t_points, n_base, same = serial_loops(spec, stride)
+    t_cert, t_points, n_base, same, t_cvxpy = serial_loops(spec, stride)
     scaled = "" if n_base == spec.size else f" ({n_base} points, scaled to {spec.size})"
     rows.append((f"plain serial loop of certify_robust{scaled}", t_cert, "-", rss_mib(), "-"))
+    rows.append(("the same, LMIs through CVXPY (previous solve path), interleaved", t_cvxpy,
+                 f"{ratio_text(t_cvxpy, t_cert)} now", rss_mib(), "-"))
     rows.append((f"plain serial loop of whole points (certificate + runs){scaled}", t_points,
-                 f"same statuses as the certificates alone: {same}", rss_mib(), "-"))
+                 f"same statuses as the certificates alone (both paths): {same}", rss_mib(), "-"))
     with tempfile.TemporaryDirectory() as tmp:
         # cold: the pool run_map would make (a fresh forkserver's workers), timed with its start-up
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context())
