@@ -25,8 +25,11 @@ Quadratic (PWLTOOL ``qstab``; Johansson 1999): one P for all cells,
 ``P >= I`` and the decrease LMI of every cell with its S-procedure term.
 
 Every LMI is assembled as an explicit affine map ``vec(M) = C z + c`` of one
-variable vector z (Kronecker products, no loops over matrix entries), so CVXPY
-has almost nothing to canonicalise.
+variable vector z (Kronecker products, no loops over matrix entries).  Clarabel
+is handed the conic form of these maps directly (:func:`clarabel_data`: the
+data CVXPY would build, entry for entry, so the solution is bit-identical),
+which skips CVXPY's canonicalisation, most of a small problem's time; other
+solvers go through CVXPY.
 
 References
 ----------
@@ -439,6 +442,13 @@ def clarabel_data(problem: LMIProblem):
     order of CVXPY's cone stuffing (nonnegative rows first, the LMIs in
     order), with exact zeros left out of the sparse A.  The test suite checks
     this against CVXPY's ``get_problem_data`` entry for entry.
+
+    References
+    ----------
+    P. J. Goulart and Y. Chen, "Clarabel: an interior-point solver for conic
+    programs with quadratic objectives", arXiv:2405.12762, 2024 (the scaled
+    upper-triangle PSD cone); S. Diamond and S. Boyd, "CVXPY: a Python-embedded
+    modeling language for convex optimization", JMLR 17(83), 2016.
     """
     nn = problem.nonneg.stop - problem.nonneg.start
     rows_A, rows_b = [], []
