@@ -56,6 +56,7 @@ from rich.table import Table
 import forcekit
 from forcekit.analysis import certify, impedance_popov, impedance_pwa
 from forcekit.studies import MapSpec, run_map
+from forcekit.studies._map_points import evaluate_points
 from forcekit.studies._maps import _mp_context
 from forcekit.models import irb2000_joint1
 
@@ -207,6 +208,14 @@ def bench_map(points, skip_dask):
         t_proc = time.perf_counter() - t0
         rows.append(("local processes (2), incl. start-up", t_proc, str(m.counts), "-",
                      ratio_text(t_serial, t_proc)))
+        pool.shutdown()
+        # a second pool, warmed on other points (imports, kernels) so that none of the map's LPs
+        # is in the workers' caches when the clock starts
+        pool = ProcessPoolExecutor(max_workers=2, mp_context=_mp_context())
+        other = MapSpec("pwq", {"K": [2.5, 7.5], "D": [0.6, 1.6]}, spec.fixed, model=MODEL)
+        for fut in [pool.submit(evaluate_points, other.kind, dict(other.fixed), [pt], MODEL)
+                    for pt in other.points()]:
+            fut.result()
         t0 = time.perf_counter()
         m2 = run_map(spec, executor=pool, workers=2, store=os.path.join(tmp, "p2.jsonl"))
         t_warm = time.perf_counter() - t0
@@ -216,9 +225,9 @@ def bench_map(points, skip_dask):
         same_runs = all(a["certified"] == b["certified"] and a["simulated"] == b["simulated"]
                         and a["margin"] == b["margin"] and a["final_x3"] == b["final_x3"]
                         for a, b in zip(m.records, m2.records))
-        rows.append(("local processes (2), the same pool again (warmed up)", t_warm, str(m2.counts),
+        rows.append(("local processes (2), a pool warmed up on other points", t_warm, str(m2.counts),
                      worker_peak, ratio_text(t_serial, t_warm)))
-        rows.append(("  start-up and warm-up of the pool (difference)", t_proc - t_warm, "-", "-", "-"))
+        rows.append(("  start-up and warm-up of a pool (difference)", t_proc - t_warm, "-", "-", "-"))
         rows.append(("  the two runs: same records", float("nan"), str(same_runs), "-", "-"))
         if not skip_dask:
             from distributed import Client, LocalCluster
