@@ -162,6 +162,14 @@ class MujocoArm(RobotBackend):
         self._SW, self._SR, self._B = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty(n)
         self._U = np.empty((n_cycles, nj))
         self._k, self._n_cycles = 0, n_cycles
+        # the MjData arrays the cycle touches, as views taken once (each attribute access of the
+        # bindings builds a new array object), and the true-state block's slots in the measurement
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._sensordata, self._site_xpos, self._site_xmat = data.sensordata, data.site_xpos, data.site_xmat
+        self._xfrc = data.xfrc_applied
+        self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
+        self._tau = np.empty(nj)
+        self._speed = np.empty(model.nv)
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
             Mii = np.diag(kin.mass_matrix).copy()
@@ -196,42 +204,67 @@ class MujocoArm(RobotBackend):
     # --- the world's signals ----------------------------------------------------------
     def _record(self) -> None:
         """The signals of the state reached (cycle k); data holds a full forward pass."""
-        mj, model, data, k = self._mj, self._model, self._data, self._k
-        self._Q[k] = data.qpos[self._mq]
-        self._LQ[k] = data.qpos[self._lq]
-        self._W1[k] = data.qvel[self._mv]
-        self._W2[k] = data.qvel[self._lv]
-        site = data.site_xpos[self._site]
+        data, k = self._data, self._k
+        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
+        self._Q[k] = qpos[self._mq]
+        self._LQ[k] = qpos[self._lq]
+        self._W1[k] = qvel[self._mv]
+        self._W2[k] = qvel[self._lv]
+        site = self._site_xpos[self._site]
         self._X[k] = site
-        self._SW[k, :3] = data.sensordata[self._fadr:self._fadr + 3]
-        self._SW[k, 3:] = data.sensordata[self._tadr:self._tadr + 3]
-        self._SR[k] = data.site_xmat[self._sensor].reshape(3, 3)
+        sw = self._SW[k]
+        sw[:3] = sd[self._fadr:self._fadr + 3]
+        sw[3:] = sd[self._tadr:self._tadr + 3]
+        self._SR[k] = self._site_xmat[self._sensor].reshape(3, 3)
+        if self._plate >= 0 and data.ncon:
+            self._FN[k], self._CW[k] = self._contact(data, site)
+        else:
+            self._FN[k], self._CW[k] = 0.0, 0.0
+        self._B[k] = qpos[self._board_q] if self._board_q >= 0 else 0.0
+
+    def _contact(self, data, site) -> tuple[float, np.ndarray]:
+        """The pen-board normal force and the wrench the tool exerts (base frame, tool site)."""
+        mj, model = self._mj, self._model
         normal, wrench = 0.0, np.zeros(6)
-        if self._plate >= 0:
-            for i in range(data.ncon):
-                c = data.contact[i]
-                g1, g2 = int(c.geom1), int(c.geom2)
-                if {g1, g2} != {self._tip, self._plate}:
-                    continue
-                mj.mj_contactForce(model, data, i, self._buf)
-                normal += self._buf[0]
-                f = c.frame.reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
-                f = f if g2 == self._plate else -f            # on the board: the tool exerts it
-                wrench[:3] += f
-                wrench[3:] += _cross(c.pos - site, f)
-        self._FN[k], self._CW[k] = normal, wrench
-        self._B[k] = data.qpos[self._board_q] if self._board_q >= 0 else 0.0
+        contacts = data.contact
+        geoms = contacts.geom
+        for i in range(data.ncon):
+            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
+            if {g1, g2} != {self._tip, self._plate}:
+                continue
+            mj.mj_contactForce(model, data, i, self._buf)
+            normal += self._buf[0]
+            f = contacts.frame[i].reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
+            f = f if g2 == self._plate else -f            # on the board: the tool exerts it
+            wrench[:3] += f
+            wrench[3:] += _cross(contacts.pos[i] - site, f)
+        return normal, wrench
 
     def read(self, m: np.ndarray) -> bool:
         self._started()
         k, n = self._k, self.n_joints
         allowed = self.provides_true_state
-        x = np.empty(4)
-        for j in range(n):
-            put_joint(m, n, j, self._Q[k, j], 0.0, math.nan)    # the reference is the loop's
-            x[0], x[1], x[2], x[3] = self._Q[k, j], self._W1[k, j], self._LQ[k, j], self._W2[k, j]
-            put_true_state(m, n, j, x, allowed)
-        put_wrench(m, n, self._SW[k])
+        if not isinstance(m, np.ndarray) or m.ndim != 1:
+            x = np.empty(4)
+            for j in range(n):
+                put_joint(m, n, j, self._Q[k, j], 0.0, math.nan)    # the reference is the loop's
+                x[0], x[1], x[2], x[3] = self._Q[k, j], self._W1[k, j], self._LQ[k, j], self._W2[k, j]
+                put_true_state(m, n, j, x, allowed)
+            put_wrench(m, n, self._SW[k])
+            return True
+        # the builder's slots (put_joint, put_true_state, put_wrench), filled a block at a time
+        m[1:1 + n] = self._Q[k]
+        m[1 + n:1 + 2 * n] = 0.0
+        m[1 + 2 * n:1 + 3 * n] = math.nan               # the reference is the loop's
+        b = 1 + 3 * n
+        if allowed:
+            m[b:b + 4 * n:4] = self._Q[k]
+            m[b + 1:b + 4 * n:4] = self._W1[k]
+            m[b + 2:b + 4 * n:4] = self._LQ[k]
+            m[b + 3:b + 4 * n:4] = self._W2[k]
+        else:
+            m[b:b + 4 * n] = math.nan
+        m[1 + 7 * n:7 + 7 * n] = self._SW[k]
         return True
 
     # --- commands ---------------------------------------------------------------------
@@ -250,12 +283,17 @@ class MujocoArm(RobotBackend):
         # on the tool's body (xfrc_applied acts at its centre of mass: the moment moved there),
         # so the F/T sensor between the wrist and the tool measures the push, as a real one
         # would; a joint-space force (qfrc_applied) would bypass the sensor
+        if not self._pushing():
+            return                                     # nothing pushes, nothing to clear
         f, t = self._push
         b = self._site_body
-        if not (f.any() or t.any() or data.xfrc_applied[b].any()):
-            return                                     # nothing pushes, nothing to clear
         data.xfrc_applied[b, :3] = f
         data.xfrc_applied[b, 3:] = t + _cross(data.site_xpos[self._site] - data.xipos[b], f)
+
+    def _pushing(self) -> bool:
+        """Whether a push is held or one is still to be cleared from ``xfrc_applied``."""
+        f, t = self._push
+        return bool(f.any() or t.any() or self._xfrc[self._site_body].any())
 
     def write(self, command) -> None:
         data = self._started()
@@ -267,14 +305,19 @@ class MujocoArm(RobotBackend):
             return
         mj, model = self._mj, self._model
         if self.command_mode == "torque":
-            tau = np.clip(u, -self._limits, self._limits)
+            tau = np.clip(u, -self._limits, self._limits, out=self._tau)
             self._U[self._k] = tau
-            data.ctrl[self._act] = tau
-            self._apply_push(data)
-            mj.mj_step2(model, data)           # the forward pass of the record is this step's first half
-            for _ in range(self._n_sub - 1):
+            self._ctrl[self._act] = tau
+            if self._pushing():                # the push's moment arm moves: set it every step
                 self._apply_push(data)
-                mj.mj_step(model, data)
+                mj.mj_step2(model, data)       # the forward pass of the record is this step's first half
+                for _ in range(self._n_sub - 1):
+                    self._apply_push(data)
+                    mj.mj_step(model, data)
+            else:                              # the torque held: the period's other steps in one call
+                mj.mj_step2(model, data)
+                if self._n_sub > 1:
+                    mj.mj_step(model, data, nstep=self._n_sub - 1)
         else:
             g = self._kin.update(data.qpos[self._mq]).gravity
             for _ in range(self._n_sub):
@@ -286,9 +329,9 @@ class MujocoArm(RobotBackend):
             self._U[self._k] = tau
         self._k += 1
         mj.mj_forward(model, data)
-        speed = np.abs(data.qvel)
-        bad = data.warning[mj.mjtWarning.mjWARN_BADQACC].number > 0
-        if bad or not np.all(speed <= self.divergence_limit):
+        speed = np.abs(self._qvel, out=self._speed)
+        bad = self._badqacc.number > 0
+        if bad or not speed.max() <= self.divergence_limit:     # NaN fails the comparison
             t = self._k * self._Ts
             raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
                                   f"{self.divergence_limit:g} rad/s or the state became non-finite)",
