@@ -97,24 +97,55 @@ class ArmKinematics:
         self._M = np.zeros((m.nv, m.nv))
         self._rne = np.zeros(m.nv)
         self._J = np.zeros((6, n))
-        self.position = np.zeros(3)
-        self.rotation = np.eye(3)
-        self.jacobian = np.zeros((6, n))
-        self.mass_matrix = np.zeros((n, n))
-        self.bias = np.zeros(n)
-        self.gravity = np.zeros(n)
-        self.sensor_position = np.zeros(3)
-        self.sensor_rotation = np.eye(3)
+        # the results, one writable buffer (the compiled task step fills it) seen through
+        # read-only views; and the MuJoCo outputs the compiled step gathers them from
+        sizes = {"position": (3,), "rotation": (3, 3), "jacobian": (6, n), "mass_matrix": (n, n),
+                 "bias": (n,), "gravity": (n,), "sensor_position": (3,), "sensor_rotation": (3, 3)}
+        self.results = np.zeros(sum(int(np.prod(shape)) for shape in sizes.values()))
+        self._slots, start = {}, 0
+        for name, shape in sizes.items():
+            size = int(np.prod(shape))
+            view = self.results[start:start + size].reshape(shape)
+            view.flags.writeable = False
+            setattr(self, name, view)
+            self._slots[name] = (start, start + size)
+            start += size
+        self._J = np.zeros((6, n))
+        self._set("rotation", np.eye(3))
+        self._set("sensor_rotation", np.eye(3))
+        nv = m.nv
+        self.raw = np.zeros(6 * nv + nv * nv + 2 * nv)     # jacp, jacr, M, rne(q, 0), rne(q, w)
+        self._jacp = self.raw[:3 * nv].reshape(3, nv)
+        self._jacr = self.raw[3 * nv:6 * nv].reshape(3, nv)
+        self._M = self.raw[6 * nv:6 * nv + nv * nv].reshape(nv, nv)
+        self._rne_gravity = self.raw[6 * nv + nv * nv:7 * nv + nv * nv]
+        self._rne = self.raw[7 * nv + nv * nv:]
         self._ix = np.ix_(self._dadr, self._dadr)
-        for a in ("position", "rotation", "jacobian", "mass_matrix", "bias", "gravity",
-                  "sensor_position", "sensor_rotation"):
-            getattr(self, a).flags.writeable = False
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self.site_xpos, self.site_xmat = self.data.site_xpos, self.data.site_xmat
+        self.indices = np.concatenate([[self._site, self._sensor], self._dadr]).astype(np.int64)
 
     def _set(self, name, value) -> None:
-        arr = getattr(self, name)
-        arr.flags.writeable = True
-        arr[...] = value
-        arr.flags.writeable = False
+        start, stop = self._slots[name]
+        self.results[start:stop] = np.reshape(value, -1)
+
+    def evaluate_raw(self, q: np.ndarray, w: np.ndarray) -> None:
+        """MuJoCo's part of :meth:`update` at angles ``q`` and velocities ``w`` (both (n,),
+        float, checked by the caller): the model copy's data and :attr:`raw` (the Jacobians,
+        the mass matrix and the two bias vectors) filled, :attr:`results` left to the caller."""
+        mj, m, d = self._mj, self.model, self.data
+        self._qpos[self._qadr] = q
+        self._qvel[:] = 0.0
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_crb(m, d)
+        full_mass_matrix(m, d, self._M)
+        mj.mj_jacSite(m, d, self._jacp, self._jacr, self._site)
+        mj.mj_comVel(m, d)
+        mj.mj_rne(m, d, 0, self._rne_gravity)
+        self._qvel[self._dadr] = w
+        mj.mj_comVel(m, d)
+        mj.mj_rne(m, d, 0, self._rne)
 
     def update(self, q, w=None) -> ArmKinematics:
         """Evaluate everything at joint angles ``q`` (n,) (rad) and velocities ``w`` (rad/s;

@@ -287,6 +287,12 @@ class TaskLaw:
         The posture (rad); None: ``arm.home``.
     dls_damping : float
         The damping factor of the damped least-squares inverses.
+    compiled : bool
+        Step in compiled code (Numba) where the law, its options, its
+        wrench processing and its trajectory have a compiled form (the torque
+        laws of a position task; :mod:`forcekit.multibody._task_compiled`): the
+        same arithmetic as the Python step, the same torques; False: the Python
+        step, the reference.
     """
 
     command_mode: ClassVar[str] = "torque"
@@ -311,6 +317,7 @@ class TaskLaw:
     nullspace_damping_Nms_per_rad: float | None = None
     posture: Any = None
     dls_damping: float = 0.05
+    compiled: bool = True
     n_joints: int = field(init=False)
 
     # --- construction ------------------------------------------------------
@@ -330,7 +337,7 @@ class TaskLaw:
                            v.positive(f"{name}.derivative_time_constant_s",
                                       self.derivative_time_constant_s))
         for flag in ("gravity_compensation", "coriolis_compensation", "damping_compensation",
-                     "acceleration_feedforward", "inertia_decoupling"):
+                     "acceleration_feedforward", "inertia_decoupling", "compiled"):
             if not isinstance(getattr(self, flag), bool):
                 raise ParameterError(f"{name}.{flag} = {getattr(self, flag)!r}: expected True or False")
         task = self.task if self.task is not None else ("position" if n < 6 else "pose")
@@ -506,6 +513,8 @@ class TaskLaw:
         # the same arm and options: the same model copy (a scratch pad, stepped by one law at a
         # time, as a run steps either the old law or the new one in each cycle)
         new.__dict__["_model"] = self._model
+        if "_compiled_step" in self.__dict__:     # the same packing: the tunables come in p
+            new.__dict__["_compiled_step"] = self.__dict__["_compiled_step"]
         return new
 
     # --- one sample ----------------------------------------------------------
@@ -526,8 +535,26 @@ class TaskLaw:
             self.layout.check(m)
         return m
 
+    @functools.cached_property
+    def _compiled_step(self):
+        # the packed law of the compiled step, or None (not covered, or compiled=False)
+        if not self.compiled:
+            return None
+        from ._task_compiled import compiled_step
+
+        return compiled_step(self)
+
     def step_packed(self, p, state: np.ndarray, measurement) -> np.ndarray:
         """As :meth:`step` with the tunable values ``p`` (:meth:`parameters`' layout)."""
+        fast = self._compiled_step
+        if fast is not None:
+            tau = fast.step(p, state, self._vector(measurement))
+            if tau is not None:
+                return tau
+        return self.reference_step(p, state, measurement)
+
+    def reference_step(self, p, state: np.ndarray, measurement) -> np.ndarray:
+        """:meth:`step_packed` in Python: the reference the compiled step is checked against."""
         m = self._vector(measurement)
         n, model = self.n_joints, self._model
         kin = model.kin
