@@ -37,6 +37,25 @@ def full_mass_matrix(model, data, out: np.ndarray) -> np.ndarray:
     return out
 
 
+def _as_slice(index: np.ndarray):
+    """``index`` as a slice where it is a contiguous increasing range, else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+def _full_mass_matrix_call(model, data, out: np.ndarray):
+    """A no-argument call that fills ``out`` as :func:`full_mass_matrix` does, its MuJoCo
+    signature resolved once."""
+    import mujoco
+
+    try:
+        mujoco.mj_fullM(model, data, out)
+        return lambda: mujoco.mj_fullM(model, data, out)
+    except TypeError:
+        return lambda: mujoco.mj_fullM(model, out, data.qM)
+
+
 class ArmKinematics:
     """Pose, Jacobian, mass matrix and bias torques of an arm's rigid model.
 
@@ -124,26 +143,35 @@ class ArmKinematics:
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self.site_xpos, self.site_xmat = self.data.site_xpos, self.data.site_xmat
         self.indices = np.concatenate([[self._site, self._sensor], self._dadr]).astype(np.int64)
+        # the joints' slots as slices where they are contiguous (a slice assignment costs a
+        # third of a fancy-indexed one)
+        self._qslot = _as_slice(self._qadr)
+        self._dslot = _as_slice(self._dadr)
+        self._fullM = _full_mass_matrix_call(m, self.data, self._M)
 
     def _set(self, name, value) -> None:
         start, stop = self._slots[name]
         self.results[start:stop] = np.reshape(value, -1)
 
-    def evaluate_raw(self, q: np.ndarray, w: np.ndarray) -> None:
+    def evaluate_raw(self, q: np.ndarray, w: np.ndarray, gravity: bool = True) -> None:
         """MuJoCo's part of :meth:`update` at angles ``q`` and velocities ``w`` (both (n,),
         float, checked by the caller): the model copy's data and :attr:`raw` (the Jacobians,
-        the mass matrix and the two bias vectors) filled, :attr:`results` left to the caller."""
+        the mass matrix and the two bias vectors) filled, :attr:`results` left to the caller.
+        ``gravity=False`` skips the gravity torques (``rne`` at zero velocity): the bias at
+        ``w`` is the same, the gravity slot of :attr:`raw` keeps its last value."""
         mj, m, d = self._mj, self.model, self.data
-        self._qpos[self._qadr] = q
-        self._qvel[:] = 0.0
+        qvel = self._qvel
+        self._qpos[self._qslot] = q
+        qvel[:] = 0.0
         mj.mj_kinematics(m, d)
         mj.mj_comPos(m, d)
         mj.mj_crb(m, d)
-        full_mass_matrix(m, d, self._M)
+        self._fullM()
         mj.mj_jacSite(m, d, self._jacp, self._jacr, self._site)
-        mj.mj_comVel(m, d)
-        mj.mj_rne(m, d, 0, self._rne_gravity)
-        self._qvel[self._dadr] = w
+        if gravity:
+            mj.mj_comVel(m, d)
+            mj.mj_rne(m, d, 0, self._rne_gravity)
+        qvel[self._dslot] = w
         mj.mj_comVel(m, d)
         mj.mj_rne(m, d, 0, self._rne)
 

@@ -155,12 +155,22 @@ class MujocoArm(RobotBackend):
         data.ctrl[self._act] = np.clip(self._kin.update(self.q0).gravity, -self._limits, self._limits)
         mj.mj_forward(model, data)
         self._buf = np.zeros(6)
+        from . import _arm_kernels
+
+        self._kernels = _arm_kernels
         n, nj = n_cycles + 1, self.n_joints
-        self._Q, self._LQ = np.empty((n, nj)), np.empty((n, nj))
-        self._W1, self._W2 = np.empty((n, nj)), np.empty((n, nj))
-        self._X, self._FN, self._CW = np.empty((n, 3)), np.empty(n), np.empty((n, 6))
-        self._SW, self._SR, self._B = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty(n)
+        # the records: one row a cycle (filled by _arm_kernels.record_cycle), seen by column
+        self._table = table = np.empty((n, _arm_kernels.row_width(nj)))
+        c = 4 * nj
+        self._Q, self._LQ = table[:, :nj], table[:, nj:2 * nj]
+        self._W1, self._W2 = table[:, 2 * nj:3 * nj], table[:, 3 * nj:c]
+        self._X, self._SW = table[:, c:c + 3], table[:, c + 3:c + 9]
+        self._SR = table[:, c + 9:c + 18].reshape(n, 3, 3)
+        self._FN, self._CW, self._B = table[:, c + 18], table[:, c + 19:c + 25], table[:, c + 25]
         self._U = np.empty((n_cycles, nj))
+        self._idx = np.concatenate([
+            [nj, self._site, self._sensor, self._fadr, self._tadr, self._board_q],
+            self._mq, self._lq, self._mv, self._lv]).astype(np.int64)
         self._k, self._n_cycles = 0, n_cycles
         # the MjData arrays the cycle touches, as views taken once (each attribute access of the
         # bindings builds a new array object), and the true-state block's slots in the measurement
@@ -169,7 +179,8 @@ class MujocoArm(RobotBackend):
         self._xfrc = data.xfrc_applied
         self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
         self._tau = np.empty(nj)
-        self._speed = np.empty(model.nv)
+        self._act_slot = self._act if self._act.size != nj or np.any(np.diff(self._act) != 1) \
+            else slice(int(self._act[0]), int(self._act[0]) + nj)
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
             Mii = np.diag(kin.mass_matrix).copy()
@@ -202,25 +213,17 @@ class MujocoArm(RobotBackend):
         return self._data
 
     # --- the world's signals ----------------------------------------------------------
-    def _record(self) -> None:
-        """The signals of the state reached (cycle k); data holds a full forward pass."""
-        data, k = self._data, self._k
-        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
-        self._Q[k] = qpos[self._mq]
-        self._LQ[k] = qpos[self._lq]
-        self._W1[k] = qvel[self._mv]
-        self._W2[k] = qvel[self._lv]
-        site = self._site_xpos[self._site]
-        self._X[k] = site
-        sw = self._SW[k]
-        sw[:3] = sd[self._fadr:self._fadr + 3]
-        sw[3:] = sd[self._tadr:self._tadr + 3]
-        self._SR[k] = self._site_xmat[self._sensor].reshape(3, 3)
+    def _record(self, limit: float = math.inf) -> bool:
+        """The signals of the state reached (cycle k); data holds a full forward pass.  False
+        (nothing recorded) when a joint speed is beyond ``limit`` or not finite."""
+        data, row = self._data, self._table[self._k]
+        if not self._kernels.record_cycle(self._qpos, self._qvel, self._sensordata, self._site_xpos,
+                                          self._site_xmat, self._idx, row, limit):
+            return False
         if self._plate >= 0 and data.ncon:
-            self._FN[k], self._CW[k] = self._contact(data, site)
-        else:
-            self._FN[k], self._CW[k] = 0.0, 0.0
-        self._B[k] = qpos[self._board_q] if self._board_q >= 0 else 0.0
+            c = 4 * self.n_joints
+            row[c + 18], row[c + 19:c + 25] = self._contact(data, self._site_xpos[self._site])
+        return True
 
     def _contact(self, data, site) -> tuple[float, np.ndarray]:
         """The pen-board normal force and the wrench the tool exerts (base frame, tool site)."""
@@ -252,19 +255,10 @@ class MujocoArm(RobotBackend):
                 put_true_state(m, n, j, x, allowed)
             put_wrench(m, n, self._SW[k])
             return True
-        # the builder's slots (put_joint, put_true_state, put_wrench), filled a block at a time
-        m[1:1 + n] = self._Q[k]
-        m[1 + n:1 + 2 * n] = 0.0
-        m[1 + 2 * n:1 + 3 * n] = math.nan               # the reference is the loop's
-        b = 1 + 3 * n
-        if allowed:
-            m[b:b + 4 * n:4] = self._Q[k]
-            m[b + 1:b + 4 * n:4] = self._W1[k]
-            m[b + 2:b + 4 * n:4] = self._LQ[k]
-            m[b + 3:b + 4 * n:4] = self._W2[k]
-        else:
-            m[b:b + 4 * n] = math.nan
-        m[1 + 7 * n:7 + 7 * n] = self._SW[k]
+        # the builder's slots (put_joint, put_true_state, put_wrench), compiled
+        if m.size < self._layout.size:       # the kernel writes every slot: refuse a short vector
+            self._layout.check(m)
+        self._kernels.fill_measurement(self._table[k], n, allowed, m)
         return True
 
     # --- commands ---------------------------------------------------------------------
@@ -307,7 +301,7 @@ class MujocoArm(RobotBackend):
         if self.command_mode == "torque":
             tau = np.clip(u, -self._limits, self._limits, out=self._tau)
             self._U[self._k] = tau
-            self._ctrl[self._act] = tau
+            self._ctrl[self._act_slot] = tau
             if self._pushing():                # the push's moment arm moves: set it every step
                 self._apply_push(data)
                 mj.mj_step2(model, data)       # the forward pass of the record is this step's first half
@@ -329,14 +323,11 @@ class MujocoArm(RobotBackend):
             self._U[self._k] = tau
         self._k += 1
         mj.mj_forward(model, data)
-        speed = np.abs(self._qvel, out=self._speed)
-        bad = self._badqacc.number > 0
-        if bad or not speed.max() <= self.divergence_limit:     # NaN fails the comparison
+        if self._badqacc.number > 0 or not self._record(self.divergence_limit):
             t = self._k * self._Ts
             raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
                                   f"{self.divergence_limit:g} rad/s or the state became non-finite)",
                                   time=t)
-        self._record()
 
     def stop(self) -> None:
         if self._data is not None:

@@ -73,6 +73,8 @@ class CompiledStep:
         self._ref = np.zeros(9)
         self._before = np.zeros(0)
         self._given = int(icfg[kernels.I_TRAJ]) == kernels.TRAJ_GIVEN
+        # the gravity torques alone enter only with one of the two compensations
+        self._gravity = bool(law.gravity_compensation != law.coriolis_compensation)
 
     def step(self, p, state, m):
         """The joint torques of one sample (``state`` updated in place), or None when the
@@ -90,7 +92,7 @@ class CompiledStep:
         before[:] = state                     # to step again in Python from the same state
         if not k.velocity_step(icfg, fcfg, state, m, w):
             return np.zeros(self._n)
-        kin.evaluate_raw(m[1:1 + self._n], w)
+        kin.evaluate_raw(m[1:1 + self._n], w, self._gravity)
         ref = self._ref
         if self._given:
             from ._trajectory import acceleration_of
