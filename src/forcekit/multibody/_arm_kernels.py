@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from numba import njit
 
 # idx slots: n, tool site, sensor site, force sensor adr, torque sensor adr, board qpos adr (-1:
@@ -76,3 +78,44 @@ def fill_measurement(row, n, allowed, m) -> None:
                 m[b + i] = math.nan
     for i in range(6):
         m[1 + 7 * n + i] = row[4 * n + 3 + i]
+
+
+@njit(cache=True)
+def apply_torque(u, limits, U_row, ctrl, act) -> None:
+    """The motors' torques: ``u`` clipped to the limits (as ``np.clip``), recorded, written
+    to ``ctrl`` at the actuators ``act``."""
+    for j in range(u.size):
+        v = u[j]
+        lo, hi = -limits[j], limits[j]
+        v = lo if v < lo else v
+        v = hi if v > hi else v
+        U_row[j] = v
+        ctrl[act[j]] = v
+
+
+@njit(cache=True)
+def contact_wrench(forces, frames, positions, geoms, tip, plate, site, out) -> None:
+    """The pen-board contacts' normal force and the wrench the tool exerts (base frame, about
+    the tool site) into ``out`` (7,): ``forces`` (ncon, 6) from ``mj_contactForce`` (the
+    contact frame), ``frames`` (ncon, 9), ``positions`` (ncon, 3), ``geoms`` (ncon, 2)."""
+    normal = 0.0
+    w = np.zeros(6)
+    for i in range(forces.shape[0]):
+        g1, g2 = geoms[i, 0], geoms[i, 1]
+        if not ((g1 == tip and g2 == plate) or (g1 == plate and g2 == tip)):
+            continue
+        normal += forces[i, 0]
+        f = np.empty(3)
+        for r in range(3):              # frame^T @ force: on geom2, base frame
+            f[r] = frames[i, r] * forces[i, 0] + frames[i, 3 + r] * forces[i, 1] + frames[i, 6 + r] * forces[i, 2]
+        if g2 != plate:                 # on the board: the tool exerts it
+            for r in range(3):
+                f[r] = -f[r]
+        for r in range(3):
+            w[r] += f[r]
+        a0, a1, a2 = positions[i, 0] - site[0], positions[i, 1] - site[1], positions[i, 2] - site[2]
+        w[3] += a1 * f[2] - a2 * f[1]
+        w[4] += a2 * f[0] - a0 * f[2]
+        w[5] += a0 * f[1] - a1 * f[0]
+    out[0] = normal
+    out[1:7] = w

@@ -110,6 +110,7 @@ class MujocoArm(RobotBackend):
         self._layout = SignalLayout(n, wrench=True, wrench_frame="sensor")
         self._limits = np.array(arm.torque_limits)
         self._push = (np.zeros(3), np.zeros(3))
+        self._push_held = self._push_set = False     # a push held; one written into xfrc_applied
         self._data = None
         self.stopped = False
 
@@ -177,10 +178,8 @@ class MujocoArm(RobotBackend):
         self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
         self._sensordata, self._site_xpos, self._site_xmat = data.sensordata, data.site_xpos, data.site_xmat
         self._xfrc = data.xfrc_applied
+        self._push_set = False                    # a fresh MjData: nothing written yet
         self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
-        self._tau = np.empty(nj)
-        self._act_slot = self._act if self._act.size != nj or np.any(np.diff(self._act) != 1) \
-            else slice(int(self._act[0]), int(self._act[0]) + nj)
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
             Mii = np.diag(kin.mass_matrix).copy()
@@ -221,27 +220,21 @@ class MujocoArm(RobotBackend):
                                           self._site_xmat, self._idx, row, limit):
             return False
         if self._plate >= 0 and data.ncon:
-            c = 4 * self.n_joints
-            row[c + 18], row[c + 19:c + 25] = self._contact(data, self._site_xpos[self._site])
+            self._contact(data, row)
         return True
 
-    def _contact(self, data, site) -> tuple[float, np.ndarray]:
-        """The pen-board normal force and the wrench the tool exerts (base frame, tool site)."""
+    def _contact(self, data, row) -> None:
+        """The pen-board normal force and the wrench the tool exerts (base frame, tool site)
+        into the record ``row``: MuJoCo's contact forces, summed by the compiled copy."""
         mj, model = self._mj, self._model
-        normal, wrench = 0.0, np.zeros(6)
+        ncon = data.ncon
+        forces = np.empty((ncon, 6))
+        for i in range(ncon):
+            mj.mj_contactForce(model, data, i, forces[i])
         contacts = data.contact
-        geoms = contacts.geom
-        for i in range(data.ncon):
-            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-            if {g1, g2} != {self._tip, self._plate}:
-                continue
-            mj.mj_contactForce(model, data, i, self._buf)
-            normal += self._buf[0]
-            f = contacts.frame[i].reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
-            f = f if g2 == self._plate else -f            # on the board: the tool exerts it
-            wrench[:3] += f
-            wrench[3:] += _cross(contacts.pos[i] - site, f)
-        return normal, wrench
+        c = 4 * self.n_joints
+        self._kernels.contact_wrench(forces, contacts.frame, contacts.pos, contacts.geom, self._tip,
+                                     self._plate, self._site_xpos[self._site], row[c + 18:c + 25])
 
     def read(self, m: np.ndarray) -> bool:
         self._started()
@@ -272,6 +265,7 @@ class MujocoArm(RobotBackend):
                                  f"{np.asarray(torque_Nm).tolist()!r}): expected two finite 3-vectors "
                                  "(N, N m)")
         self._push = (f.copy(), t.copy())
+        self._push_held = bool(f.any() or t.any())
 
     def _apply_push(self, data) -> None:
         # on the tool's body (xfrc_applied acts at its centre of mass: the moment moved there),
@@ -283,9 +277,12 @@ class MujocoArm(RobotBackend):
         b = self._site_body
         data.xfrc_applied[b, :3] = f
         data.xfrc_applied[b, 3:] = t + _cross(data.site_xpos[self._site] - data.xipos[b], f)
+        self._push_set = bool(data.xfrc_applied[b].any())
 
     def _pushing(self) -> bool:
         """Whether a push is held or one is still to be cleared from ``xfrc_applied``."""
+        if not (self._push_held or self._push_set):
+            return False                        # nothing held, nothing written: nothing to look at
         f, t = self._push
         return bool(f.any() or t.any() or self._xfrc[self._site_body].any())
 
@@ -299,9 +296,7 @@ class MujocoArm(RobotBackend):
             return
         mj, model = self._mj, self._model
         if self.command_mode == "torque":
-            tau = np.clip(u, -self._limits, self._limits, out=self._tau)
-            self._U[self._k] = tau
-            self._ctrl[self._act_slot] = tau
+            self._kernels.apply_torque(u, self._limits, self._U[self._k], self._ctrl, self._act)
             if self._pushing():                # the push's moment arm moves: set it every step
                 self._apply_push(data)
                 mj.mj_step2(model, data)       # the forward pass of the record is this step's first half
