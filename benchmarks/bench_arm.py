@@ -189,16 +189,25 @@ class Variants:
             raise RuntimeError(f"the run stopped: {rep.fault}")
         return wall
 
-    def simulate_task(self) -> float:
+    def simulate_task(self, law=None) -> float:
         from forcekit.multibody import simulate_task
 
         t = time.perf_counter()
-        simulate_task(self.arm, self.law, duration=self.seconds, q0=self.q0)
+        simulate_task(self.arm, self.law if law is None else law, duration=self.seconds, q0=self.q0)
         return time.perf_counter() - t
 
-    def law_steps(self) -> np.ndarray:
+    @property
+    def python_law(self):
+        """The same law stepping in Python (``compiled=False``: the reference), or None."""
+        if not hasattr(self, "_python_law"):
+            fields = {f.name for f in dataclasses.fields(self.law)} if dataclasses.is_dataclass(self.law) else ()
+            self._python_law = (dataclasses.replace(self.law, compiled=False) if "compiled" in fields
+                                else None)
+        return self._python_law
+
+    def law_steps(self, law=None) -> np.ndarray:
         """Each step of the law timed alone, on the run's measurements, on a fresh state."""
-        law = self.law
+        law = self.law if law is None else law
         n = law.n_joints
         state = law.initial_state(self.measurements[0][1:1 + n].copy(), np.zeros(n))
         out = np.empty(len(self.measurements))
@@ -275,7 +284,8 @@ def parts_table(v: Variants) -> None:
         ws = state[law._wrench_offset:law._wrench_offset + int(wp.state_size)].copy()
         os_ = state[law._velocity_offset:law._velocity_offset + 3 * n].copy()
         rows += [
-            ("  model copy: ArmKinematics.update(q, w)", lambda: kin.update(q, w), "arm"),
+            ("  model copy: ArmKinematics.update(q, w) (the Python step's)", lambda: kin.update(q, w),
+             "arm"),
             ("  WrenchProcessing.process", lambda: wp.process(ws, raw, kin.sensor_rotation), "wrench"),
             ("  trajectory position, velocity, acceleration",
              lambda: (traj.position(t), traj.velocity(t), acceleration_of(traj, t)), "laws"),
@@ -285,6 +295,21 @@ def parts_table(v: Variants) -> None:
             ("  np.all(np.isfinite(x)) x 4 (q, w, raw, f)",
              lambda: [np.all(np.isfinite(x)) for x in (q, w, raw, raw)], "laws"),
         ]
+        fast = getattr(law, "_compiled_step", None)
+        if fast is not None:
+            from forcekit.multibody import _task_kernels as K
+
+            wv = np.zeros(n)
+            st2 = state.copy()
+            rows += [
+                ("  compiled step: velocity_step (observer)",
+                 lambda: K.velocity_step(fast._icfg, fast._fcfg, st2, m, wv), "laws"),
+                ("  compiled step: the model copy's MuJoCo calls (evaluate_raw)",
+                 lambda: kin.evaluate_raw(q, w, fast._gravity), "arm"),
+                ("  compiled step: torque_step (wrench, trajectory, law, inertia, observer drive)",
+                 lambda: K.torque_step(fast._icfg, fast._fcfg, law._packed, st2, m, wv, kin.site_xpos,
+                                       kin.site_xmat, kin.raw, kin.results, fast._ref), "laws"),
+            ]
     except (AttributeError, ImportError):
         pass
     backend = v.make()
@@ -336,25 +361,17 @@ def header(label: str) -> tuple[float, ...]:
     return load
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
-    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
-    ap.add_argument("--profile", action="store_true", help="print where a forcekit run's time goes")
-    ap.add_argument("--Ts", type=float, default=None,
-                    help="controller period (s); default the study's (5 ms, the thesis' rate)")
-    args = ap.parse_args()
-    label, law, make, arm = case()
-    if args.Ts is not None:                  # the same law at another rate (a whole number of physics steps)
-        law = dataclasses.replace(law, Ts=args.Ts)
-        label += f", Ts = {args.Ts * 1e3:g} ms"
-    header(label)
+BARE = "bare mujoco.mj_step, replayed torques"
+
+
+def run_period(label: str, law, make, arm, args) -> tuple[dict[str, np.ndarray], Variants]:
+    """Tables 1-4 at the law's period; returns the wall times of each variant."""
     t = time.perf_counter()
     v = Variants(law, make, arm, args.seconds)
-    console.print(f"warm-up (the first forcekit run: model copies, observer, first calls): "
-                  f"{time.perf_counter() - t:.2f} s; {v.n} controller periods of {v.Ts * 1e3:g} ms, "
-                  f"{v.sub} physics steps of {arm.physics_dt * 1e3:g} ms each")
-    fns = {"bare mujoco.mj_step, replayed torques": v.bare_mj_step,
+    console.print(f"\n=== {label}\nwarm-up (the first forcekit run: model copies, observer, compiled "
+                  f"steps from the cache): {time.perf_counter() - t:.2f} s; {v.n} controller periods of "
+                  f"{v.Ts * 1e3:g} ms, {v.sub} physics steps of {arm.physics_dt * 1e3:g} ms each")
+    fns = {BARE: v.bare_mj_step,
            "MujocoArm write + read, replayed torques": v.backend_alone,
            "hand-written loop: law.step + mj_step": v.hand_loop,
            "forcekit run_loop(law, MujocoArm)": v.forcekit,
@@ -363,12 +380,15 @@ def main() -> None:
         from forcekit.multibody import simulate_task  # noqa: F401
 
         fns["forcekit simulate_task(arm, law)"] = v.simulate_task
+        if v.python_law is not None:
+            fns["forcekit simulate_task, the law's Python step (compiled=False)"] = (
+                lambda: v.simulate_task(v.python_law))
     except ImportError:
         pass
     for fn in fns.values():          # every variant once before anything is timed
         fn()
     times = interleaved(fns, args.rounds)
-    bare = float(np.median(times["bare mujoco.mj_step, replayed torques"]))
+    bare = float(np.median(times[BARE]))
     physics_steps = v.n * v.sub
     table = Table("variant", "wall s median [min-max]", "sim s / wall s", "us per physics step",
                   "overhead us per physics step", "vs bare mj_step",
@@ -389,19 +409,62 @@ def main() -> None:
     steps_table.add_row(type(law).__name__ + ".step(state, m)", f"{np.median(steps) * 1e6:.1f}",
                         f"{np.percentile(steps, 99) * 1e6:.1f}", f"{np.median(steps) / v.Ts:.1%}",
                         f"{np.median(steps) / cycle:.0%}")
+    if v.python_law is not None:
+        py = v.law_steps(v.python_law)
+        steps_table.add_row("  the same, Python step (compiled=False)", f"{np.median(py) * 1e6:.1f}",
+                            f"{np.percentile(py, 99) * 1e6:.1f}", f"{np.median(py) / v.Ts:.1%}",
+                            f"{np.median(py) / cycle:.0%}")
     steps_table.add_row("forcekit's whole cycle (run_loop / periods)", f"{cycle * 1e6:.1f}", "-",
                         f"{cycle / v.Ts:.1%}", "100%")
     console.print(steps_table)
     parts_table(v)
-    peak = python_peak(v.forcekit)
+    return times, v
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
+    ap.add_argument("--profile", action="store_true", help="print where a forcekit run's time goes")
+    ap.add_argument("--Ts", type=float, nargs="*", default=None,
+                    help="controller periods (s); default the study's (5 ms, the thesis' rate) and 2 ms")
+    args = ap.parse_args()
+    label, law0, make, arm = case()
+    periods = [None, 0.002] if args.Ts is None else args.Ts
+    load0 = header(label)
+    summary = {}
+    last = None
+    for Ts in periods:                # the same law at another rate (a whole number of physics steps)
+        law = law0 if Ts is None or Ts == law0.Ts else dataclasses.replace(law0, Ts=Ts)
+        times, last = run_period(f"{label}, Ts = {law.Ts * 1e3:g} ms", law, make, arm, args)
+        summary[law.Ts] = times
     load = os.getloadavg()
+    table = Table("variant", *[f"Ts = {Ts * 1e3:g} ms: x bare mj_step [min-max]" for Ts in summary],
+                  title="5. each loop's time over bare mj_step's, side by side (medians of the interleaved "
+                        f"rounds; load average {load0[0]:.2f} at the start, {load[0]:.2f} at the end)")
+    names = list(next(iter(summary.values())))
+    for name in names:
+        cells = []
+        for times in summary.values():
+            bare = times[BARE]
+            r = float(np.median(times[name]) / np.median(bare))
+            cells.append(f"{r:.2f}x [{times[name].min() / np.median(bare):.2f}-"
+                         f"{times[name].max() / np.median(bare):.2f}]")
+        table.add_row(name, *cells)
+    console.print(table)
+    for Ts, times in summary.items():
+        bare = float(np.median(times[BARE]))
+        within = [n for n in names if n != BARE and np.median(times[n]) <= 2.0 * bare]
+        console.print(f"Ts = {Ts * 1e3:g} ms, within 2x of bare mj_step: "
+                      f"{', '.join(within) if within else 'none'}.")
+    peak = python_peak(last.forcekit)
     console.print(f"Peak Python allocations of one {args.seconds:g} s forcekit run (tracemalloc): "
                   f"{peak:.2f} MiB; process peak RSS {rss_mib():.0f} MiB; load average {load[0]:.2f} "
                   f"{load[1]:.2f} {load[2]:.2f} at the end.")
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()
-        v.forcekit()
+        last.simulate_task()
         prof.disable()
         out = io.StringIO()
         pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(20)

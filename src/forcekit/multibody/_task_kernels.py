@@ -59,14 +59,15 @@ N_ARRAYS = 15
 
 @njit(cache=True)
 def _arr(fcfg, which, size):
+    # a view of a packed array (read only by the kernels)
     start = int(fcfg[F_ARRAYS + which])
-    return fcfg[start:start + size].copy()
+    return fcfg[start:start + size]
 
 
 @njit(cache=True)
 def _mat(fcfg, which, rows, cols):
     start = int(fcfg[F_ARRAYS + which])
-    return fcfg[start:start + rows * cols].copy().reshape((rows, cols))
+    return fcfg[start:start + rows * cols].reshape((rows, cols))
 
 
 @njit(cache=True)
@@ -348,16 +349,16 @@ def torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, 
     leave to the Python step (the damped task inertia near a singularity)."""
     n = icfg[I_N]
     _gather(icfg, site_xpos, site_xmat, raw, kin_out, icfg[I_NV])
-    x = kin_out[0:3].copy()
-    J = kin_out[12:12 + 6 * n].copy().reshape((6, n))
-    M = kin_out[12 + 6 * n:12 + 6 * n + n * n].copy().reshape((n, n))
+    x = kin_out[0:3]                      # views: nothing below writes kin_out or m
+    J = kin_out[12:12 + 6 * n].reshape((6, n))
+    M = kin_out[12 + 6 * n:12 + 6 * n + n * n].reshape((n, n))
     B0 = 12 + 6 * n + n * n
-    bias, gravity = kin_out[B0:B0 + n].copy(), kin_out[B0 + n:B0 + 2 * n].copy()
+    bias, gravity = kin_out[B0:B0 + n], kin_out[B0 + n:B0 + 2 * n]
     S0 = B0 + 2 * n
-    Rs = kin_out[S0 + 3:S0 + 12].copy().reshape((3, 3))
+    Rs = kin_out[S0 + 3:S0 + 12].reshape((3, 3))
     t = m[0]
-    q = m[1:1 + n].copy()
-    raw_w = m[1 + 7 * n:7 + 7 * n].copy()
+    q = m[1:1 + n]
+    raw_w = m[1 + 7 * n:7 + 7 * n]
     wo, lo = icfg[I_WRENCH_OFFSET], icfg[I_LAW_OFFSET]
     if _sum_finite(raw_w):
         f = _process_wrench(icfg, fcfg, state[wo:lo], raw_w, Rs)

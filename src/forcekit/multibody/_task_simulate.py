@@ -22,6 +22,7 @@ from ..control import put_time
 from ..simulation import sample_count, substeps
 from ._description import Arm
 from ._mujoco_arm import MujocoArm
+from ._task_law import TaskLaw
 
 __all__ = ["TaskResult", "simulate_task"]
 
@@ -131,6 +132,11 @@ class _Recording:
         return u
 
 
+def _overridden(law) -> bool:
+    """Whether the law's class changes how its velocity estimate is read."""
+    return type(law).velocity_estimate is not TaskLaw.velocity_estimate
+
+
 def _check_law(arm: Arm, law) -> None:
     for name in ("Ts", "initial_state", "step"):
         if not hasattr(law, name):
@@ -206,6 +212,8 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
         sensed = np.full((N + 1, 6), np.nan)
         W = layout.wrench_slice
         has_velocity = hasattr(law, "velocity")
+        # a task law's estimate is a slice of its state (velocity_estimate): read it in place
+        vo = (law._velocity_offset + n) if isinstance(law, TaskLaw) and not _overridden(law) else None
         state = None
         try:
             for k in range(N):
@@ -216,7 +224,9 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
                 if state is None:
                     state = law.initial_state(m[1:1 + n].copy(), None)
                 outer.write(law.step(state, m))
-                if has_velocity:
+                if vo is not None:
+                    estimate[k] = state[vo:vo + n]
+                elif has_velocity:
                     estimate[k] = law.velocity(state)
             outer.read(m)
             if W is not None:
