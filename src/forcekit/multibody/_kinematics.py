@@ -45,15 +45,15 @@ def _as_slice(index: np.ndarray):
 
 
 def _full_mass_matrix_call(model, data, out: np.ndarray):
-    """A no-argument call that fills ``out`` as :func:`full_mass_matrix` does, its MuJoCo
-    signature resolved once."""
+    """(a no-argument call that fills ``out`` as :func:`full_mass_matrix` does, its MuJoCo
+    signature resolved once; whether that signature is ``(m, d, dst)``, MuJoCo >= 3.3)."""
     import mujoco
 
     try:
         mujoco.mj_fullM(model, data, out)
-        return lambda: mujoco.mj_fullM(model, data, out)
+        return (lambda: mujoco.mj_fullM(model, data, out)), True
     except TypeError:
-        return lambda: mujoco.mj_fullM(model, out, data.qM)
+        return (lambda: mujoco.mj_fullM(model, out, data.qM)), False
 
 
 class ArmKinematics:
@@ -147,7 +147,7 @@ class ArmKinematics:
         # third of a fancy-indexed one)
         self._qslot = _as_slice(self._qadr)
         self._dslot = _as_slice(self._dadr)
-        self._fullM = _full_mass_matrix_call(m, self.data, self._M)
+        self._fullM, self.fullM_takes_data = _full_mass_matrix_call(m, self.data, self._M)
 
     def _set(self, name, value) -> None:
         start, stop = self._slots[name]

@@ -75,6 +75,13 @@ class CompiledStep:
         self._given = int(icfg[kernels.I_TRAJ]) == kernels.TRAJ_GIVEN
         # the gravity torques alone enter only with one of the two compensations
         self._gravity = bool(law.gravity_compensation != law.coriolis_compensation)
+        # one call a sample (the model copy's MuJoCo calls from compiled code) where MuJoCo's
+        # library is at hand and the trajectory is compiled; else three
+        from ._mujoco_c import AVAILABLE
+
+        kin = self._kin
+        self._one_call = AVAILABLE and not self._given and kin.fullM_takes_data
+        self._addresses = (kin.model._address, kin.data._address)
 
     def step(self, p, state, m):
         """The joint torques of one sample (``state`` updated in place), or None when the
@@ -89,6 +96,15 @@ class CompiledStep:
             self._before = np.empty_like(state)
         k, icfg, fcfg, w, kin = self._k, self._icfg, self._fcfg, self._w, self._kin
         before = self._before
+        if self._one_call:
+            try:
+                tau = k.law_step(icfg, fcfg, p, state, m, before, w, *self._addresses, kin._qpos,
+                                 kin._qvel, kin.site_xpos, kin.site_xmat, kin.raw, kin.results,
+                                 self._ref, self._gravity)
+            except np.linalg.LinAlgError:     # a singular matrix: the reference's fallbacks
+                state[:] = before
+                return None
+            return None if tau.size == 0 else tau
         before[:] = state                     # to step again in Python from the same state
         if not k.velocity_step(icfg, fcfg, state, m, w):
             return np.zeros(self._n)
@@ -177,12 +193,13 @@ def compiled_step(law) -> CompiledStep | None:
              | (k.FLAG_FEEDFORWARD if law.acceleration_feedforward else 0)
              | (k.FLAG_DECOUPLING if law.inertia_decoupling else 0))
     velocity = {"observer": k.VEL_OBSERVER, "derivative": k.VEL_DERIVATIVE, "true": k.VEL_TRUE}
-    icfg = np.zeros(k.I_DOFS + n, dtype=np.int64)
+    icfg = np.zeros(k.I_DOFS + 2 * n, dtype=np.int64)
     icfg[k.I_LAW], icfg[k.I_VELOCITY], icfg[k.I_N] = kinds[type(law)], velocity[str(law.velocity)], n
     icfg[k.I_FLAGS], icfg[k.I_TRAJ], icfg[k.I_NPARTS] = flags, traj_kind, len(parts)
     icfg[k.I_WRENCH_OFFSET], icfg[k.I_LAW_OFFSET] = law._wrench_offset, law._law_offset
     icfg[k.I_TARE], icfg[k.I_LOWPASS] = int(wrench.tare), int(wrench.lowpass_hz is not None)
     icfg[k.I_NULLSPACE] = int(k_null > 0)
     icfg[k.I_SITE], icfg[k.I_SENSOR], icfg[k.I_NV] = kin._site, kin._sensor, kin.model.nv
-    icfg[k.I_DOFS:] = kin._dadr
+    icfg[k.I_DOFS:k.I_DOFS + n] = kin._dadr
+    icfg[k.I_DOFS + n:] = kin._qadr
     return CompiledStep(law, k, icfg, fcfg)

@@ -35,10 +35,12 @@ import math
 import numpy as np
 from numba import njit
 
+from ._mujoco_c import mj_comPos, mj_comVel, mj_crb, mj_fullM, mj_jacSite, mj_kinematics, mj_rne
+
 # --- icfg slots -------------------------------------------------------------------------
 I_LAW, I_VELOCITY, I_N, I_FLAGS, I_TRAJ, I_NPARTS, I_WRENCH_OFFSET, I_LAW_OFFSET = range(8)
 I_TARE, I_LOWPASS, I_NULLSPACE = 8, 9, 10
-I_SITE, I_SENSOR, I_NV, I_DOFS = 11, 12, 13, 14    # site ids, nv, then the n dof addresses
+I_SITE, I_SENSOR, I_NV, I_DOFS = 11, 12, 13, 14    # site ids, nv, the n dof then n qpos addresses
 LAW_IMPEDANCE, LAW_DIRECT, LAW_HYBRID, LAW_PARALLEL = 0, 1, 2, 3
 VEL_OBSERVER, VEL_DERIVATIVE, VEL_TRUE = 0, 1, 2
 FLAG_GRAVITY, FLAG_CORIOLIS, FLAG_DAMPING, FLAG_FEEDFORWARD, FLAG_DECOUPLING = 1, 2, 4, 8, 16
@@ -421,4 +423,39 @@ def torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, 
         else:
             for j in range(n):
                 state[o + j] = acc[j] if math.isfinite(acc[j]) else 0.0
+    return tau
+
+
+@njit(cache=True)
+def law_step(icfg, fcfg, p, state, m, before, w, model, data, qpos, qvel, site_xpos, site_xmat,
+             raw, kin_out, ref, gravity):
+    """A whole sample in one call: :func:`velocity_step`, the model copy's MuJoCo calls (the C
+    functions, :mod:`._mujoco_c`, in :meth:`ArmKinematics.evaluate_raw`'s order) and
+    :func:`torque_step`.  ``model``/``data`` are the addresses of the model copy's
+    ``MjModel``/``MjData``; ``before`` receives the state as it came, and holds it again when
+    an empty array is returned (a branch left to the Python step)."""
+    n = icfg[I_N]
+    before[:] = state
+    if not velocity_step(icfg, fcfg, state, m, w):
+        return np.zeros(n)
+    nv = icfg[I_NV]
+    for j in range(n):
+        qpos[icfg[I_DOFS + n + j]] = m[1 + j]
+    qvel[:] = 0.0
+    base = raw.ctypes.data
+    mj_kinematics(model, data)
+    mj_comPos(model, data)
+    mj_crb(model, data)
+    mj_fullM(model, data, base + 8 * 6 * nv)
+    mj_jacSite(model, data, base, base + 8 * 3 * nv, icfg[I_SITE])
+    if gravity:
+        mj_comVel(model, data)
+        mj_rne(model, data, 0, base + 8 * (6 * nv + nv * nv))
+    for j in range(n):
+        qvel[icfg[I_DOFS + j]] = w[j]
+    mj_comVel(model, data)
+    mj_rne(model, data, 0, base + 8 * (7 * nv + nv * nv))
+    tau = torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, ref)
+    if tau.size == 0:
+        state[:] = before
     return tau
