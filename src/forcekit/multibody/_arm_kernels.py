@@ -13,8 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from numba import njit
+
+from ._mujoco_c import mj_forward, mj_step, mj_step2
 
 # idx slots: n, tool site, sensor site, force sensor adr, torque sensor adr, board qpos adr (-1:
 # none), then the measured (motor) qpos, link qpos, measured dof and link dof addresses (n each)
@@ -119,3 +120,19 @@ def contact_wrench(forces, frames, positions, geoms, tip, plate, site, out) -> N
         w[5] += a0 * f[1] - a1 * f[0]
     out[0] = normal
     out[1:7] = w
+
+
+@njit(cache=True)
+def step_period(u, limits, U_row, ctrl, act, model, data, n_sub, qpos, qvel, sensordata, site_xpos,
+                site_xmat, idx, row, limit) -> bool:
+    """One controller period with the torque held, in one call: :func:`apply_torque`, the
+    second half of the physics step whose first half the last record's forward pass did
+    (``mj_step2``), the period's other ``mj_step``, the forward pass of the state reached and
+    :func:`record_cycle` (its result).  ``model``/``data``: the ``MjModel``/``MjData``
+    addresses (MuJoCo's C functions, :mod:`._mujoco_c`)."""
+    apply_torque(u, limits, U_row, ctrl, act)
+    mj_step2(model, data)
+    for _ in range(n_sub - 1):
+        mj_step(model, data)
+    mj_forward(model, data)
+    return record_cycle(qpos, qvel, sensordata, site_xpos, site_xmat, idx, row, limit)

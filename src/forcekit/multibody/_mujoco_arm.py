@@ -179,6 +179,11 @@ class MujocoArm(RobotBackend):
         self._sensordata, self._site_xpos, self._site_xmat = data.sensordata, data.site_xpos, data.site_xmat
         self._xfrc = data.xfrc_applied
         self._push_set = False                    # a fresh MjData: nothing written yet
+        # a period in one compiled call (MuJoCo's C functions) where the library is at hand
+        from ._mujoco_c import AVAILABLE
+
+        self._one_call = AVAILABLE
+        self._addresses = (model._address, data._address)
         self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
@@ -295,6 +300,19 @@ class MujocoArm(RobotBackend):
         if self._k >= self._n_cycles:         # the world ends with the run it was started for
             return
         mj, model = self._mj, self._model
+        if self.command_mode == "torque" and self._one_call and not self._pushing():
+            k = self._k
+            self._k += 1
+            row = self._table[self._k]
+            ok = self._kernels.step_period(u, self._limits, self._U[k], self._ctrl, self._act,
+                                           *self._addresses, self._n_sub, self._qpos, self._qvel,
+                                           self._sensordata, self._site_xpos, self._site_xmat,
+                                           self._idx, row, self.divergence_limit)
+            if self._badqacc.number > 0 or not ok:
+                self._diverged()
+            if self._plate >= 0 and data.ncon:
+                self._contact(data, row)
+            return
         if self.command_mode == "torque":
             self._kernels.apply_torque(u, self._limits, self._U[self._k], self._ctrl, self._act)
             if self._pushing():                # the push's moment arm moves: set it every step
@@ -319,10 +337,13 @@ class MujocoArm(RobotBackend):
         self._k += 1
         mj.mj_forward(model, data)
         if self._badqacc.number > 0 or not self._record(self.divergence_limit):
-            t = self._k * self._Ts
-            raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
-                                  f"{self.divergence_limit:g} rad/s or the state became non-finite)",
-                                  time=t)
+            self._diverged()
+
+    def _diverged(self):
+        t = self._k * self._Ts
+        raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
+                              f"{self.divergence_limit:g} rad/s or the state became non-finite)",
+                              time=t)
 
     def stop(self) -> None:
         if self._data is not None:

@@ -11,7 +11,8 @@ the bindings).
 References
 ----------
 MuJoCo's API reference (``mujoco.h``): ``mj_kinematics``, ``mj_comPos``,
-``mj_crb``, ``mj_fullM``, ``mj_jacSite``, ``mj_comVel``, ``mj_rne``.
+``mj_crb``, ``mj_fullM``, ``mj_jacSite``, ``mj_comVel``, ``mj_rne``, ``mj_step``,
+``mj_step2``, ``mj_forward``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import os
 from numba import types
 
 __all__ = ["AVAILABLE", "mj_kinematics", "mj_comPos", "mj_crb", "mj_fullM", "mj_jacSite",
-           "mj_comVel", "mj_rne"]
+           "mj_comVel", "mj_rne", "mj_step", "mj_step2", "mj_forward"]
 
 
 def _load() -> bool:
@@ -53,3 +54,6 @@ mj_fullM = types.ExternalFunction("mj_fullM", _v(_p, _p, _p))          # (m, d, 
 mj_jacSite = types.ExternalFunction("mj_jacSite", _v(_p, _p, _p, _p, _i))
 mj_comVel = types.ExternalFunction("mj_comVel", _v(_p, _p))
 mj_rne = types.ExternalFunction("mj_rne", _v(_p, _p, _i, _p))
+mj_step = types.ExternalFunction("mj_step", _v(_p, _p))
+mj_step2 = types.ExternalFunction("mj_step2", _v(_p, _p))
+mj_forward = types.ExternalFunction("mj_forward", _v(_p, _p))
