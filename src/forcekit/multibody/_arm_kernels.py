@@ -13,9 +13,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
-from ._mujoco_c import mj_forward, mj_step, mj_step2
+# MuJoCo's C functions (loaded by ._mujoco_c), declared here so that this file's cache holds them
+_P, _V = types.uintp, types.void
+mj_step = types.ExternalFunction("mj_step", _V(_P, _P))
+mj_step2 = types.ExternalFunction("mj_step2", _V(_P, _P))
+mj_forward = types.ExternalFunction("mj_forward", _V(_P, _P))
 
 # idx slots: n, tool site, sensor site, force sensor adr, torque sensor adr, board qpos adr (-1:
 # none), then the measured (motor) qpos, link qpos, measured dof and link dof addresses (n each)

@@ -3,10 +3,11 @@
 The Python bindings' calls cost ~0.5 us each in argument conversion; compiled code
 calls the same C functions of the same library (``libmujoco`` next to the
 bindings) directly, on the addresses of the bindings' ``MjModel``/``MjData``
-(``_address``).  The functions are declared by symbol name
-(``numba.types.ExternalFunction``), so the compiled callers stay cacheable.
-:data:`AVAILABLE` is False where the library is not found (the callers then use
-the bindings).
+(``_address``).  This module loads the library into the JIT; each kernel module
+declares the functions it calls by symbol name (``numba.types.ExternalFunction``,
+in the kernel's own file, so that Numba's cache, which tracks only that file, is
+invalidated with the declarations) and stays cacheable.  :data:`AVAILABLE` is
+False where the library is not found (the callers then use the bindings).
 
 References
 ----------
@@ -20,10 +21,7 @@ from __future__ import annotations
 import glob
 import os
 
-from numba import types
-
-__all__ = ["AVAILABLE", "mj_kinematics", "mj_comPos", "mj_crb", "mj_fullM", "mj_jacSite",
-           "mj_comVel", "mj_rne", "mj_step", "mj_step2", "mj_forward"]
+__all__ = ["AVAILABLE"]
 
 
 def _load() -> bool:
@@ -45,15 +43,3 @@ def _load() -> bool:
 
 
 AVAILABLE = _load()
-
-_p, _i, _v = types.uintp, types.intc, types.void
-mj_kinematics = types.ExternalFunction("mj_kinematics", _v(_p, _p))
-mj_comPos = types.ExternalFunction("mj_comPos", _v(_p, _p))
-mj_crb = types.ExternalFunction("mj_crb", _v(_p, _p))
-mj_fullM = types.ExternalFunction("mj_fullM", _v(_p, _p, _p))          # (m, d, dst): MuJoCo >= 3.3
-mj_jacSite = types.ExternalFunction("mj_jacSite", _v(_p, _p, _p, _p, _i))
-mj_comVel = types.ExternalFunction("mj_comVel", _v(_p, _p))
-mj_rne = types.ExternalFunction("mj_rne", _v(_p, _p, _i, _p))
-mj_step = types.ExternalFunction("mj_step", _v(_p, _p))
-mj_step2 = types.ExternalFunction("mj_step2", _v(_p, _p))
-mj_forward = types.ExternalFunction("mj_forward", _v(_p, _p))

@@ -33,9 +33,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
-from ._mujoco_c import mj_comPos, mj_comVel, mj_crb, mj_fullM, mj_jacSite, mj_kinematics, mj_rne
+# MuJoCo's C functions (loaded by ._mujoco_c), declared here so that this file's cache holds them
+_P, _I, _V = types.uintp, types.intc, types.void
+mj_kinematics = types.ExternalFunction("mj_kinematics", _V(_P, _P))
+mj_comPos = types.ExternalFunction("mj_comPos", _V(_P, _P))
+mj_crb = types.ExternalFunction("mj_crb", _V(_P, _P))
+mj_fullM = types.ExternalFunction("mj_fullM", _V(_P, _P, _P))          # (m, d, dst): MuJoCo >= 3.3
+mj_jacSite = types.ExternalFunction("mj_jacSite", _V(_P, _P, _P, _P, _I))
+mj_comVel = types.ExternalFunction("mj_comVel", _V(_P, _P))
+mj_rne = types.ExternalFunction("mj_rne", _V(_P, _P, _I, _P))
 
 # --- icfg slots -------------------------------------------------------------------------
 I_LAW, I_VELOCITY, I_N, I_FLAGS, I_TRAJ, I_NPARTS, I_WRENCH_OFFSET, I_LAW_OFFSET = range(8)
