@@ -19,7 +19,12 @@ from ``forcekit.multibody``.
    of the same law object over bare MuJoCo (read ``qpos`` and the sensor, build the
    measurement, ``law.step``, clip, ``mj_step``: no supervisor, no records).
 3. **The law's step** alone on the measurements of the run (median and p99 of single
-   steps), with the share of a period.
+   steps), compiled and in Python (``compiled=False``), with the share of a period.
+4. Where a cycle's time goes, part by part (floors).
+5. **Each loop's time over bare ``mj_step``'s, side by side** for the two periods
+   (the study's 5 ms and 2 ms by default), with the load average, and which loops come
+   within 2x of bare ``mj_step``.  ``simulate_task`` runs twice: the compiled step (the
+   default) and the law's Python step, the reference.
 
 Fair comparison: one process, the same model, everything warmed up first (a full run
 of each variant), then ``--rounds`` interleaved rounds (each round runs every variant
@@ -28,7 +33,7 @@ Printed: the machine (cores, CPU, versions), the load average (``os.getloadavg``
 the start and the end, the peak Python allocations (tracemalloc) of one untimed
 forcekit run and the process peak RSS.
 
-Run:  PYTHONPATH=src python benchmarks/bench_arm.py [--seconds 4] [--rounds 7] [--profile]
+Run:  PYTHONPATH=src python benchmarks/bench_arm.py [--seconds 4] [--rounds 7] [--Ts 0.005 0.002] [--profile]
 """
 
 from __future__ import annotations

@@ -312,6 +312,10 @@ class MujocoArm(RobotBackend):
                 self._diverged()
             if self._plate >= 0 and data.ncon:
                 self._contact(data, row)
+            # MuJoCo reports running out of memory as an error the bindings turn into a Python
+            # exception, which compiled code cannot pass on: far from the limit only
+            if 4 * (data.maxuse_arena + data.maxuse_stack) > model.narena:     # bytes
+                self._one_call = False
             return
         if self.command_mode == "torque":
             self._kernels.apply_torque(u, self._limits, self._U[self._k], self._ctrl, self._act)
