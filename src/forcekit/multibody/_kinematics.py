@@ -37,6 +37,25 @@ def full_mass_matrix(model, data, out: np.ndarray) -> np.ndarray:
     return out
 
 
+def _as_slice(index: np.ndarray):
+    """``index`` as a slice where it is a contiguous increasing range, else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+def _full_mass_matrix_call(model, data, out: np.ndarray):
+    """(a no-argument call that fills ``out`` as :func:`full_mass_matrix` does, its MuJoCo
+    signature resolved once; whether that signature is ``(m, d, dst)``, MuJoCo >= 3.3)."""
+    import mujoco
+
+    try:
+        mujoco.mj_fullM(model, data, out)
+        return (lambda: mujoco.mj_fullM(model, data, out)), True
+    except TypeError:
+        return (lambda: mujoco.mj_fullM(model, out, data.qM)), False
+
+
 class ArmKinematics:
     """Pose, Jacobian, mass matrix and bias torques of an arm's rigid model.
 
@@ -97,24 +116,64 @@ class ArmKinematics:
         self._M = np.zeros((m.nv, m.nv))
         self._rne = np.zeros(m.nv)
         self._J = np.zeros((6, n))
-        self.position = np.zeros(3)
-        self.rotation = np.eye(3)
-        self.jacobian = np.zeros((6, n))
-        self.mass_matrix = np.zeros((n, n))
-        self.bias = np.zeros(n)
-        self.gravity = np.zeros(n)
-        self.sensor_position = np.zeros(3)
-        self.sensor_rotation = np.eye(3)
+        # the results, one writable buffer (the compiled task step fills it) seen through
+        # read-only views; and the MuJoCo outputs the compiled step gathers them from
+        sizes = {"position": (3,), "rotation": (3, 3), "jacobian": (6, n), "mass_matrix": (n, n),
+                 "bias": (n,), "gravity": (n,), "sensor_position": (3,), "sensor_rotation": (3, 3)}
+        self.results = np.zeros(sum(int(np.prod(shape)) for shape in sizes.values()))
+        self._slots, start = {}, 0
+        for name, shape in sizes.items():
+            size = int(np.prod(shape))
+            view = self.results[start:start + size].reshape(shape)
+            view.flags.writeable = False
+            setattr(self, name, view)
+            self._slots[name] = (start, start + size)
+            start += size
+        self._J = np.zeros((6, n))
+        self._set("rotation", np.eye(3))
+        self._set("sensor_rotation", np.eye(3))
+        nv = m.nv
+        self.raw = np.zeros(6 * nv + nv * nv + 2 * nv)     # jacp, jacr, M, rne(q, 0), rne(q, w)
+        self._jacp = self.raw[:3 * nv].reshape(3, nv)
+        self._jacr = self.raw[3 * nv:6 * nv].reshape(3, nv)
+        self._M = self.raw[6 * nv:6 * nv + nv * nv].reshape(nv, nv)
+        self._rne_gravity = self.raw[6 * nv + nv * nv:7 * nv + nv * nv]
+        self._rne = self.raw[7 * nv + nv * nv:]
         self._ix = np.ix_(self._dadr, self._dadr)
-        for a in ("position", "rotation", "jacobian", "mass_matrix", "bias", "gravity",
-                  "sensor_position", "sensor_rotation"):
-            getattr(self, a).flags.writeable = False
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self.site_xpos, self.site_xmat = self.data.site_xpos, self.data.site_xmat
+        self.indices = np.concatenate([[self._site, self._sensor], self._dadr]).astype(np.int64)
+        # the joints' slots as slices where they are contiguous (a slice assignment costs a
+        # third of a fancy-indexed one)
+        self._qslot = _as_slice(self._qadr)
+        self._dslot = _as_slice(self._dadr)
+        self._fullM, self.fullM_takes_data = _full_mass_matrix_call(m, self.data, self._M)
 
     def _set(self, name, value) -> None:
-        arr = getattr(self, name)
-        arr.flags.writeable = True
-        arr[...] = value
-        arr.flags.writeable = False
+        start, stop = self._slots[name]
+        self.results[start:stop] = np.reshape(value, -1)
+
+    def evaluate_raw(self, q: np.ndarray, w: np.ndarray, gravity: bool = True) -> None:
+        """MuJoCo's part of :meth:`update` at angles ``q`` and velocities ``w`` (both (n,),
+        float, checked by the caller): the model copy's data and :attr:`raw` (the Jacobians,
+        the mass matrix and the two bias vectors) filled, :attr:`results` left to the caller.
+        ``gravity=False`` skips the gravity torques (``rne`` at zero velocity): the bias at
+        ``w`` is the same, the gravity slot of :attr:`raw` keeps its last value."""
+        mj, m, d = self._mj, self.model, self.data
+        qvel = self._qvel
+        self._qpos[self._qslot] = q
+        qvel[:] = 0.0
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_crb(m, d)
+        self._fullM()
+        mj.mj_jacSite(m, d, self._jacp, self._jacr, self._site)
+        if gravity:
+            mj.mj_comVel(m, d)
+            mj.mj_rne(m, d, 0, self._rne_gravity)
+        qvel[self._dslot] = w
+        mj.mj_comVel(m, d)
+        mj.mj_rne(m, d, 0, self._rne)
 
     def update(self, q, w=None) -> ArmKinematics:
         """Evaluate everything at joint angles ``q`` (n,) (rad) and velocities ``w`` (rad/s;

@@ -110,6 +110,7 @@ class MujocoArm(RobotBackend):
         self._layout = SignalLayout(n, wrench=True, wrench_frame="sensor")
         self._limits = np.array(arm.torque_limits)
         self._push = (np.zeros(3), np.zeros(3))
+        self._push_held = self._push_set = False     # a push held; one written into xfrc_applied
         self._data = None
         self.stopped = False
 
@@ -155,13 +156,35 @@ class MujocoArm(RobotBackend):
         data.ctrl[self._act] = np.clip(self._kin.update(self.q0).gravity, -self._limits, self._limits)
         mj.mj_forward(model, data)
         self._buf = np.zeros(6)
+        from . import _arm_kernels
+
+        self._kernels = _arm_kernels
         n, nj = n_cycles + 1, self.n_joints
-        self._Q, self._LQ = np.empty((n, nj)), np.empty((n, nj))
-        self._W1, self._W2 = np.empty((n, nj)), np.empty((n, nj))
-        self._X, self._FN, self._CW = np.empty((n, 3)), np.empty(n), np.empty((n, 6))
-        self._SW, self._SR, self._B = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty(n)
+        # the records: one row a cycle (filled by _arm_kernels.record_cycle), seen by column
+        self._table = table = np.empty((n, _arm_kernels.row_width(nj)))
+        c = 4 * nj
+        self._Q, self._LQ = table[:, :nj], table[:, nj:2 * nj]
+        self._W1, self._W2 = table[:, 2 * nj:3 * nj], table[:, 3 * nj:c]
+        self._X, self._SW = table[:, c:c + 3], table[:, c + 3:c + 9]
+        self._SR = table[:, c + 9:c + 18].reshape(n, 3, 3)
+        self._FN, self._CW, self._B = table[:, c + 18], table[:, c + 19:c + 25], table[:, c + 25]
         self._U = np.empty((n_cycles, nj))
+        self._idx = np.concatenate([
+            [nj, self._site, self._sensor, self._fadr, self._tadr, self._board_q],
+            self._mq, self._lq, self._mv, self._lv]).astype(np.int64)
         self._k, self._n_cycles = 0, n_cycles
+        # the MjData arrays the cycle touches, as views taken once (each attribute access of the
+        # bindings builds a new array object), and the true-state block's slots in the measurement
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._sensordata, self._site_xpos, self._site_xmat = data.sensordata, data.site_xpos, data.site_xmat
+        self._xfrc = data.xfrc_applied
+        self._push_set = False                    # a fresh MjData: nothing written yet
+        # a period in one compiled call (MuJoCo's C functions) where the library is at hand
+        from ._mujoco_c import AVAILABLE
+
+        self._one_call = AVAILABLE
+        self._addresses = (model._address, data._address)
+        self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
             Mii = np.diag(kin.mass_matrix).copy()
@@ -194,44 +217,46 @@ class MujocoArm(RobotBackend):
         return self._data
 
     # --- the world's signals ----------------------------------------------------------
-    def _record(self) -> None:
-        """The signals of the state reached (cycle k); data holds a full forward pass."""
-        mj, model, data, k = self._mj, self._model, self._data, self._k
-        self._Q[k] = data.qpos[self._mq]
-        self._LQ[k] = data.qpos[self._lq]
-        self._W1[k] = data.qvel[self._mv]
-        self._W2[k] = data.qvel[self._lv]
-        site = data.site_xpos[self._site]
-        self._X[k] = site
-        self._SW[k, :3] = data.sensordata[self._fadr:self._fadr + 3]
-        self._SW[k, 3:] = data.sensordata[self._tadr:self._tadr + 3]
-        self._SR[k] = data.site_xmat[self._sensor].reshape(3, 3)
-        normal, wrench = 0.0, np.zeros(6)
-        if self._plate >= 0:
-            for i in range(data.ncon):
-                c = data.contact[i]
-                g1, g2 = int(c.geom1), int(c.geom2)
-                if {g1, g2} != {self._tip, self._plate}:
-                    continue
-                mj.mj_contactForce(model, data, i, self._buf)
-                normal += self._buf[0]
-                f = c.frame.reshape(3, 3).T @ self._buf[:3]   # on geom2, base frame
-                f = f if g2 == self._plate else -f            # on the board: the tool exerts it
-                wrench[:3] += f
-                wrench[3:] += _cross(c.pos - site, f)
-        self._FN[k], self._CW[k] = normal, wrench
-        self._B[k] = data.qpos[self._board_q] if self._board_q >= 0 else 0.0
+    def _record(self, limit: float = math.inf) -> bool:
+        """The signals of the state reached (cycle k); data holds a full forward pass.  False
+        (nothing recorded) when a joint speed is beyond ``limit`` or not finite."""
+        data, row = self._data, self._table[self._k]
+        if not self._kernels.record_cycle(self._qpos, self._qvel, self._sensordata, self._site_xpos,
+                                          self._site_xmat, self._idx, row, limit):
+            return False
+        if self._plate >= 0 and data.ncon:
+            self._contact(data, row)
+        return True
+
+    def _contact(self, data, row) -> None:
+        """The pen-board normal force and the wrench the tool exerts (base frame, tool site)
+        into the record ``row``: MuJoCo's contact forces, summed by the compiled copy."""
+        mj, model = self._mj, self._model
+        ncon = data.ncon
+        forces = np.empty((ncon, 6))
+        for i in range(ncon):
+            mj.mj_contactForce(model, data, i, forces[i])
+        contacts = data.contact
+        c = 4 * self.n_joints
+        self._kernels.contact_wrench(forces, contacts.frame, contacts.pos, contacts.geom, self._tip,
+                                     self._plate, self._site_xpos[self._site], row[c + 18:c + 25])
 
     def read(self, m: np.ndarray) -> bool:
         self._started()
         k, n = self._k, self.n_joints
         allowed = self.provides_true_state
-        x = np.empty(4)
-        for j in range(n):
-            put_joint(m, n, j, self._Q[k, j], 0.0, math.nan)    # the reference is the loop's
-            x[0], x[1], x[2], x[3] = self._Q[k, j], self._W1[k, j], self._LQ[k, j], self._W2[k, j]
-            put_true_state(m, n, j, x, allowed)
-        put_wrench(m, n, self._SW[k])
+        if not isinstance(m, np.ndarray) or m.ndim != 1:
+            x = np.empty(4)
+            for j in range(n):
+                put_joint(m, n, j, self._Q[k, j], 0.0, math.nan)    # the reference is the loop's
+                x[0], x[1], x[2], x[3] = self._Q[k, j], self._W1[k, j], self._LQ[k, j], self._W2[k, j]
+                put_true_state(m, n, j, x, allowed)
+            put_wrench(m, n, self._SW[k])
+            return True
+        # the builder's slots (put_joint, put_true_state, put_wrench), compiled
+        if m.size < self._layout.size:       # the kernel writes every slot: refuse a short vector
+            self._layout.check(m)
+        self._kernels.fill_measurement(self._table[k], n, allowed, m)
         return True
 
     # --- commands ---------------------------------------------------------------------
@@ -245,17 +270,26 @@ class MujocoArm(RobotBackend):
                                  f"{np.asarray(torque_Nm).tolist()!r}): expected two finite 3-vectors "
                                  "(N, N m)")
         self._push = (f.copy(), t.copy())
+        self._push_held = bool(f.any() or t.any())
 
     def _apply_push(self, data) -> None:
         # on the tool's body (xfrc_applied acts at its centre of mass: the moment moved there),
         # so the F/T sensor between the wrist and the tool measures the push, as a real one
         # would; a joint-space force (qfrc_applied) would bypass the sensor
+        if not self._pushing():
+            return                                     # nothing pushes, nothing to clear
         f, t = self._push
         b = self._site_body
-        if not (f.any() or t.any() or data.xfrc_applied[b].any()):
-            return                                     # nothing pushes, nothing to clear
         data.xfrc_applied[b, :3] = f
         data.xfrc_applied[b, 3:] = t + _cross(data.site_xpos[self._site] - data.xipos[b], f)
+        self._push_set = bool(data.xfrc_applied[b].any())
+
+    def _pushing(self) -> bool:
+        """Whether a push is held or one is still to be cleared from ``xfrc_applied``."""
+        if not (self._push_held or self._push_set):
+            return False                        # nothing held, nothing written: nothing to look at
+        f, t = self._push
+        return bool(f.any() or t.any() or self._xfrc[self._site_body].any())
 
     def write(self, command) -> None:
         data = self._started()
@@ -266,15 +300,35 @@ class MujocoArm(RobotBackend):
         if self._k >= self._n_cycles:         # the world ends with the run it was started for
             return
         mj, model = self._mj, self._model
+        if self.command_mode == "torque" and self._one_call and not self._pushing():
+            k = self._k
+            self._k += 1
+            row = self._table[self._k]
+            ok = self._kernels.step_period(u, self._limits, self._U[k], self._ctrl, self._act,
+                                           *self._addresses, self._n_sub, self._qpos, self._qvel,
+                                           self._sensordata, self._site_xpos, self._site_xmat,
+                                           self._idx, row, self.divergence_limit)
+            if self._badqacc.number > 0 or not ok:
+                self._diverged()
+            if self._plate >= 0 and data.ncon:
+                self._contact(data, row)
+            # MuJoCo reports running out of memory as an error the bindings turn into a Python
+            # exception, which compiled code cannot pass on: far from the limit only
+            if 4 * (data.maxuse_arena + data.maxuse_stack) > model.narena:     # bytes
+                self._one_call = False
+            return
         if self.command_mode == "torque":
-            tau = np.clip(u, -self._limits, self._limits)
-            self._U[self._k] = tau
-            data.ctrl[self._act] = tau
-            self._apply_push(data)
-            mj.mj_step2(model, data)           # the forward pass of the record is this step's first half
-            for _ in range(self._n_sub - 1):
+            self._kernels.apply_torque(u, self._limits, self._U[self._k], self._ctrl, self._act)
+            if self._pushing():                # the push's moment arm moves: set it every step
                 self._apply_push(data)
-                mj.mj_step(model, data)
+                mj.mj_step2(model, data)       # the forward pass of the record is this step's first half
+                for _ in range(self._n_sub - 1):
+                    self._apply_push(data)
+                    mj.mj_step(model, data)
+            else:                              # the torque held: the period's other steps in one call
+                mj.mj_step2(model, data)
+                if self._n_sub > 1:
+                    mj.mj_step(model, data, nstep=self._n_sub - 1)
         else:
             g = self._kin.update(data.qpos[self._mq]).gravity
             for _ in range(self._n_sub):
@@ -286,14 +340,14 @@ class MujocoArm(RobotBackend):
             self._U[self._k] = tau
         self._k += 1
         mj.mj_forward(model, data)
-        speed = np.abs(data.qvel)
-        bad = data.warning[mj.mjtWarning.mjWARN_BADQACC].number > 0
-        if bad or not np.all(speed <= self.divergence_limit):
-            t = self._k * self._Ts
-            raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
-                                  f"{self.divergence_limit:g} rad/s or the state became non-finite)",
-                                  time=t)
-        self._record()
+        if self._badqacc.number > 0 or not self._record(self.divergence_limit):
+            self._diverged()
+
+    def _diverged(self):
+        t = self._k * self._Ts
+        raise DivergenceError(f"the arm diverged at t = {t:.6g} s (a joint speed exceeded "
+                              f"{self.divergence_limit:g} rad/s or the state became non-finite)",
+                              time=t)
 
     def stop(self) -> None:
         if self._data is not None:
