@@ -30,6 +30,7 @@ import math
 
 from .._core.expm import expm_scaled
 from .._core.jit import inline
+from ._series import series_propagate
 from ..models.hybrid import (
     CONTACT_GUARD_DIRECTION,
     CROSSES_ZERO,
@@ -79,7 +80,13 @@ def step_full(Phi, Gam, mode, x, w, out):
 
 
 def propagate(Maug, x, w, tau, out):
-    """out = x(tau) from x under the held inputs w, by the augmented exponential (Van Loan)."""
+    """out = x(tau) from x under the held inputs w, by the augmented exponential (Van Loan).
+
+    The vector's Taylor series (:func:`._series.series_propagate`, one compiled routine
+    for both engines) where it converges, else the scaled and squared matrix exponential.
+    """
+    if series_propagate(Maug, x, w, tau, out):
+        return
     n = x.shape[0]
     T = expm_scaled(Maug, tau)
     for i in range(n):
