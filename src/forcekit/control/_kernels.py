@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import cfunc, float64, njit
 
 from .._core import jit  # noqa: F401  (drops stale compiled kernels before compiling)
@@ -43,12 +44,37 @@ put_wrench = njit(cache=True, nogil=True, inline="always")(_signals.put_wrench)
 
 
 @njit(cache=True, nogil=True, inline="always")
+def filtered_derivative(e, xf_prev, e_prev, a, b, inv_tf):
+    """Filtered derivative s/(Tf s + 1) of the sampled signal e, on scalars: ``(xf, de)``.
+
+    ``xf_prev, e_prev`` are the filter's state and the previous sample; the next state is
+    ``(xf, e)``.  Written on scalars so that a compiled loop over many rows vectorises it.
+    """
+    xf = a * xf_prev + (1.0 - a) * e_prev + b * (e - e_prev)
+    return xf, (e - xf) * inv_tf
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _derivative(e, s, i_xf, a, b, inv_tf):
     """Filtered derivative s/(Tf s + 1) of the sampled signal e (state s[i_xf], s[i_xf + 1])."""
-    xf = a * s[i_xf] + (1.0 - a) * s[i_xf + 1] + b * (e - s[i_xf + 1])
+    xf, de = filtered_derivative(e, s[i_xf], s[i_xf + 1], a, b, inv_tf)
     s[i_xf] = xf
     s[i_xf + 1] = e
-    return (e - xf) * inv_tf
+    return de
+
+
+@njit(cache=True, nogil=True, inline="always")
+def impedance_pi(e, de, F, K, D, Kc, integral, umax, Ts, inv_Ti, aw):
+    """The PI impedance law (5.4) on scalars: ``(u, the integrator's next value)``.
+
+    ``yi = K e + D de - F``, ``v = Kc yi + I``, ``u`` = v limited to ``umax``, and
+    ``I + Ts (Kc/Ti) yi + aw (u - v)`` (back-calculation).  :func:`impedance_step` and the
+    batch engine's loop over rows (which vectorises it) both run this one source.
+    """
+    yi = K * e + D * de - F
+    v = Kc * yi + integral
+    u = min(max(v, -umax), umax)
+    return u, integral + (Ts * Kc * inv_Ti * yi + aw * (u - v))
 
 
 @njit(cache=True, nogil=True)
@@ -66,14 +92,34 @@ def impedance_step(p, s, m):
         de = rf_dot - m[M_X + 1]
     else:
         de = _derivative(e, s, IMP_S_XF, p[IMP_AD], p[IMP_BD], p[IMP_INV_TF])
-    yi = p[IMP_K] * e + p[IMP_D] * de - m[M_F]
-    v = p[IMP_KC] * yi + s[IMP_S_INT]
-    umax = p[IMP_UMAX]
-    u = min(max(v, -umax), umax)
-    s[IMP_S_INT] += p[IMP_TS] * p[IMP_KC] * p[IMP_INV_TI] * yi + p[IMP_AW] * (u - v)
+    u, s[IMP_S_INT] = impedance_pi(e, de, m[M_F], p[IMP_K], p[IMP_D], p[IMP_KC], s[IMP_S_INT],
+                                   p[IMP_UMAX], p[IMP_TS], p[IMP_INV_TI], p[IMP_AW])
     if p[IMP_HAS_PF] > 0.0:
         s[IMP_S_RF] = p[IMP_AP] * rf + (1.0 - p[IMP_AP]) * r
     return u
+
+
+#: The dispatch code of :func:`impedance_step` (its slot in ``_layout.BUILTIN_KERNELS``).
+IMPEDANCE_KIND = BUILTIN_KERNELS.index("impedance_step")  # noqa: F405
+#: The impedance parameters :func:`impedance_columns` gathers, in the order of its rows.
+IMPEDANCE_COLUMNS = ("K", "D", "Kc", "umax", "Ts", "inv_Ti", "aw", "ad", "bd", "inv_Tf")
+
+
+def impedance_columns(p, s):
+    """Packed impedance parameters and states of many rows as columns for a loop over rows.
+
+    ``p`` (N, IMP_NP) and ``s`` (N, IMP_NS) are rows of :meth:`ImpedanceController.parameters`
+    and ``initial_state``.  Returns ``(params, state)``: ``params`` (10, N) in the order of
+    :data:`IMPEDANCE_COLUMNS`, ``state`` (3, N) = integrator, derivative filter, previous
+    error; or None when a row uses the reference prefilter or the true velocity (laws
+    :func:`impedance_pi` and :func:`filtered_derivative` alone do not cover).
+    """
+    if p.shape[0] and (p[:, IMP_HAS_PF].max() > 0.0 or p[:, IMP_VEL_TRUE].max() > 0.0):
+        return None
+    slots = [IMP_K, IMP_D, IMP_KC, IMP_UMAX, IMP_TS, IMP_INV_TI, IMP_AW, IMP_AD, IMP_BD, IMP_INV_TF]
+    params = np.ascontiguousarray(p[:, slots].T)
+    state = np.ascontiguousarray(s[:, [IMP_S_INT, IMP_S_XF, IMP_S_EP]].T)
+    return params, state
 
 
 # --- PD position control (compliance control; inner loop of direct force) ----

@@ -17,8 +17,13 @@ Importing this module loads Numba.
 """
 
 from ._kernels import (
+    IMPEDANCE_COLUMNS,
+    IMPEDANCE_KIND,
     KERNEL_SIGNATURE,
     controller_step,
+    filtered_derivative,
+    impedance_columns,
+    impedance_pi,
     kernel_arguments,
     no_user_kernel,
     put_joint,
@@ -29,6 +34,7 @@ from ._kernels import (
 )
 from ._measurement import M_F, M_Q, M_R, M_SIZE, M_T, M_X
 
-__all__ = ["controller_step", "kernel_arguments", "user_kernel", "no_user_kernel", "KERNEL_SIGNATURE",
+__all__ = ["controller_step", "impedance_pi", "filtered_derivative", "impedance_columns",
+           "IMPEDANCE_COLUMNS", "IMPEDANCE_KIND", "kernel_arguments", "user_kernel", "no_user_kernel", "KERNEL_SIGNATURE",
            "put_time", "put_joint", "put_true_state", "put_wrench",
            "M_T", "M_Q", "M_F", "M_R", "M_X", "M_SIZE"]

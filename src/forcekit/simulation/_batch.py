@@ -20,8 +20,8 @@ import numpy as np
 
 from .._core.errors import ParameterError
 from .._core.tables import to_pandas, write_csv, write_parquet
-from ..control import Controller
-from ..control.kernels import kernel_arguments
+from ..control import Controller, kernel_entry
+from ..control.kernels import IMPEDANCE_KIND, impedance_columns, kernel_arguments
 from ..models import ContactSpring
 from ..signals import Constant
 from . import _kernel
@@ -120,12 +120,62 @@ def _controller_rows(base: Controller, overrides: dict[str, np.ndarray], N: int)
     if not overrides:
         cp[:] = p0
         return cp, None
+    direct = _direct_columns(base, overrides, N)
+    if direct is not None:
+        return direct, None
     row = copy.copy(base)
     for i in range(N):
-        for name, arr in overrides.items():
-            object.__setattr__(row, name, float(arr[i]))
-        cp[i] = row.parameters()
+        cp[i] = _row_parameters(row, overrides, i)
     return cp, row
+
+
+def _row_parameters(row: Controller, overrides: dict[str, np.ndarray], i: int) -> np.ndarray:
+    """The packed parameters of row i (``row``, a scratch copy of the law, takes its values)."""
+    for name, arr in overrides.items():
+        object.__setattr__(row, name, float(arr[i]))
+    return row.parameters()
+
+
+def _direct_columns(base: Controller, overrides: dict[str, np.ndarray], N: int) -> np.ndarray | None:
+    """Every row's packed parameters at once where each swept field is one parameter as it is.
+
+    For a built-in law whose ``parameters()`` stores each swept field (``K``, ``D``, ``Kc``)
+    unchanged in one slot of its own and depends on it nowhere else: found by setting each
+    field to its smallest and largest swept values, then checked row by row on the first, the
+    last, the extreme and a few spread rows.  None otherwise (the caller packs every row).
+    """
+    entry = kernel_entry(base)
+    if entry is None or not entry.builtin:
+        return None
+    scratch = copy.copy(base)
+    p0 = _row_parameters(scratch, overrides, 0)
+    slots = {}
+    for name, arr in overrides.items():
+        for extreme in (int(arr.argmin()), int(arr.argmax())):
+            _row_parameters(scratch, overrides, 0)
+            object.__setattr__(scratch, name, float(arr[extreme]))
+            probe = scratch.parameters()
+            changed = np.flatnonzero(probe != p0)
+            if changed.size == 0:
+                continue
+            slot = int(changed[0])
+            if (changed.size > 1 or probe[slot] != arr[extreme] or p0[slot] != arr[0]
+                    or slots.get(name, slot) != slot):
+                return None
+            slots[name] = slot
+    if len(set(slots.values())) != len(slots):
+        return None
+    cp = np.empty((N, p0.size))
+    cp[:] = p0
+    for name, slot in slots.items():
+        cp[:, slot] = overrides[name]
+    picks = {0, N - 1, *np.linspace(0, N - 1, 9).astype(int).tolist()}
+    for arr in overrides.values():
+        picks |= {int(arr.argmin()), int(arr.argmax())}
+    for i in sorted(picks):
+        if not np.array_equal(_row_parameters(scratch, overrides, i), cp[i], equal_nan=True):
+            return None
+    return cp
 
 
 def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, duration: float,
@@ -227,8 +277,11 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
         cpar[:, j] = arrays.get(name, getattr(c, name))
     for extreme in (cpar.min(axis=0), cpar.max(axis=0)):
         ContactSpring(*extreme)  # validates every row (interval constraints)
-    uniq, inverse = np.unique(cpar, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    if np.all(cpar == cpar[0]):      # one contact (the common sweep): no sort of the rows
+        uniq, inverse = cpar[:1].copy(), np.zeros(N, np.int64)
+    else:
+        uniq, inverse = np.unique(cpar, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
     A, B, Bl = np.asarray(model.A), np.asarray(model.B), np.asarray(model.B_load)
     mats = [mode_matrices(A, B, Bl, *row) for row in uniq]
     fpar, hold_row, Maug_s = np.zeros(3), np.zeros(n), None
@@ -260,11 +313,19 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
     status, n_ev = np.empty(N, np.int64), np.empty(N, np.int64)
     t_end, fmax, f_end = np.empty(N), np.empty(N), np.empty(N)
     kind, user_step = kernel_arguments(controller)
-    _kernel.run_batch(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar, xc_a, xcd_a, run.fext,
-                      kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
-                      np.zeros(1), run.ref, run.allow_true_state, run.torque_limit,
-                      run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end,
-                      fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step)
+    blocks = _block_columns(kind, record, friction, n, Gam_u, xc_a, xcd_a, run, cp, cs)
+    if blocks is not None:     # the common sweep: the blocked engine, the same numbers
+        from . import _blocks
+
+        _blocks.run_blocks(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar,
+                           xc_a, xcd_a, run.fext, float(run.ref[0]), run.torque_limit,
+                           run.divergence_limit, *blocks, status, n_ev, t_end, fmax, f_end)
+    else:
+        _kernel.run_batch(Phi_u, Gam_u, Maug_u, inverse.astype(np.int64), x, g.h, g.n_sub, S, cpar, xc_a, xcd_a, run.fext,
+                          kind, cp, cs, np.empty((0, 3)), 0.0, np.zeros(1), 0.0, 0.0,
+                          np.zeros(1), run.ref, run.allow_true_state, run.torque_limit,
+                          run.divergence_limit, rx, ru, rf, rqm, rfm, status, n_ev, t_end, fmax, f_end,
+                          fpar, hold_row, Phi_s, Gam_s, Maug_s, user_step)
     failed = status != _kernel.OK
     x[failed] = np.nan
     f_end[failed] = np.nan
@@ -273,6 +334,19 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
         signals = {"x": rx, "u": ru, "force": rf}
     return BatchResult(params=arrays, final_state=x, final_force=f_end, max_force=fmax,
                        switches=n_ev, status=status, t_end=t_end, t=g.t_samples, signals=signals)
+
+
+def _block_columns(kind, record, friction, n, Gam, xc_a, xcd_a, run, cp, cs):
+    """The law's columns for the blocked engine (:mod:`._blocks`), or None where it does not apply.
+
+    It runs the PI impedance law without prefilter or true velocity on the two-mass joint,
+    without friction or recording, with constant surface, external force and reference;
+    every other sweep takes the general loop (:func:`._kernel.run_batch`).
+    """
+    if (kind != IMPEDANCE_KIND or record or friction is not None or n != 4 or Gam.shape[-1] != 3
+            or xc_a.shape[1] != 1 or xcd_a.shape[1] != 1 or run.fext.size != 1 or run.ref.size != 1):
+        return None
+    return impedance_columns(cp, cs)
 
 
 def _world_rows(world, keywords: dict[str, Any]) -> tuple[World, dict[str, list[float]]]:
