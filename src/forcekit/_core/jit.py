@@ -31,6 +31,7 @@ KERNEL_SOURCES = (
     _ROOT / "simulation" / "_kernel.py",
     _ROOT / "simulation" / "_hybrid.py",
     _ROOT / "simulation" / "_series.py",
+    _ROOT / "simulation" / "_blocks.py",
     _ROOT / "models" / "_contact.py",
     _ROOT / "models" / "_friction.py",
     _ROOT / "models" / "_sensors.py",
