@@ -48,7 +48,8 @@ _HIT = 15                       # 1.0 where the contact guard changed sign in th
 _LAW = 16                       # the law's 10 parameters (impedance_columns' order)
 _KC, _CC, _COK, _LOC = 26, 27, 28, 29   # contact: k, damping, damping/k, located (1.0/0.0)
 _XC, _XCD, _W1 = 30, 31, 32     # surface, its velocity, the contact's input -(k xc + c xc')
-_PHI = 33                       # Phi[mode, i, j]: 2 x 4 x 4 fields
+_LIVE = 33                      # 1.0 while the row runs (0.0: failed, or a padding lane)
+_PHI = 34                       # Phi[mode, i, j]: 2 x 4 x 4 fields
 _GAM = _PHI + 2 * _N * _N       # Gam[mode, i, j]: 2 x 4 x 3 fields
 _FIELDS = _GAM + 2 * _N * _R
 
@@ -65,6 +66,16 @@ def _f(field, r):
 def _pick(mode1, a, b):
     """b in mode 1, else a (both loaded before: a select, which vectorises)."""
     return b if mode1 else a
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _any(L, field):
+    """Whether a row of the block has the flag ``field`` set (a loop of its own: a reduction
+    inside the rows' loop would keep the compiler from vectorising it)."""
+    for r in range(BLOCK):
+        if L[_f(field, r)] != 0.0:
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -92,6 +103,7 @@ def _gather(L, b0, cnt, Phi, Gam, which, x0, cpar, xc_a, xcd_a, law, law_s):
         L[_f(_XC, r)] = xc
         L[_f(_XCD, r)] = xcd
         L[_f(_W1, r)] = -(k_c * xc + c_c * xcd)
+        L[_f(_LIVE, r)] = 1.0 if r < cnt else 0.0
         for m in range(2):
             for a in range(_N):
                 for c in range(_N):
@@ -102,16 +114,21 @@ def _gather(L, b0, cnt, Phi, Gam, which, x0, cpar, xc_a, xcd_a, law, law_s):
 
 @njit(cache=True, nogil=True, inline="always")
 def _sample(L, first, fext, ref, umax, div_limit):
-    """Force, sensors and law at one sample for every row of the block (vectorised)."""
+    """Force, sensors and law at one sample for every row of the block (vectorised).
+
+    Returns whether a running row left the divergence limit (BAD marks it).
+    """
     for r in range(BLOCK):
         x0, x2, x3 = L[_f(_X, r)], L[_f(_X + 2, r)], L[_f(_X + 3, r)]
         x1 = L[_f(_X + 1, r)]
         force = contact_force(x2, x3, L[_f(_XC, r)], L[_f(_XCD, r)], L[_f(_KC, r)],
                               L[_f(_CC, r)]) + fext
         L[_f(_FMAX, r)] = max(L[_f(_FMAX, r)], force)
-        ok = abs(x0) <= div_limit and abs(x1) <= div_limit and abs(x2) <= div_limit \
-            and abs(x3) <= div_limit
-        L[_f(_BAD, r)] = 0.0 if ok else 1.0
+        live = L[_f(_LIVE, r)]      # every load before any test: no branch in the loop
+        ok = ((abs(x0) <= div_limit) & (abs(x1) <= div_limit) & (abs(x2) <= div_limit)
+              & (abs(x3) <= div_limit))
+        bad = (not ok) & (live != 0.0)
+        L[_f(_BAD, r)] = 1.0 if bad else 0.0
         # ideal sensors, as the general loop's position_measure and force_filter with no
         # noise, no harmonics, no filter pole and no resolution
         qm = quantise(x0 + 0.0, 0.0)
@@ -129,11 +146,34 @@ def _sample(L, first, fext, ref, umax, div_limit):
                                 L[_f(_LAW + 5, r)], L[_f(_LAW + 6, r)])
         L[_f(_INT, r)] = integ
         L[_f(_U, r)] = min(max(u, -umax), umax)
+    return _any(L, _BAD)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _state_row(L, r, m1, a, x0, x1, x2, x3, w0, w1, w2):
+    """Row ``a`` of Phi[mode] x + Gam[mode] w for block row r, in step_full's order of operations."""
+    p = _PHI + a * _N
+    g = _GAM + a * _R
+    q = _N * _N
+    s = _N * _R
+    acc = 0.0
+    acc += _pick(m1, L[_f(p, r)], L[_f(p + q, r)]) * x0
+    acc += _pick(m1, L[_f(p + 1, r)], L[_f(p + 1 + q, r)]) * x1
+    acc += _pick(m1, L[_f(p + 2, r)], L[_f(p + 2 + q, r)]) * x2
+    acc += _pick(m1, L[_f(p + 3, r)], L[_f(p + 3 + q, r)]) * x3
+    acc += _pick(m1, L[_f(g, r)], L[_f(g + s, r)]) * w0
+    acc += _pick(m1, L[_f(g + 1, r)], L[_f(g + 1 + s, r)]) * w1
+    acc += _pick(m1, L[_f(g + 2, r)], L[_f(g + 2 + s, r)]) * w2
+    return acc
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _step(L, fext):
-    """One internal step of every row without events; HIT marks the rows whose guard changed."""
+    """One internal step of every row without events (vectorised).
+
+    Returns whether a running row's contact guard changed sign in the step (HIT marks it,
+    and its state stays at the step's start for the event code).
+    """
     for r in range(BLOCK):
         xc, xcd, cok = L[_f(_XC, r)], L[_f(_XCD, r)], L[_f(_COK, r)]
         x0, x1 = L[_f(_X, r)], L[_f(_X + 1, r)]
@@ -141,25 +181,18 @@ def _step(L, fext):
         m1 = contact_guard(x2, x3, xc, xcd, cok) > 0.0
         w0 = L[_f(_U, r)]
         w1 = L[_f(_W1, r)] if m1 else 0.0
-        for a in range(_N):
-            p = _PHI + a * _N
-            g = _GAM + a * _R
-            q = _N * _N
-            s = _N * _R
-            acc = 0.0
-            acc += _pick(m1, L[_f(p, r)], L[_f(p + q, r)]) * x0
-            acc += _pick(m1, L[_f(p + 1, r)], L[_f(p + 1 + q, r)]) * x1
-            acc += _pick(m1, L[_f(p + 2, r)], L[_f(p + 2 + q, r)]) * x2
-            acc += _pick(m1, L[_f(p + 3, r)], L[_f(p + 3 + q, r)]) * x3
-            acc += _pick(m1, L[_f(g, r)], L[_f(g + s, r)]) * w0
-            acc += _pick(m1, L[_f(g + 1, r)], L[_f(g + 1 + s, r)]) * w1
-            acc += _pick(m1, L[_f(g + 2, r)], L[_f(g + 2 + s, r)]) * fext
-            L[_f(_XE + a, r)] = acc
-        e2, e3 = L[_f(_XE + 2, r)], L[_f(_XE + 3, r)]
-        hit = L[_f(_LOC, r)] != 0.0 and (contact_guard(e2, e3, xc, xcd, cok) > 0.0) != m1
+        e0 = _state_row(L, r, m1, 0, x0, x1, x2, x3, w0, w1, fext)
+        e1 = _state_row(L, r, m1, 1, x0, x1, x2, x3, w0, w1, fext)
+        e2 = _state_row(L, r, m1, 2, x0, x1, x2, x3, w0, w1, fext)
+        e3 = _state_row(L, r, m1, 3, x0, x1, x2, x3, w0, w1, fext)
+        loc, live = L[_f(_LOC, r)], L[_f(_LIVE, r)]
+        hit = (loc != 0.0) & ((contact_guard(e2, e3, xc, xcd, cok) > 0.0) != m1) & (live != 0.0)
         L[_f(_HIT, r)] = 1.0 if hit else 0.0
-        for a in range(_N):
-            L[_f(_X + a, r)] = L[_f(_X + a, r)] if hit else L[_f(_XE + a, r)]
+        L[_f(_X, r)] = x0 if hit else e0
+        L[_f(_X + 1, r)] = x1 if hit else e1
+        L[_f(_X + 2, r)] = x2 if hit else e2
+        L[_f(_X + 3, r)] = x3 if hit else e3
+    return _any(L, _HIT)
 
 
 @njit(cache=True, nogil=True)
@@ -180,19 +213,21 @@ def _block(b0, cnt, Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, 
     events = np.empty((0, 2))
     live = cnt
     for kk in range(n_samples + 1):
-        _sample(L, kk == 0, fext, ref, umax, div_limit)
-        for r in range(cnt):
-            if alive[r] and L[_f(_BAD, r)] != 0.0:
-                alive[r] = False
-                live -= 1
-                status[b0 + r] = DIVERGED
-                t_end[b0 + r] = kk * n_sub * h
-                fmax[b0 + r] = L[_f(_FMAX, r)]
+        if _sample(L, kk == 0, fext, ref, umax, div_limit):
+            for r in range(cnt):
+                if alive[r] and L[_f(_BAD, r)] != 0.0:
+                    alive[r] = False
+                    L[_f(_LIVE, r)] = 0.0
+                    live -= 1
+                    status[b0 + r] = DIVERGED
+                    t_end[b0 + r] = kk * n_sub * h
+                    fmax[b0 + r] = L[_f(_FMAX, r)]
         if kk == n_samples or live == 0:
             break
         for jj in range(n_sub):
             j = kk * n_sub + jj
-            _step(L, fext)
+            if not _step(L, fext):
+                continue
             for r in range(cnt):
                 if alive[r] and L[_f(_HIT, r)] != 0.0:
                     i = b0 + r
@@ -209,6 +244,7 @@ def _block(b0, cnt, Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, 
                         L[_f(_X + a, r)] = x[a]
                     if not done:
                         alive[r] = False
+                        L[_f(_LIVE, r)] = 0.0
                         live -= 1
                         status[i] = CHATTER
                         t_end[i] = j * h
