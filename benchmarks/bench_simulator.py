@@ -12,7 +12,11 @@ contact spring (5.1), k = 5 N/rad, load torque 0.006 F on the arm (the scenarios
 Section 4 times the per-call cost of ``simulate()`` of a short (0.5 s) run: the median of
 1,000 calls timed one by one (interleaved with the kernel alone), with the load average.
 
-Run:  PYTHONPATH=src python benchmarks/bench_simulator.py [--skip-cold] [--only-setup]
+Section 2 times the batch (10,000 rows x 5 s) against a vectorised NumPy loop in
+interleaved rounds (medians), with peak memory, the load average and its scaling in rows and
+in duration.
+
+Run:  PYTHONPATH=src python benchmarks/bench_simulator.py [--skip-cold] [--only-setup] [--only-batch]
 """
 
 from __future__ import annotations
@@ -266,40 +270,96 @@ def numpy_loop(K, D):
     return Z[:4].T.copy()
 
 
-def bench_batch():
+def _interleaved(cases, rounds):
+    """Median seconds of each case over ``rounds`` rounds that run every case once, in turn.
+
+    A burst of load on the shared machine then falls on all the cases alike.
+    """
+    times = {label: [] for label, _ in cases}
+    for _ in range(rounds):
+        for label, call in cases:
+            t0 = time.perf_counter()
+            call()
+            times[label].append(time.perf_counter() - t0)
+    return {label: float(np.median(t)) for label, t in times.items()}
+
+
+def _with_threads(n, call):
+    """``call`` run with ``n`` numba threads (the number restored after)."""
+    def run():
+        before = numba.get_num_threads()
+        numba.set_num_threads(n)
+        try:
+            return call()
+        finally:
+            numba.set_num_threads(before)
+    return run
+
+
+def _general_loop(call):
+    """``call`` with simulate_batch's blocked engine switched off (the rows one by one, as before)."""
+    from forcekit.simulation import _batch
+
+    def run():
+        real = _batch._block_columns
+        _batch._block_columns = lambda *a: None
+        try:
+            return call()
+        finally:
+            _batch._block_columns = real
+    return run
+
+
+def bench_batch(rounds: int = 7):
     """Section 2: 100 x 100 (K, D) grid, 5 s each, against a plain vectorised NumPy loop."""
     Kg, Dg = (a.ravel() for a in np.meshgrid(K_GRID, D_GRID, indexing="ij"))
     params = {"K": Kg, "D": Dg}
     fk = lambda: simulate_batch(MODEL, CTRL, params=params, **CASE)  # noqa: E731
+    npl = lambda: numpy_loop(Kg, Dg)  # noqa: E731
     threads = numba.get_num_threads()
-    lines = []  # (label, time, result, python peak, RSS growth, target)
-    for label, n_threads, repeats in ((f"forcekit simulate_batch, {threads} threads", threads, 5),
-                                      ("forcekit simulate_batch, 1 thread", 1, 3)):
-        numba.set_num_threads(n_threads)
-        rss0 = rss_mib()
-        t, out = best_of(fk, repeats)
-        lines.append((label, t, out, python_peak(fk), rss_mib() - rss0, "<= 1 s" if not lines else ""))
-    numba.set_num_threads(threads)
-    rss0 = rss_mib()
-    t_np, X_np = best_of(lambda: numpy_loop(Kg, Dg), 3)
-    lines.append(("NumPy loop, no events, 1 core", t_np, X_np, python_peak(lambda: numpy_loop(Kg, Dg)),
-                  rss_mib() - rss0, ""))
-    t_fk, b = lines[0][1], lines[0][2]
+    cases = [(f"forcekit simulate_batch, {threads} threads", _with_threads(threads, fk)),
+             ("forcekit simulate_batch, 1 thread", _with_threads(1, fk)),
+             ("NumPy loop, no events, 1 core", npl),
+             (f"forcekit general loop (rows one by one), {threads} threads",
+              _with_threads(threads, _general_loop(fk)))]
+    outputs, peaks, rss = {}, {}, {}
+    for label, call in cases:   # warm-up, results, memory: untimed
+        r0 = rss_mib()
+        outputs[label] = call()
+        peaks[label] = python_peak(call)
+        rss[label] = rss_mib() - r0
+    load0 = os.getloadavg()
+    med = _interleaved(cases, rounds)
+    load1 = os.getloadavg()
+    label_fk, label_np = cases[0][0], cases[2][0]
+    b, X_np = outputs[label_fk], outputs[label_np]
+    t_fk, t_np = med[label_fk], med[label_np]
     rows = Kg.size * N_STEPS
     table = Table(title=f"2. Batch: {Kg.size:,} parameter sets (K in [0.5, 10], D in [0.2, 3]) x 5 s, "
-                        f"{int(b.switches.sum()):,} located contact switches, {int(b.ok.sum()):,} rows ok")
-    for col in ("implementation", "time (s)", "ns/row-step", "forcekit is", "target",
+                        f"{int(b.switches.sum()):,} located contact switches, {int(b.ok.sum()):,} rows ok; "
+                        f"medians of {rounds} interleaved rounds")
+    for col in ("implementation", "time (s)", "ns/row-step", "vs NumPy loop", "target",
                 "py peak MiB", "RSS growth MiB"):
         table.add_column(col, justify="left" if col == "implementation" else "right")
-    for i, (label, t, _, peak, rss, target) in enumerate(lines):
-        table.add_row(label, f"{t:.3f}", f"{1e9 * t / rows:.0f}", "-" if i == 0 else ratio_text(t, t_fk),
-                      target, f"{peak:.1f}", f"{rss:.0f}")
+    for i, (label, _) in enumerate(cases):
+        t = med[label]
+        target = "<= 1 s, >= 1.5x" if i == 0 else ""
+        table.add_row(label, f"{t:.3f}", f"{1e9 * t / rows:.1f}",
+                      "-" if label == label_np else ratio_text(t_np, t), target,
+                      f"{peaks[label]:.1f}", f"{rss[label]:.0f}")
     console.print(table)
-    console.print("RSS growth: rise of the process peak RSS during the timed calls (0 once an earlier "
-                  "step reached a higher peak).")
+    console.print(f"NumPy loop / simulate_batch ({threads} threads): {t_np / t_fk:.2f}x; load average "
+                  f"(1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after "
+                  f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    console.print("py peak: tracemalloc peak of one untimed call (arrays made in compiled code not "
+                  "included); RSS growth: rise of the process peak RSS during that first call (0 once an "
+                  "earlier step reached a higher peak).")
+    same_general = all(np.array_equal(getattr(b, f), getattr(outputs[cases[3][0]], f), equal_nan=True)
+                       for f in ("final_state", "final_force", "max_force", "switches", "status", "t_end"))
     dx = np.abs(X_np - b.final_state)
-    console.print(f"NumPy loop vs batch final states: max |diff| {dx.max():.1e} (mode at the sample vs "
-                  f"located switch); process peak RSS so far {rss_mib():.0f} MiB")
+    console.print(f"blocked engine == general loop bit for bit: {same_general}; NumPy loop vs batch final "
+                  f"states: max |diff| {dx.max():.1e} (mode at the sample vs located switch); process peak "
+                  f"RSS so far {rss_mib():.0f} MiB")
     rng = np.random.default_rng(2000)
     same = 0
     for i in rng.choice(Kg.size, 5, replace=False):
@@ -310,7 +370,41 @@ def bench_batch():
         console.print(f"  row {i:5d} (K={Kg[i]:.3f}, D={Dg[i]:.3f}): batch == simulate() "
                       f"{'exactly' if eq else 'NOT exactly'} (max |dx| "
                       f"{np.max(np.abs(r.x[-1] - b.final_state[i])):.1e})")
-    console.print(f"{same} of 5 random rows equal their single simulate() run bit for bit\n")
+    console.print(f"{same} of 5 random rows equal their single simulate() run bit for bit")
+    bench_batch_scaling(Kg, Dg, threads)
+
+
+def bench_batch_scaling(Kg, Dg, threads, rounds: int = 5):
+    """Time per row-step over rows (1k-10k at 5 s) and over duration (1-5 s at 10k rows)."""
+    shapes = [(n, 5.0) for n in (1000, 2000, 5000, 10000)] + [(10000, d) for d in (1.0, 2.5)]
+    cases = []
+    for n, duration in shapes:
+        # rows spread over the whole grid (every 10th row of 10k is one K and all D, ...)
+        pick = np.linspace(0, Kg.size - 1, n).round().astype(int)
+        params = {"K": Kg[pick], "D": Dg[pick]}
+        case = {**CASE, "duration": duration}
+        cases.append(((n, duration), lambda params=params, case=case: simulate_batch(
+            MODEL, CTRL, params=params, **case)))
+    for _, call in cases:
+        call()
+    load0 = os.getloadavg()
+    med = _interleaved(cases, rounds)
+    load1 = os.getloadavg()
+    table = Table(title=f"2b. Batch scaling ({threads} threads, medians of {rounds} interleaved rounds)")
+    for col in ("rows", "duration (s)", "row-steps", "time (s)", "ns/row-step"):
+        table.add_column(col, justify="right")
+    per = {}
+    for (n, duration), t in med.items():
+        steps = n * round(duration / TS)
+        per[(n, duration)] = 1e9 * t / steps
+        table.add_row(f"{n:,}", f"{duration:g}", f"{steps:,}", f"{t:.4f}", f"{per[(n, duration)]:.1f}")
+    console.print(table)
+    by_rows = [(n, med[(n, 5.0)]) for n in (1000, 2000, 5000, 10000)]
+    by_time = [(d, med[(10000, d)]) for d in (1.0, 2.5, 5.0)]
+    slope_rows = np.polyfit(np.log([n for n, _ in by_rows]), np.log([t for _, t in by_rows]), 1)[0]
+    slope_time = np.polyfit(np.log([d for d, _ in by_time]), np.log([t for _, t in by_time]), 1)[0]
+    console.print(f"log-log slope of time: over rows {slope_rows:.2f}, over duration {slope_time:.2f} "
+                  f"(1 = linear); load average before {load0[0]:.2f}, after {load1[0]:.2f}\n")
 
 
 def bench_friction():
@@ -427,10 +521,14 @@ def main():
     ap.add_argument("--skip-cold", action="store_true",
                     help="skip the compile time with an empty numba cache (a ~15 s subprocess)")
     ap.add_argument("--only-setup", action="store_true", help="run section 4 (per-call set-up) only")
+    ap.add_argument("--only-batch", action="store_true", help="run section 2 (batch) only")
     args = ap.parse_args()
     header()
     if args.only_setup:
         bench_setup()
+        return
+    if args.only_batch:
+        bench_batch()
         return
     warm_up(cold=not args.skip_cold)
     bench_single()
