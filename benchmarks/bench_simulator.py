@@ -375,36 +375,52 @@ def bench_batch(rounds: int = 7):
 
 
 def bench_batch_scaling(Kg, Dg, threads, rounds: int = 5):
-    """Time per row-step over rows (1k-10k at 5 s) and over duration (1-5 s at 10k rows)."""
+    """Time per row-step over rows (1k-10k at 5 s) and over duration (1-5 s at 10k rows).
+
+    Each shape runs twice: the fig 5.4 case (each row reaches the surface about once, near
+    t = 0.54 s, so the located switches grow with the rows but not with the duration) and the
+    same contact with lever arm 0 (the force is measured but does not act on the arm: no
+    switches to locate), which shows the loop's own cost per row-step.
+    """
     shapes = [(n, 5.0) for n in (1000, 2000, 5000, 10000)] + [(10000, d) for d in (1.0, 2.5)]
+    free = dataclasses.replace(CONTACT, lever_arm=0.0)
     cases = []
     for n, duration in shapes:
-        # rows spread over the whole grid (every 10th row of 10k is one K and all D, ...)
+        # rows spread over the whole grid
         pick = np.linspace(0, Kg.size - 1, n).round().astype(int)
         params = {"K": Kg[pick], "D": Dg[pick]}
-        case = {**CASE, "duration": duration}
-        cases.append(((n, duration), lambda params=params, case=case: simulate_batch(
-            MODEL, CTRL, params=params, **case)))
-    for _, call in cases:
-        call()
+        for events in (True, False):
+            case = {**CASE, "duration": duration, **({} if events else {"contact": free})}
+            cases.append(((n, duration, events), lambda params=params, case=case: simulate_batch(
+                MODEL, CTRL, params=params, **case)))
+    switches = {key: int(call().switches.sum()) for key, call in cases}
     load0 = os.getloadavg()
     med = _interleaved(cases, rounds)
     load1 = os.getloadavg()
     table = Table(title=f"2b. Batch scaling ({threads} threads, medians of {rounds} interleaved rounds)")
-    for col in ("rows", "duration (s)", "row-steps", "time (s)", "ns/row-step"):
+    for col in ("rows", "duration (s)", "row-steps", "switches", "time (s)", "ns/row-step",
+                "no switches: time (s)", "ns/row-step", "µs/switch"):
         table.add_column(col, justify="right")
-    per = {}
-    for (n, duration), t in med.items():
+    for n, duration in shapes:
         steps = n * round(duration / TS)
-        per[(n, duration)] = 1e9 * t / steps
-        table.add_row(f"{n:,}", f"{duration:g}", f"{steps:,}", f"{t:.4f}", f"{per[(n, duration)]:.1f}")
+        t_on, t_off = med[(n, duration, True)], med[(n, duration, False)]
+        sw = switches[(n, duration, True)]
+        table.add_row(f"{n:,}", f"{duration:g}", f"{steps:,}", f"{sw:,}", f"{t_on:.4f}",
+                      f"{1e9 * t_on / steps:.1f}", f"{t_off:.4f}", f"{1e9 * t_off / steps:.1f}",
+                      f"{1e6 * (t_on - t_off) / max(sw, 1):.2f}")
     console.print(table)
-    by_rows = [(n, med[(n, 5.0)]) for n in (1000, 2000, 5000, 10000)]
-    by_time = [(d, med[(10000, d)]) for d in (1.0, 2.5, 5.0)]
-    slope_rows = np.polyfit(np.log([n for n, _ in by_rows]), np.log([t for _, t in by_rows]), 1)[0]
-    slope_time = np.polyfit(np.log([d for d, _ in by_time]), np.log([t for _, t in by_time]), 1)[0]
-    console.print(f"log-log slope of time: over rows {slope_rows:.2f}, over duration {slope_time:.2f} "
-                  f"(1 = linear); load average before {load0[0]:.2f}, after {load1[0]:.2f}\n")
+
+    def slope(keys, x):
+        return np.polyfit(np.log(x), np.log([med[k] for k in keys]), 1)[0]
+
+    rows_n, durations = (1000, 2000, 5000, 10000), (1.0, 2.5, 5.0)
+    console.print(
+        "log-log slope of time (1 = linear): over rows "
+        f"{slope([(n, 5.0, True) for n in rows_n], rows_n):.2f} with switches, "
+        f"{slope([(n, 5.0, False) for n in rows_n], rows_n):.2f} without; over duration "
+        f"{slope([(10000, d, True) for d in durations], durations):.2f} with switches (their number "
+        f"does not grow with it), {slope([(10000, d, False) for d in durations], durations):.2f} without; "
+        f"load average before {load0[0]:.2f}, after {load1[0]:.2f}\n")
 
 
 def bench_friction():

@@ -28,9 +28,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._core.expm import expm_scaled
 from .._core.jit import inline
-from ._series import series_propagate
+from ._series import SERIES_TERMS, series_at, series_propagate, series_terms
 from ..models.hybrid import (
     CONTACT_GUARD_DIRECTION,
     CROSSES_ZERO,
@@ -133,6 +135,10 @@ def locate_switch(kind, mode, M, x, w, tau_end, xe, tol, xc, xcd, c_over_k, fsta
     scratch.  One root finder for every guard of both engines.
     """
     a, b = 0.0, tau_end
+    # the exact solution over the bracket as one series in t / tau_end, its terms computed
+    # once: each iterate then costs a polynomial, not a propagation (else: propagate)
+    terms = np.empty((SERIES_TERMS + 1, x.shape[0]))
+    n_terms = series_terms(M, x, w, tau_end, terms)
     va, _ = witness(kind, mode, x, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
     vb, _ = witness(kind, mode, xe, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
     for i in range(x.shape[0]):
@@ -149,7 +155,10 @@ def locate_switch(kind, mode, M, x, w, tau_end, xe, tol, xc, xcd, c_over_k, fsta
         else:
             t = a + width * (va / (va - vb))
         t = min(max(t, a + 0.5 * tol), b - 0.5 * tol)
-        propagate(M, x, w, t, xm)
+        if n_terms > 0:
+            series_at(terms, n_terms, t / tau_end, xm)
+        else:
+            propagate(M, x, w, t, xm)
         v, triggered = witness(kind, mode, xm, xc, xcd, c_over_k, fstate, fpar, hold_row, u)
         if triggered:
             b, vb = t, v

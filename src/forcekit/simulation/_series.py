@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["SERIES_TERMS", "series_propagate"]
+__all__ = ["SERIES_TERMS", "series_propagate", "series_terms", "series_at"]
 
 #: Most terms of the series before it is declared unsuitable (the matrix exponential is used).
 SERIES_TERMS = 60
@@ -82,3 +82,54 @@ def series_propagate(M, x, w, tau, out):
         if quiet >= 2:
             return True
     return False
+
+
+@njit(cache=True, nogil=True)
+def series_terms(M, x, w, tau, C):
+    """The series' terms ``C[k] = (M tau)^k [x; w] / k!`` (state part) for ``x(s tau)``, s in [0, 1].
+
+    Returns the number of terms kept (C's first rows), or 0 when the series does not
+    converge in :data:`SERIES_TERMS` terms (the caller propagates otherwise).  The same
+    convergence rule as :func:`series_propagate`, at s = 1, bounds every s <= 1.
+    ``C`` is (SERIES_TERMS + 1, n).
+    """
+    n = x.shape[0]
+    r = w.shape[0]
+    peak = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += M[i, j] * x[j]
+        for j in range(r):
+            acc += M[i, n + j] * w[j]
+        C[0, i] = x[i]
+        C[1, i] = acc * tau
+        peak[i] = max(abs(x[i]), abs(C[1, i]))
+    quiet = 0
+    for k in range(2, SERIES_TERMS + 1):
+        scale = tau / k
+        small = True
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += M[i, j] * C[k - 1, j]
+            C[k, i] = acc * scale
+            a = abs(C[k, i])
+            if a > peak[i]:
+                peak[i] = a
+            if a > _NEGLIGIBLE * peak[i]:
+                small = False
+        quiet = quiet + 1 if small else 0
+        if quiet >= 2:
+            return k + 1
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def series_at(C, n_terms, s, out):
+    """out = x(s tau) from the terms of :func:`series_terms` (Horner in s)."""
+    for i in range(out.shape[0]):
+        acc = C[n_terms - 1, i]
+        for k in range(n_terms - 2, -1, -1):
+            acc = acc * s + C[k, i]
+        out[i] = acc
