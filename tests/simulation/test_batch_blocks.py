@@ -10,7 +10,7 @@ from forcekit.control import ComplianceController, ImpedanceController
 from forcekit.simulation import _batch, _blocks, simulate_batch
 from forcekit.simulation._hybrid import propagate
 from forcekit.simulation._plan import augmented, mode_matrices
-from forcekit.simulation._series import series_propagate
+from forcekit.simulation._series import SERIES_TERMS, series_at, series_propagate, series_terms
 
 PI = ImpedanceController(K=5.0, D=1.0, Kc=0.02, Ti=2.0, torque_limit=0.6)
 FIELDS = ("final_state", "final_force", "max_force", "switches", "status", "t_end")
@@ -77,15 +77,23 @@ def test_series_propagation_is_the_exact_solution(preset):
     A, B, Bl = (np.asarray(a) for a in (preset.A, preset.B, preset.B_load))
     Am, E = mode_matrices(A, B, Bl, 50.0, 0.5, 0.006)
     rng = np.random.default_rng(2000)
-    out = np.empty(4)
+    out, terms = np.empty(4), np.empty((SERIES_TERMS + 1, 4))
     for M in augmented(Am, E):
         for tau in (1e-9, 1e-4, 2.5e-3, 5e-3):
             x, w = rng.normal(size=4) * [7.0, 1.0, 7.0, 1.0], rng.normal(size=3) * [0.5, 50.0, 1.0]
             ref = (expm(M * tau) @ np.r_[x, w])[:4]
             assert series_propagate(M, x, w, tau, out)
             np.testing.assert_allclose(out, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+            # the same series as terms for every fraction s of tau (the root finder's iterates)
+            n_terms = series_terms(M, x, w, tau, terms)
+            assert 0 < n_terms <= SERIES_TERMS + 1
+            for s in (0.0, 0.3, 1.0):
+                ref = (expm(M * s * tau) @ np.r_[x, w])[:4]
+                series_at(terms, n_terms, s, out)
+                np.testing.assert_allclose(out, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
         # a step far longer than the plant's time scales: no convergence, the matrix exponential
         assert not series_propagate(M, x, w, 10.0, out)
+        assert series_terms(M, x, w, 10.0, terms) == 0
         propagate(M, x, w, 10.0, out)
         ref = (expm(M * 10.0) @ np.r_[x, w])[:4]
         np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())

@@ -210,6 +210,13 @@ def simulate_batch(world, controller, *, params: dict[str, Any] | None = None, d
         Keep the trajectories (N x samples x 4 states, plus force and command);
         memory grows with N times the number of samples.
 
+    Notes
+    -----
+    The common sweep (the impedance law without prefilter or true velocity, no friction,
+    constant surface, external force and reference, ``record=False``) runs on a blocked
+    engine that vectorises the loop over rows; every other sweep on the general loop, one
+    row at a time.  Both give the same numbers bit for bit.
+
     Returns
     -------
     BatchResult
