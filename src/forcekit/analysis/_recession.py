@@ -40,26 +40,37 @@ from ._pwa import PiecewiseAffineSystem
 __all__ = ["recession_system", "recession_feasible", "recession_limit"]
 
 
-def recession_system(loop: ContactLoop, k: float, c: float = 0.0) -> PiecewiseAffineSystem:
-    """The conewise linear loop ``M`` / ``A_c(k, c)`` split by ``xi_p = 0`` (no offsets)."""
+def recession_system(loop: ContactLoop, k: float, c: float = 0.0, *, planes=()) -> PiecewiseAffineSystem:
+    """The conewise linear loop ``M`` / ``A_c(k, c)`` split by ``xi_p = 0`` (no offsets).
+
+    ``planes``: hyperplanes ``[h, h0]`` of the normalised loop (as
+    :func:`~._robust.certify_robust`); their directions ``h . xi = 0`` cut the
+    cones alike (the part at infinity of that refinement).
+    """
     if not isinstance(loop, ContactLoop):
         raise ParameterError(f"loop = {loop!r}: expected a ContactLoop")
+    from ._robust import _check_planes
+
+    extra = _check_planes(loop, planes)
     H = np.zeros((1, loop.n + 1))
     H[0, loop.position] = 1.0
     z = np.zeros(loop.n)
-    return PiecewiseAffineSystem.from_hyperplanes(
+    system = PiecewiseAffineSystem.from_hyperplanes(
         H, {(-1,): (loop.M, z), (1,): (loop.contact_matrix(k, c), z)},
         state_names=tuple(f"{s}~" for s in loop.state_names),
         description=f"{loop.description}; at infinity, contact k = {k:g}, c = {c:g}",
         labels={(-1,): "no contact", (1,): "contact"})
+    for h in extra:
+        system = system.split(np.append(h[:loop.n], 0.0))
+    return system
 
 
 def recession_feasible(loop: ContactLoop, k: float, c: float = 0.0, *, method: str = "piecewise",
-                       solver: str = "CLARABEL") -> str:
+                       solver: str = "CLARABEL", planes=()) -> str:
     """'certified', 'not certified' or 'numerical trouble': the recession system's LMIs (no refinement)."""
     from ._lyapunov import certify
 
-    return certify(recession_system(loop, k, c), method, solver=solver, refine=0).status
+    return certify(recession_system(loop, k, c, planes=planes), method, solver=solver, refine=0).status
 
 
 def recession_limit(loop: ContactLoop, k_low: float, k_high: float, c: float = 0.0, *,

@@ -154,6 +154,9 @@ class RobustCertificate:
         For a cover (``max_pieces > 1``, the box not certified by one function):
         the sub-boxes in order of k, each with its own function; the matrices
         above are then empty.
+    planes : tuple of ndarray
+        The hyperplanes ``h[:n] . xi + h[n] = 0`` of the normalised coordinates
+        given with ``planes``, applied to every corner before any refinement.
     """
 
     status: str
@@ -178,6 +181,7 @@ class RobustCertificate:
     solver: dict = field(default_factory=dict)
     witness: SwitchingWitness | None = None
     pieces: tuple = ()
+    planes: tuple = ()
 
     @property
     def certified(self) -> bool:
@@ -216,7 +220,8 @@ class RobustCertificate:
                 "reason": self.reason, "notes": list(self.notes), "solve_seconds": self.solve_seconds,
                 "refinements": self.refinements, "margin": self.margin, "solver": self.solver,
                 "witness": None if self.witness is None else self.witness.to_dict(),
-                "pieces": [p.to_dict() for p in self.pieces]}
+                "pieces": [p.to_dict() for p in self.pieces],
+                "planes": [np.asarray(h).tolist() for h in self.planes]}
 
 
 # --- checks -------------------------------------------------------------------------
@@ -229,6 +234,24 @@ def _check(loop, method, solver, refine, verify_samples, seed) -> str:
         raise ParameterError(f"loop.sampling_period = {loop.sampling_period!r}: certify_robust "
                              "certifies continuous loops (expected sampling_period None)")
     return check_search_options(method, solver, refine, verify_samples, seed)
+
+
+def _check_planes(loop: ContactLoop, planes) -> tuple[np.ndarray, ...]:
+    """The extra hyperplanes ``[h, h0]`` (each n + 1 finite numbers, h != 0), as read-only arrays."""
+    try:
+        rows = [np.array(h, dtype=float) for h in planes]
+    except (TypeError, ValueError):
+        raise ParameterError(f"planes = {planes!r}: expected a sequence of hyperplanes [h, h0] "
+                             f"({loop.n + 1} numbers each)") from None
+    out = []
+    for i, h in enumerate(rows):
+        if h.shape != (loop.n + 1,) or not np.all(np.isfinite(h)) or not np.any(h[:loop.n] != 0):
+            raise ParameterError(f"planes[{i}] = {h.tolist()!r}: expected {loop.n + 1} finite numbers "
+                                 f"[h, h0] with h != 0 (the plane h . xi + h0 = 0 of the normalised "
+                                 "coordinates)")
+        h.setflags(write=False)
+        out.append(h)
+    return tuple(out)
 
 
 def _grid(lo: float, hi: float, count: int) -> np.ndarray:
@@ -426,7 +449,7 @@ def _verify_robust(loop, vertices, systems, planes, mats, struct, d, k_range, c_
 
 def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, method: str = "piecewise",
                    solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                   seed: int = 0, max_pieces: int = 1) -> RobustCertificate:
+                   seed: int = 0, max_pieces: int = 1, planes=()) -> RobustCertificate:
     """One (piecewise) quadratic Lyapunov function of the loop for every contact in a box.
 
     Parameters
@@ -455,6 +478,13 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         piece has its own verified function, with at most ``max_pieces``
         pieces; the result (``pieces``) proves every *constant* contact in the
         box stable, not stability under a stiffness that changes in time.
+    planes : sequence of array (n+1,)
+        Hyperplanes ``h[:n] . xi + h[n] = 0`` of the normalised coordinates
+        ``xi = (z - z*) / |d|`` that cut every corner's partition alike before
+        any refinement (for a cover: every piece's).  Fixed in those
+        coordinates, they keep the partition independent of (k, c), so the
+        corners argument holds as for the two-cell partition (Johansson 1999,
+        ch. 4: a finer partition, less conservatism).
 
     Returns
     -------
@@ -479,18 +509,20 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         raise ParameterError(f"max_pieces = {max_pieces!r}: expected an integer >= 1")
     k_range = _interval("k_range", k_range, positive=True)
     c_range = _interval("damping_range", damping_range, positive=False)
-    kw = dict(method=method, solver=name, refine=refine, verify_samples=verify_samples, seed=seed)
+    kw = dict(method=method, solver=name, refine=refine, verify_samples=verify_samples, seed=seed,
+              planes=_check_planes(loop, planes))
     if max_pieces == 1:
         return _one_function(loop, k_range, c_range, **kw)
     return _cover(loop, k_range, c_range, int(max_pieces), kw)
 
 
 def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samples,
-                  seed) -> RobustCertificate:
+                  seed, planes=()) -> RobustCertificate:
     name = solver
     vertices = tuple(loop.vertices(k_range, c_range))
     t0 = time.perf_counter()
-    box = dict(k_range=k_range, damping_range=c_range, vertices=vertices, method=method)
+    box = dict(k_range=k_range, damping_range=c_range, vertices=vertices, method=method,
+               planes=tuple(planes))
     worst, _, where = _hurwitz_scan(loop, k_range, c_range)
     if not worst < 0:
         # the rest point lies inside the contact cell (or the free cell, which is the same
@@ -511,14 +543,16 @@ def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samp
         return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved",
                                  notes=(why,), witness=witness, solve_seconds=time.perf_counter() - t0,
                                  solver={"name": name, "status": "not solved", "attempts": []}, **box)
-    systems = [loop.normalized(k, c) for k, c in vertices]
+    # the given planes first: fixed in the normalised coordinates, the same for every corner
+    systems = [_split_all(loop.normalized(k, c), planes) for k, c in vertices]
     for s in systems:
         _check_equilibrium(s)
     _check_coverage(systems[0])
     solvers = [name] + ([FALLBACK_SOLVER] if name != FALLBACK_SOLVER
                         and FALLBACK_SOLVER in installed_solvers() else [])
-    planes: list[np.ndarray] = []
-    notes: list[str] = []
+    notes: list[str] = ([f"{len(planes)} given plane{'s' if len(planes) != 1 else ''} "
+                         f"({len(systems[0].cells)} cells)"] if planes else [])
+    planes = list(planes)
     attempts: list = []
     rounds = 0
     while True:
@@ -584,7 +618,8 @@ def _cover(loop, k_range, c_range, max_pieces: int, kw: dict) -> RobustCertifica
         break
     pieces = tuple(sorted(done, key=lambda c: c.k_range[0]))
     box = dict(k_range=k_range, damping_range=c_range,
-               vertices=tuple(loop.vertices(k_range, c_range)), method=kw["method"])
+               vertices=tuple(loop.vertices(k_range, c_range)), method=kw["method"],
+               planes=tuple(kw["planes"]))
     if failed is None:
         if len(pieces) == 1:
             return dataclasses.replace(pieces[0], solve_seconds=time.perf_counter() - t0)
@@ -699,7 +734,7 @@ def contact_hurwitz_limit(loop: ContactLoop, k_min: float, damping_range=(0.0, 0
 def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0),
                     k_upper: float | None = None, rel_tol: float = 0.01, method: str = "piecewise",
                     solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                    seed: int = 0, max_pieces: int = 1) -> KSearch:
+                    seed: int = 0, max_pieces: int = 1, planes=()) -> KSearch:
     """Bisect for the largest kmax such that ``[k_min, kmax] x damping_range`` is certified.
 
     The search starts from the contact cell's Hurwitz limit (or ``k_upper`` if
@@ -710,7 +745,7 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
 
     Parameters
     ----------
-    loop, damping_range, method, solver, refine, verify_samples, seed, max_pieces
+    loop, damping_range, method, solver, refine, verify_samples, seed, max_pieces, planes
         As :func:`certify_robust`.
     k_min : float
         Lower end of the stiffness interval (N/rad), > 0.
@@ -743,7 +778,7 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
         raise ParameterError(f"k_upper = None: the contact cell is Hurwitz up to {1e6 * k_min:g} N/rad, "
                              "so give k_upper (the largest kmax to try)")
     kw = dict(method=method, solver=solver, refine=refine, verify_samples=verify_samples, seed=seed,
-              max_pieces=max_pieces)
+              max_pieces=max_pieces, planes=planes)
     solves = 0
 
     def attempt(k: float) -> RobustCertificate:
