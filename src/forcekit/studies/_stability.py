@@ -268,7 +268,8 @@ class PiecewiseQuadraticStudy:
                 f"{hi:.4g} N/rad its LMIs are already infeasible, because their part at infinity, the LMIs "
                 "of the conewise linear loop (free matrix | contact matrix, split at the surface, no "
                 f"offsets), is (certified at k = {lo:.4g}, infeasible at {hi:.4g}); a refinement "
-                "through the rest point must make that loop's LMIs feasible on its cones")
+                "through the rest point must make that loop's LMIs feasible on its cones (necessary, "
+                "not sufficient)")
 
     def _decay_rate_checks(self, system, contact, checks: list) -> float | None:
         """The largest certified decay rate against the contact cell's bound, and along the flow."""
