@@ -15,7 +15,7 @@ $(BIN)/python:
 # ships one that installs editable pyproject builds).
 PIP := $(BIN)/python -m pip install --quiet --disable-pip-version-check
 $(STAMP): pyproject.toml | $(BIN)/python
-	( $(PIP) uv && $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]" ) \
+	( $(PIP) uv && $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test]" ) \
 	  || $(PIP) -e ".[test]"
 	touch $(STAMP)
 
