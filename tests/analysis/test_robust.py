@@ -9,22 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from forcekit import ParameterError
-from forcekit.analysis import (certify, certify_robust, contact_hurwitz_limit, impedance_contact_loop,
-                               max_certified_k, observer_contact_loop, switching_witness)
-from forcekit.control import butterworth_observer, lqr_design
-from forcekit.models import irb2000_joint1
+from forcekit.analysis import certify, certify_robust, contact_hurwitz_limit, max_certified_k, switching_witness
 
-EXAMPLE = dict(Kc=0.02, K=5, D=1, xc=7, xr=10)
-
-
-@pytest.fixture(scope="module")
-def model():
-    return irb2000_joint1()
-
-
-@pytest.fixture(scope="module")
-def pi_loop(model):
-    return impedance_contact_loop(model, controller="pi", Ti=2.0, **EXAMPLE)
+# the fixtures `model` (4.7), `pi_loop` (5.9) and `random_contact_loop` are in tests/analysis/conftest.py
 
 
 def _contact_hurwitz_on_grid(loop, k_range, c_range, n=60):
@@ -114,26 +101,15 @@ def test_bad_input_names_the_value(pi_loop, kwargs, text):
         certify_robust(pi_loop, **kwargs)
 
 
-def _random_loop(rng, model):
-    kind = rng.choice(["p", "pi", "observer"])
-    if kind == "observer":
-        fb = lqr_design(model, K=float(rng.uniform(5, 20)), D=1.0, R=1000.0)
-        obs = butterworth_observer(model, float(rng.uniform(60, 150)))
-        return observer_contact_loop(model, fb, obs, xc=-3.0, xr=0.0)
-    return impedance_contact_loop(model, controller=kind, Kc=float(rng.uniform(0.01, 0.04)),
-                                  K=float(rng.uniform(2, 10)), D=float(rng.uniform(0.5, 2)),
-                                  xc=7.0, xr=10.0, Ti=float(rng.uniform(1, 4)) if kind == "pi" else None)
-
-
 @pytest.mark.parametrize("cases", [pytest.param(8, id="8 cases"),
                                    pytest.param(30, id="30 cases", marks=pytest.mark.slow)])
-def test_property_no_false_certificates(model, cases):
+def test_property_no_false_certificates(model, random_contact_loop, cases):
     """Random laws and intervals: a certificate means Hurwitz on the box and convergence; past
     the Hurwitz limit never a certificate."""
     rng = np.random.default_rng(13)
     certified = 0
     for case in range(cases):
-        loop = _random_loop(rng, model)
+        loop = random_contact_loop(rng, model)
         limit = contact_hurwitz_limit(loop, 0.5, k_upper=1e5)
         lo = float(10 ** rng.uniform(-0.3, 1.5))
         if rng.random() < 0.3 and np.isfinite(limit) and limit > lo:

@@ -8,22 +8,9 @@ import numpy as np
 import pytest
 
 from forcekit import ParameterError
-from forcekit.analysis import (certify_robust, contact_hurwitz_limit, impedance_contact_loop,
-                               observer_contact_loop, recession_feasible, recession_system)
-from forcekit.control import butterworth_observer, lqr_design
-from forcekit.models import irb2000_joint1
+from forcekit.analysis import certify_robust, contact_hurwitz_limit, recession_feasible, recession_system
 
-EXAMPLE = dict(Kc=0.02, K=5, D=1, xc=7, xr=10)
-
-
-@pytest.fixture(scope="module")
-def model():
-    return irb2000_joint1()
-
-
-@pytest.fixture(scope="module")
-def pi_loop(model):
-    return impedance_contact_loop(model, controller="pi", Ti=2.0, **EXAMPLE)
+# the fixtures `model` (4.7), `pi_loop` (5.9) and `random_contact_loop` are in tests/analysis/conftest.py
 
 
 def _plane(n, j, offset=0.0):
@@ -84,26 +71,15 @@ def test_planes_through_the_rest_point_mend_infinity_but_not_the_loop(pi_loop):
     assert not certify_robust(pi_loop, (k, k), refine=0, planes=planes).certified
 
 
-def _random_loop(rng, model):
-    kind = rng.choice(["p", "pi", "observer"])
-    if kind == "observer":
-        fb = lqr_design(model, K=float(rng.uniform(5, 20)), D=1.0, R=1000.0)
-        obs = butterworth_observer(model, float(rng.uniform(60, 150)))
-        return observer_contact_loop(model, fb, obs, xc=-3.0, xr=0.0)
-    return impedance_contact_loop(model, controller=kind, Kc=float(rng.uniform(0.01, 0.04)),
-                                  K=float(rng.uniform(2, 10)), D=float(rng.uniform(0.5, 2)),
-                                  xc=7.0, xr=10.0, Ti=float(rng.uniform(1, 4)) if kind == "pi" else None)
-
-
 @pytest.mark.parametrize("cases", [pytest.param(4, id="4 cases"),
                                    pytest.param(30, id="30 cases", marks=pytest.mark.slow)])
-def test_property_a_cover_never_certifies_past_the_hurwitz_limit(model, cases):
+def test_property_a_cover_never_certifies_past_the_hurwitz_limit(model, random_contact_loop, cases):
     """Random laws, intervals reaching past the contact cell's Hurwitz limit, covers by pieces
     (with and without given planes): zero certificates."""
     rng = np.random.default_rng(1313)
     tried = 0
     for case in range(cases):
-        loop = _random_loop(rng, model)
+        loop = random_contact_loop(rng, model)
         limit = contact_hurwitz_limit(loop, 0.5, k_upper=1e5)
         if not np.isfinite(limit):
             continue
