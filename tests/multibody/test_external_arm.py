@@ -49,20 +49,8 @@ def test_joints_found_and_motors_and_sensor_added(iiwa):
     assert np.array_equal(iiwa.home, POSE)
 
 
-def test_kinematics_match_finite_differences(iiwa):
-    kin = iiwa.kinematics()
-    J = kin.update(POSE).jacobian.copy()
-    R0 = kin.rotation.copy()
-    h = 1e-6
-    for j in range(7):
-        dq = np.zeros(7)
-        dq[j] = h
-        p_plus = kin.update(POSE + dq).position.copy()
-        R_plus = kin.rotation.copy()
-        p_minus = kin.update(POSE - dq).position.copy()
-        assert np.allclose((p_plus - p_minus) / (2 * h), J[:3, j], atol=1e-7)
-        W = (R_plus - R0) @ R0.T / h
-        assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], J[3:, j], atol=1e-5)
+def test_kinematics_match_finite_differences(iiwa, jacobian_matches_finite_differences):
+    J = jacobian_matches_finite_differences(iiwa.kinematics(), POSE)
     assert np.linalg.matrix_rank(J) == 6
 
 

@@ -15,23 +15,11 @@ def arm():
     return irb2000_arm()
 
 
-def test_jacobian_matches_finite_differences(arm):
+def test_jacobian_matches_finite_differences(arm, jacobian_matches_finite_differences):
     kin = arm.kinematics()
     rng = np.random.default_rng(1)
     for q in [arm.home, *rng.uniform(-1, 1, (3, 3))]:
-        J = kin.update(q).jacobian.copy()
-        R0 = kin.rotation.copy()
-        h = 1e-6
-        for j in range(3):
-            dq = np.zeros(3)
-            dq[j] = h
-            p_plus = kin.update(q + dq).position.copy()
-            R_plus = kin.rotation.copy()
-            p_minus = kin.update(q - dq).position.copy()
-            assert np.allclose((p_plus - p_minus) / (2 * h), J[:3, j], atol=1e-7)
-            W = (R_plus - R0) @ R0.T / h               # skew(omega) to first order
-            omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
-            assert np.allclose(omega, J[3:, j], atol=1e-5)
+        jacobian_matches_finite_differences(kin, q)
 
 
 def test_mass_matrix_and_bias_match_mujocos_forward(arm):
