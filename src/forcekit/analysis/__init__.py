@@ -8,6 +8,7 @@ from ._lyapunov import Certificate, certify
 from ._robust import (KSearch, RobustCertificate, RobustVerification, SwitchingWitness, certify_robust,
                       contact_hurwitz_limit, max_certified_k, switching_witness)
 from ._recession import recession_feasible, recession_limit, recession_system
+from ._bouncing import BouncingOrbit, BouncingSearch, bouncing_orbits
 from ._observer_pwa import observer_impedance_pwa
 from ._integral_pwa import IntegralContactLoop, integral_impedance_loop, observer_integral_impedance_pwa
 from ._pwa import Cell, PiecewiseAffineSystem
@@ -26,6 +27,7 @@ __all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral
 __all__ += ["RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
             "contact_hurwitz_limit", "SwitchingWitness", "switching_witness"]
 __all__ += ["recession_system", "recession_feasible", "recession_limit"]
+__all__ += ["BouncingOrbit", "BouncingSearch", "bouncing_orbits"]
 
 from ._lure import (  # noqa: E402
     CircleMargin,
