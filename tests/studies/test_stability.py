@@ -132,3 +132,18 @@ def test_lyapunov_function_decreases_along_the_flow(pwq):
     traj = load_scenario("stability-5.4").trajectory(pwq.details.system, pwq.details)
     assert traj["x3"][-1] == pytest.approx(8.5, abs=1e-3)        # x_inf of (5.5)
     assert np.all(np.diff(traj["V"]) < 0)
+
+
+def test_the_cover_of_1_500_and_the_bouncing_orbits(pwq):
+    by_id = {c.id: c for c in pwq.checks}
+    cover = by_id["every constant k in [1, 500] by pieces"]
+    # declared not reproduced while no cover reaches 500; the reason names the single-k limit
+    assert cover.status == "not-reproduced" and not cover.passed and cover.value < 500
+    assert "at a single k the two-cell LMIs are certified at" in cover.reason
+    stable = by_id["a stable bouncing orbit at k = 700 N/rad"]
+    assert stable.passed and stable.value < 1.0
+    fold = by_id["the bouncing orbits are born in a fold"]
+    assert fold.passed and fold.value == 2.0
+    none = by_id["no bouncing orbit found between the certified range and the fold"]
+    assert none.passed and none.value == 0.0
+    assert "Bouncing orbits: none found" in pwq.notes

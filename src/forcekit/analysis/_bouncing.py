@@ -189,8 +189,8 @@ class _ReturnMap:
             Ab = np.zeros((n + 1, n + 1))
             Ab[:n, :n], Ab[:n, n] = cell.A, cell.a
             self.Abar[name] = Ab
-            self.step[name] = linalg.expm(Ab * dt)
             self.modal[name] = _Modal(Ab)
+            self.step[name] = self.modal[name].matrix(dt)
         # the grid's steps in chunks: g at CHUNK steps for every row in one product
         self.powers = {}
         for name, E in self.step.items():
@@ -305,13 +305,13 @@ class _ReturnMap:
             xe, t1, ok1 = self.phase("free", x)
             if not ok1[0]:
                 return None
-            Phi_f = linalg.expm(self.free.A * t1[0])
+            Phi_f = self.modal["free"].matrix(t1[0])[:n, :n]
             ff, fc = self.field("free", xe)[0], self.field("contact", xe)[0]
             S_in = np.eye(n) + np.outer(fc - ff, self.h) / (self.h @ ff)
             xx, t2, ok2 = self.phase("contact", xe)
             if not ok2[0]:
                 return None
-            Phi_c = linalg.expm(self.contact.A * t2[0])
+            Phi_c = self.modal["contact"].matrix(t2[0])[:n, :n]
             fc_out, ff_out = self.field("contact", xx)[0], self.field("free", xx)[0]
             D = Phi_c @ S_in @ Phi_f @ D
             if len(phases) // 2 < bounces - 1:
@@ -333,6 +333,12 @@ class _Modal:
         self.exact = bool(np.linalg.cond(V) < 1e6)
         if self.exact:
             self.w, self.V, self.Vi = w, V, np.linalg.inv(V)
+
+    def matrix(self, tau: float) -> np.ndarray:
+        """expm(A_bar tau)."""
+        if self.exact:
+            return ((self.V * np.exp(self.w * tau)[None, :]) @ self.Vi).real
+        return linalg.expm(self.Ab * tau)
 
     def at(self, xb: np.ndarray, tau: float) -> np.ndarray:
         if self.exact:
@@ -364,11 +370,19 @@ class _Modal:
         return tau, self.at(xb, tau)
 
 
-def _newton(rmap: _ReturnMap, x0: np.ndarray, bounces: int, iterations: int = 40):
+#: Newton iterations at most, and the iteration by which the residual must have fallen below
+#: NEWTON_NEAR (relative): near an orbit the iteration converges quadratically, far from one it
+#: wanders, and a start that is not near one after that many steps is given up.
+NEWTON_ITERATIONS = 40
+NEWTON_PATIENCE = 12
+NEWTON_NEAR = 1e-3
+
+
+def _newton(rmap: _ReturnMap, x0: np.ndarray, bounces: int, iterations: int = NEWTON_ITERATIONS):
     """Damped Newton on P(y) - y over the surface coordinates; (x, phases, DP) or None."""
     keep = rmap.keep
     y = np.asarray(x0, float)[keep]
-    for _ in range(iterations):
+    for it in range(iterations):
         x = rmap.surface_point(y)[0]
         res = rmap.derivative(x, bounces)
         if res is None:
@@ -378,6 +392,8 @@ def _newton(rmap: _ReturnMap, x0: np.ndarray, bounces: int, iterations: int = 40
         scale = max(1.0, float(np.linalg.norm(y)))
         if np.linalg.norm(r) <= NEWTON_TOL * scale:
             return x, phases, DP
+        if it >= NEWTON_PATIENCE and np.linalg.norm(r) > NEWTON_NEAR * scale:
+            return None
         J = rmap.reduced(DP) - np.eye(keep.size)
         try:
             step = np.linalg.solve(J, -r)
@@ -386,7 +402,7 @@ def _newton(rmap: _ReturnMap, x0: np.ndarray, bounces: int, iterations: int = 40
         if not np.all(np.isfinite(step)):
             return None
         lam, accepted = 1.0, False
-        while lam >= 1.0 / 1024:
+        while lam >= 1.0 / 64:
             yn = y + lam * step
             pn, _, okn = rmap(rmap.surface_point(yn), bounces)
             if okn[0] and np.linalg.norm(pn[0, keep] - yn) < (1 - 1e-4 * lam) * np.linalg.norm(r):

@@ -252,9 +252,114 @@ class PiecewiseQuadraticStudy:
                     "contact cell); the gap is the price of one function for the whole interval: "
                     + (search.certificate.reason if not ok else
                        f"[{kmin:g}, {search.k_failed:.6g}] is not certified")) ))
+        bouncing = self._bouncing_checks(loop, checks)
+        cover = self._cover_check(loop, kmin, kmax, bouncing, checks)
         return (f"Robust: k in [{kmin:g}, {kmax:g}] {cert.status} ({cert.reason}); the largest interval "
                 f"[{kmin:g}, kmax] with one Lyapunov function has kmax = {search.k_max:.4g} N/rad "
-                f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).")
+                f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).") + cover + bouncing
+
+    #: Pieces of the cover of the robust interval (one Lyapunov function each).
+    cover_pieces: int = 16
+    #: Stiffnesses (N/rad) searched for bouncing orbits above the certified range, and the fold bracket.
+    bouncing_k: tuple[float, ...] = (470.0, 500.0, 550.0, 600.0, 650.0)
+    bouncing_orbit_k: float = 700.0
+    bouncing_candidates: int = 200
+    fold_bracket: tuple[float, float] = (660.0, 661.0)
+
+    def _cover_check(self, loop, kmin: float, kmax: float, bouncing: str, checks: list) -> str:
+        """Every constant k in [kmin, kmax] by pieces, one verified Lyapunov function each."""
+        from ..analysis import certify_robust
+
+        cover = certify_robust(loop, (kmin, kmax), method=self.method, solver=self.solver, refine=0,
+                               max_pieces=self.cover_pieces)
+        done = [p for p in cover.pieces if p.certified]
+        top = max((p.k_range[1] for p in done), default=math.nan) if not cover.certified else kmax
+        ok = bool(cover.certified)
+        why = cover.reason
+        if not ok and done:
+            lo, hi = self._single_k_limit(loop, done[-1].k_range[1], cover.pieces[-1].k_range[1])
+            why += (f"; a piece needs a function at each of its ends, and at a single k the two-cell LMIs are "
+                    f"certified at {lo:.5g} N/rad and not at {hi:.5g} N/rad"
+                    + (f". {bouncing.strip()}" if bouncing else ""))
+        checks.append(CheckResult(
+            id=f"every constant k in [{kmin:g}, {kmax:g}] by pieces", scenario=self.name,
+            quantity=(f"upper end (N/rad) of the interval from k = {kmin:g} covered by up to "
+                      f"{self.cover_pieces} pieces, each with its own verified Lyapunov function"),
+            value=float(top), thesis=None, tolerance={"min": float(kmax)}, passed=ok,
+            source=("Johansson 1999, Thm 4.1 at the ends of every piece (Boyd et al. 1994, sec. 5.1); a "
+                    "cover proves every constant stiffness in it, not a stiffness that changes in time"),
+            unit="N/rad", other=f"{len(done)} pieces certified",
+            status="consistency" if ok else "not-reproduced", reason=why))
+        return f" Cover by pieces: {cover.status} ({len(done)} pieces, up to k = {top:.4g} N/rad)."
+
+    def _single_k_limit(self, loop, good: float, bad: float, rel_tol: float = 2e-3) -> tuple[float, float]:
+        """Bisection between a certified and a failing single stiffness (two cells, no refinement)."""
+        from ..analysis import certify_robust
+
+        if certify_robust(loop, (bad, bad), method=self.method, solver=self.solver, refine=0).certified:
+            return bad, math.nan
+        while bad - good > rel_tol * good:
+            mid = 0.5 * (good + bad)
+            if certify_robust(loop, (mid, mid), method=self.method, solver=self.solver, refine=0).certified:
+                good = mid
+            else:
+                bad = mid
+        return good, bad
+
+    def _bouncing_checks(self, loop, checks: list) -> str:
+        """Bouncing orbits above the certified range: none found below the fold, the pair above it."""
+        from ..analysis import bouncing_orbits
+
+        src = ("Newton's method on the return map at the exit surface of (5.9), exact derivative with the "
+               "saltation matrix (Leine and Nijmeijer 2004, ch. 7; Aizerman and Gantmacher 1958); each orbit "
+               "checked by integrating the loop over its period (LSODA)")
+        k_orb = self.bouncing_orbit_k
+        above = bouncing_orbits(loop, k_orb, candidates=100, newton_starts=5)
+        stable = above.stable[0] if above.stable else None
+        checks.append(CheckResult(
+            id=f"a stable bouncing orbit at k = {k_orb:g} N/rad", scenario=self.name,
+            quantity=f"largest multiplier modulus of a stable bouncing orbit found at k = {k_orb:g} N/rad",
+            value=stable.largest_multiplier if stable is not None else math.nan, thesis=None,
+            tolerance={"bound": 1.0}, passed=stable is not None and stable.largest_multiplier < 1,
+            source=src, other=(f"period {stable.period:.4g} s; saddle orbits found: {len(above.unstable)}"
+                               if stable is not None else "none found"),
+            status="consistency",
+            reason=("the contact cell is Hurwitz up to ~838 N/rad, yet the loop bounces on a stiff surface: "
+                    "an orbit that attracts, beside the rest point that attracts too")))
+        lo, hi = self.fold_bracket
+        near = bouncing_orbits(loop, hi, candidates=0, guesses=[o.exit_state for o in above.orbits])
+        below = bouncing_orbits(loop, lo, candidates=0, guesses=[o.exit_state for o in near.orbits])
+        pair = len(near.stable) >= 1 and len(near.unstable) >= 1
+        checks.append(CheckResult(
+            id="the bouncing orbits are born in a fold", scenario=self.name,
+            quantity=(f"orbits continued from k = {k_orb:g} down to k = {hi:g} N/rad (a stable one and a "
+                      f"saddle expected) minus those continued on to {lo:g} N/rad (none expected)"),
+            value=float(len(near.orbits) - len(below.orbits)), thesis=None, tolerance={"min": 2.0},
+            passed=bool(pair and not below.orbits), source=src, unit="orbits",
+            other=(f"saddle multiplier {near.unstable[0].largest_multiplier:.3g} at {hi:g} N/rad"
+                   if near.unstable else "no saddle"),
+            status="consistency",
+            reason=("a stable orbit and a saddle that meet and vanish between the two stiffnesses (the "
+                    "saddle's multiplier tends to 1): below the fold no bouncing orbit of this family")))
+        counts = {}
+        for k in self.bouncing_k:
+            found = bouncing_orbits(loop, k, candidates=self.bouncing_candidates, newton_starts=8)
+            counts[k] = (len(found.orbits), found.returned, found.candidates)
+        total = sum(c[0] for c in counts.values())
+        ks = ", ".join(f"{k:g}" for k in self.bouncing_k)
+        checks.append(CheckResult(
+            id="no bouncing orbit found between the certified range and the fold", scenario=self.name,
+            quantity=f"bouncing orbits (stable or saddle) found at k = {ks} N/rad",
+            value=float(total), thesis=None, tolerance={"bound": 0.0}, passed=total == 0, source=src,
+            unit="orbits", other="; ".join(f"k = {k:g}: {r} of {m} exit states returned"
+                                           for k, (_, r, m) in counts.items()),
+            status="consistency",
+            reason=("evidence, not proof: no periodic orbit leaving the contact once per period was found, so the "
+                    "gap between the certified ~462 N/rad and the fold is most likely the conservatism of the "
+                    "piecewise quadratic certificates, not instability")))
+        return (f" Bouncing orbits: none found at k = {ks} N/rad; a stable one and a saddle at {k_orb:g} "
+                f"N/rad, born in a fold between {lo:g} and {hi:g} N/rad." if total == 0 and pair else
+                f" Bouncing orbits found at k = {ks} N/rad: {total}.")
 
     def _recession_reason(self, loop, kmin: float, kmax: float) -> str:
         """Why no cover by pieces reaches kmax either, when the loop's part at infinity says so."""
