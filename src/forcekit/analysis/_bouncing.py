@@ -546,7 +546,7 @@ def bouncing_orbits(loop: ContactLoop, k: float, c: float = 0.0, *, candidates: 
                 for i in np.flatnonzero(np.isfinite(r)):
                     best.append((float(r[i]), a[i]))
             best.sort(key=lambda t: t[0])
-            starts += [(b, x) for _, x in best[:newton_starts]]
+            starts += [(b, x) for x in _spread(best, newton_starts)]
     found: list[BouncingOrbit] = []
     for b, x0 in starts:
         res = _newton(rmap, rmap.surface_point(np.asarray(x0)[rmap.keep])[0], b)
@@ -569,6 +569,22 @@ def bouncing_orbits(loop: ContactLoop, k: float, c: float = 0.0, *, candidates: 
              f"{max_phase:g} s per phase; {len(starts)} Newton starts",)
     return BouncingSearch(k=k, c=c, orbits=tuple(found), candidates=int(X.shape[0]), returned=returned,
                           newton_starts=len(starts), seconds=time.perf_counter() - t0, notes=notes)
+
+
+#: Newton starts closer than this (relative) to an earlier one are skipped: an attracting orbit
+#: would otherwise take every start, hiding a saddle whose recurrences rank behind its own.
+START_SPREAD = 0.1
+
+
+def _spread(ranked, count: int) -> list:
+    """The best-ranked points, each at least START_SPREAD (relative) away from those already taken."""
+    taken: list[np.ndarray] = []
+    for _, x in ranked:
+        if len(taken) >= count:
+            break
+        if all(np.linalg.norm(x - y) > START_SPREAD * max(1.0, np.linalg.norm(y)) for y in taken):
+            taken.append(x)
+    return taken
 
 
 def _frozen(a) -> np.ndarray:
