@@ -430,8 +430,8 @@ def _check_orbit(rmap: _ReturnMap, x0: np.ndarray, period: float) -> tuple[float
     if not sol.success:
         return math.inf, 0
     g = h @ sol.y + h0
-    # the start lies on the surface (g = 0 up to rounding): count sign changes after it leaves
-    s = np.sign(g[1:])
+    # start and end lie on the surface (g = 0 up to rounding): count the sign changes between them
+    s = np.sign(g[1:-1])
     s = s[s != 0]
     crossings = int(np.count_nonzero(s[1:] != s[:-1])) + 1   # + the return to the surface at T
     err = float(np.linalg.norm(sol.y[:, -1] - x0) / max(1.0, np.linalg.norm(x0)))
