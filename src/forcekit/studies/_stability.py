@@ -324,8 +324,9 @@ class PiecewiseQuadraticStudy:
             source=src, other=(f"period {stable.period:.4g} s; saddle orbits found: {len(above.unstable)}"
                                if stable is not None else "none found"),
             status="consistency",
-            reason=("the contact cell is Hurwitz up to ~838 N/rad, yet the loop bounces on a stiff surface: "
-                    "an orbit that attracts, beside the rest point that attracts too")))
+            reason=(f"the contact cell is Hurwitz at k = {k_orb:g} N/rad (largest real part "
+                    f"{float(np.max(np.linalg.eigvals(loop.contact_matrix(k_orb)).real)):.3g} 1/s), yet the loop "
+                    "bounces on the surface: an orbit that attracts, beside the rest point that attracts too")))
         lo, hi = self.fold_bracket
         near = bouncing_orbits(loop, hi, candidates=0, guesses=[o.exit_state for o in above.orbits])
         below = bouncing_orbits(loop, lo, candidates=0, guesses=[o.exit_state for o in near.orbits])
@@ -355,7 +356,7 @@ class PiecewiseQuadraticStudy:
                                            for k, (_, r, m) in counts.items()),
             status="consistency",
             reason=("evidence, not proof: no periodic orbit leaving the contact once per period was found, so the "
-                    "gap between the certified ~462 N/rad and the fold is most likely the conservatism of the "
+                    "gap between the certified stiffnesses and the fold is most likely the conservatism of the "
                     "piecewise quadratic certificates, not instability")))
         return (f" Bouncing orbits: none found at k = {ks} N/rad; a stable one and a saddle at {k_orb:g} "
                 f"N/rad, born in a fold between {lo:g} and {hi:g} N/rad." if total == 0 and pair else
