@@ -28,10 +28,13 @@ direction), which simulation from random states does not find.
 The search: random exit states at amplitudes from 0.3 to 1000 times the
 distance of the rest point to the surface (scaled coordinates of
 :func:`~._lmi_matrices.state_scaling`), the return map iterated a few times
-from each, the points closest to recurring taken as starts of a damped Newton
+from each, the points closest to recurring (and apart from each other, so that
+an attracting orbit does not take them all) taken as starts of a damped Newton
 iteration, and every orbit found checked independently: the PWA flow
 integrated over one period by LSODA (SciPy) must close, crossing the surface
-exactly twice per bounce.  Finding no orbit is evidence, never a proof: orbits
+exactly twice per bounce.  When both cell matrices are Hurwitz, every periodic
+orbit crosses the surface (an affine flow with a Hurwitz matrix has none), so it
+has an exit point on S.  Finding no orbit is evidence, never a proof: orbits
 with phases longer than ``max_phase``, excursions shorter than ``dt`` and
 orbits whose basin of Newton's method the starts miss are not seen.
 
