@@ -277,9 +277,11 @@ class PiecewiseQuadraticStudy:
         ok = bool(cover.certified)
         why = cover.reason
         if not ok and done:
-            lo, hi = self._single_k_limit(loop, done[-1].k_range[1], cover.pieces[-1].k_range[1])
+            # the top of the last certified piece is certified alone; is the failing piece's top?
+            lo, hi = done[-1].k_range[1], cover.pieces[-1].k_range[1]
+            alone = certify_robust(loop, (hi, hi), method=self.method, solver=self.solver, refine=0)
             why += (f"; a piece needs a function at each of its ends, and at a single k the two-cell LMIs are "
-                    f"certified at {lo:.5g} N/rad and not at {hi:.5g} N/rad"
+                    f"certified at {lo:.5g} N/rad and {'also' if alone.certified else 'not'} at {hi:.5g} N/rad"
                     + (f". {bouncing.strip()}" if bouncing else ""))
         checks.append(CheckResult(
             id=f"every constant k in [{kmin:g}, {kmax:g}] by pieces", scenario=self.name,
@@ -291,20 +293,6 @@ class PiecewiseQuadraticStudy:
             unit="N/rad", other=f"{len(done)} pieces certified",
             status="consistency" if ok else "not-reproduced", reason=why))
         return f" Cover by pieces: {cover.status} ({len(done)} pieces, up to k = {top:.4g} N/rad)."
-
-    def _single_k_limit(self, loop, good: float, bad: float, rel_tol: float = 2e-3) -> tuple[float, float]:
-        """Bisection between a certified and a failing single stiffness (two cells, no refinement)."""
-        from ..analysis import certify_robust
-
-        if certify_robust(loop, (bad, bad), method=self.method, solver=self.solver, refine=0).certified:
-            return bad, math.nan
-        while bad - good > rel_tol * good:
-            mid = 0.5 * (good + bad)
-            if certify_robust(loop, (mid, mid), method=self.method, solver=self.solver, refine=0).certified:
-                good = mid
-            else:
-                bad = mid
-        return good, bad
 
     def _bouncing_checks(self, loop, checks: list) -> str:
         """Bouncing orbits above the certified range: none found below the fold, the pair above it."""
