@@ -180,10 +180,14 @@ class MujocoArm(RobotBackend):
         self._xfrc = data.xfrc_applied
         self._push_set = False                    # a fresh MjData: nothing written yet
         # a period in one compiled call (MuJoCo's C functions) where the library is at hand
-        from ._mujoco_c import AVAILABLE
+        from ._mujoco_c import AVAILABLE, data_layout
 
         self._one_call = AVAILABLE
         self._addresses = (model._address, data._address)
+        # where compiled code finds the contact list (and MuJoCo's counters) in MjData, if known
+        layout = data_layout() if AVAILABLE else None
+        self._data_layout = None if layout is None else np.array(layout, dtype=np.int64)
+        self._plant_floats = np.array([Ts, self.divergence_limit], dtype=float)
         self._badqacc = data.warning[mj.mjtWarning.mjWARN_BADQACC]
         if self.command_mode == "position":
             kin = self._kin.update(self.q0)
@@ -231,6 +235,10 @@ class MujocoArm(RobotBackend):
     def _contact(self, data, row) -> None:
         """The pen-board normal force and the wrench the tool exerts (base frame, tool site)
         into the record ``row``: MuJoCo's contact forces, summed by the compiled copy."""
+        if self._data_layout is not None:     # the contact list read in place, in compiled code
+            self._kernels.data_contact(*self._addresses, self._data_layout, self._tip, self._plate,
+                                       self._site_xpos, self._site, row, 4 * self.n_joints + 18)
+            return
         mj, model = self._mj, self._model
         ncon = data.ncon
         forces = np.empty((ncon, 6))
@@ -342,6 +350,65 @@ class MujocoArm(RobotBackend):
         mj.mj_forward(model, data)
         if self._badqacc.number > 0 or not self._record(self.divergence_limit):
             self._diverged()
+
+    # --- whole cycles in compiled code (simulate_task's loop) -------------------------------
+    def _can_run_compiled(self) -> bool:
+        """Whether the next cycles can run in one compiled call (torque commands, MuJoCo's
+        library and MjData's layout at hand, no push to apply, the run not over)."""
+        return (self._data is not None and self.command_mode == "torque" and self._one_call
+                and self._data_layout is not None and not self._pushing()
+                and self._k < self._n_cycles)
+
+    def _plant_pointers(self, estimate: np.ndarray, sensed: np.ndarray, velocity_offset: int,
+                        kernels) -> np.ndarray:
+        """The addresses and sizes of the arrays :func:`_task_kernels.run` steps this backend
+        with (the caller keeps ``estimate`` and ``sensed`` alive during the call)."""
+        k = kernels
+        rows, width = self._table.shape
+        for a, shape in ((estimate, (rows, self.n_joints)), (sensed, (rows, 6))):
+            if a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise ParameterError(f"the loop's records: expected C-ordered float64 {shape}")
+        self._act64 = np.ascontiguousarray(self._act, dtype=np.int64)
+        pp = np.zeros(k.P_SIZE, dtype=np.int64)
+        pp[k.P_LIMITS], pp[k.P_U] = self._limits.ctypes.data, self._U.ctypes.data
+        pp[k.P_CTRL], pp[k.P_NU] = self._ctrl.ctypes.data, self._ctrl.size
+        pp[k.P_ACT] = self._act64.ctypes.data
+        pp[k.P_MODEL], pp[k.P_DATA] = self._addresses
+        pp[k.P_NSUB] = self._n_sub
+        pp[k.P_QPOS], pp[k.P_NQ] = self._qpos.ctypes.data, self._qpos.size
+        pp[k.P_QVEL], pp[k.P_NV] = self._qvel.ctypes.data, self._qvel.size
+        pp[k.P_SENSORDATA], pp[k.P_NSENSORDATA] = self._sensordata.ctypes.data, self._sensordata.size
+        pp[k.P_SITE_XPOS], pp[k.P_SITE_XMAT] = self._site_xpos.ctypes.data, self._site_xmat.ctypes.data
+        pp[k.P_NSITE] = self._site_xpos.shape[0]
+        pp[k.P_IDX], pp[k.P_NIDX] = self._idx.ctypes.data, self._idx.size
+        pp[k.P_TABLE], pp[k.P_ROWS], pp[k.P_WIDTH] = self._table.ctypes.data, rows, width
+        pp[k.P_ALLOWED] = int(bool(self.provides_true_state))
+        pp[k.P_TIP], pp[k.P_PLATE], pp[k.P_NARENA] = self._tip, self._plate, self._model.narena
+        pp[k.P_LAYOUT] = self._data_layout.ctypes.data
+        pp[k.P_ESTIMATE], pp[k.P_SENSED] = estimate.ctypes.data, sensed.ctypes.data
+        pp[k.P_VO], pp[k.P_FLOATS] = velocity_offset, self._plant_floats.ctypes.data
+        for a in (self._limits, self._U, self._ctrl, self._qpos, self._qvel, self._sensordata,
+                  self._site_xpos, self._site_xmat, self._table, self._plant_floats):
+            if not (a.dtype == np.float64 and a.flags.c_contiguous):
+                raise ParameterError("MujocoArm: expected C-ordered float64 arrays")
+        if self._idx.dtype != np.int64:
+            raise ParameterError("MujocoArm: expected int64 indices")
+        return pp
+
+    def _run_compiled(self, step, p, state, m, plant: np.ndarray, k_end: int) -> int:
+        """The cycles from the current one to ``k_end - 1`` in one call of the law's compiled
+        step ``step`` (:class:`~._task_compiled.CompiledStep`) with the arrays ``plant``
+        (:meth:`_plant_pointers`), each exactly as ``read`` + the law's step + ``write``;
+        returns the cycle reached, where the caller goes on in Python (a sample that needs the
+        law's Python step, MuJoCo's arena getting full) or ``k_end``."""
+        kernels = step._k
+        status, reached = step.run(p, state, m, plant, self._k, min(k_end, self._n_cycles))
+        self._k = reached
+        if status == kernels.RUN_DIVERGED:
+            self._diverged()
+        if status == kernels.RUN_ARENA:      # the bindings' calls from here on (see write)
+            self._one_call = False
+        return reached
 
     def _diverged(self):
         t = self._k * self._Ts

@@ -81,7 +81,55 @@ class CompiledStep:
 
         kin = self._kin
         self._one_call = AVAILABLE and not self._given and kin.fullM_takes_data
-        self._addresses = (kin.model._address, kin.data._address)
+        # the kernels see the same array types whatever the caller passes (one compiled
+        # specialisation): the tunables and the measurement copied into these
+        self._p = np.zeros(0)
+        self._m = np.zeros(0)
+        self._tau = np.zeros(self._n)
+        self._progress = np.zeros(1, dtype=np.int64)
+        self._no_plant = np.zeros(0, dtype=np.int64)
+        self._lp = None
+
+    def _law_pointers(self, state_size: int) -> np.ndarray:
+        """The addresses (and sizes) of the law's arrays for :func:`_task_kernels.run`."""
+        if self._lp is None or self._before.size != state_size:
+            k, kin = self._k, self._kin
+            self._before = np.empty(state_size)
+            lp = np.zeros(16, dtype=np.int64)
+            lp[k.L_BEFORE], lp[k.L_W] = self._before.ctypes.data, self._w.ctypes.data
+            lp[k.L_MODEL], lp[k.L_DATA] = kin.model._address, kin.data._address
+            lp[k.L_QPOS], lp[k.L_NQ] = kin._qpos.ctypes.data, kin._qpos.size
+            lp[k.L_QVEL] = kin._qvel.ctypes.data
+            lp[k.L_SITE_XPOS], lp[k.L_SITE_XMAT] = kin.site_xpos.ctypes.data, kin.site_xmat.ctypes.data
+            lp[k.L_NSITE] = kin.site_xpos.shape[0]
+            lp[k.L_RAW], lp[k.L_NRAW] = kin.raw.ctypes.data, kin.raw.size
+            lp[k.L_KIN], lp[k.L_NKIN] = kin.results.ctypes.data, kin.results.size
+            lp[k.L_REF], lp[k.L_GRAVITY] = self._ref.ctypes.data, int(self._gravity)
+            for a in (kin._qpos, kin._qvel, kin.site_xpos, kin.site_xmat, kin.raw, kin.results):
+                if not (a.dtype == np.float64 and a.flags.c_contiguous):
+                    raise TypeError("the model copy's arrays: expected C-ordered float64")
+            self._lp = lp
+        return self._lp
+
+    def _tunables(self, p) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64).reshape(-1)
+        if self._p.shape != p.shape:
+            self._p = np.empty(p.shape)
+        self._p[:] = p
+        return self._p
+
+    def run(self, p, state, m, plant: np.ndarray, k0: int, k1: int) -> tuple[int, int]:
+        """Cycles ``k0`` to ``k1 - 1`` of a run on the backend whose arrays ``plant`` points
+        at (:func:`_task_kernels.run`): (status, the cycle reached)."""
+        k = self._k
+        lp = self._law_pointers(state.size)
+        try:
+            status = k.run(self._icfg, self._fcfg, self._tunables(p), state, m, self._tau, lp, plant,
+                           k0, k1, self._progress)
+        except np.linalg.LinAlgError:         # a singular matrix: the reference's fallbacks
+            state[:] = self._before
+            return k.RUN_PYTHON, int(self._progress[0])
+        return status, int(self._progress[0])
 
     def step(self, p, state, m):
         """The joint torques of one sample (``state`` updated in place), or None when the
@@ -89,22 +137,25 @@ class CompiledStep:
         if not (isinstance(state, np.ndarray) and state.dtype == np.float64 and state.ndim == 1
                 and state.flags.c_contiguous and state.flags.writeable):
             return None
-        if not (m.dtype == np.float64 and m.ndim == 1 and m.flags.c_contiguous):
-            m = np.ascontiguousarray(m, dtype=np.float64)
-        p = np.asarray(p, dtype=np.float64)
+        if self._m.shape != np.shape(m):
+            self._m = np.empty(np.shape(m))
+        self._m[:] = m
+        m = self._m
+        k, icfg, fcfg, w, kin = self._k, self._icfg, self._fcfg, self._w, self._kin
+        if self._one_call:
+            lp = self._law_pointers(state.size)
+            try:
+                status = k.run(icfg, fcfg, self._tunables(p), state, m, self._tau, lp,
+                               self._no_plant, 0, 0, self._progress)
+            except np.linalg.LinAlgError:     # a singular matrix: the reference's fallbacks
+                state[:] = self._before
+                return None
+            return self._tau.copy() if status == k.RUN_DONE else None
+        p = self._tunables(p)
         if self._before.shape != state.shape:
             self._before = np.empty_like(state)
-        k, icfg, fcfg, w, kin = self._k, self._icfg, self._fcfg, self._w, self._kin
+            self._lp = None
         before = self._before
-        if self._one_call:
-            try:
-                tau = k.law_step(icfg, fcfg, p, state, m, before, w, *self._addresses, kin._qpos,
-                                 kin._qvel, kin.site_xpos, kin.site_xmat, kin.raw, kin.results,
-                                 self._ref, self._gravity)
-            except np.linalg.LinAlgError:     # a singular matrix: the reference's fallbacks
-                state[:] = before
-                return None
-            return None if tau.size == 0 else tau
         before[:] = state                     # to step again in Python from the same state
         if not k.velocity_step(icfg, fcfg, state, m, w):
             return np.zeros(self._n)

@@ -7,6 +7,10 @@ the true velocities), MuJoCo's calls on the law's model copy
 (:meth:`ArmKinematics.evaluate_raw`), then :func:`torque_step` (the gathers of the
 kinematics, the wrench processing, the trajectory, the law's command, the task
 inertia with its damped inverse, the torque, clipping and the observer's drive).
+:func:`run` does a whole sample in one call (the model copy's MuJoCo functions
+called by name, :mod:`._mujoco_c`), and with a :class:`MujocoArm` whole cycles:
+the measurement, the sample, the backend's period (physics, forward pass, records,
+the pen-board contact), cycle after cycle, the arrays found by address.
 
 Every expression mirrors the Python reference operation for operation, and the
 matrix products, solves and inverses go through the same BLAS/LAPACK routines as
@@ -33,7 +37,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 # MuJoCo's C functions (loaded by ._mujoco_c), declared here so that this file's cache holds them
 _P, _I, _V = types.uintp, types.intc, types.void
@@ -44,6 +49,10 @@ mj_fullM = types.ExternalFunction("mj_fullM", _V(_P, _P, _P))          # (m, d, 
 mj_jacSite = types.ExternalFunction("mj_jacSite", _V(_P, _P, _P, _P, _I))
 mj_comVel = types.ExternalFunction("mj_comVel", _V(_P, _P))
 mj_rne = types.ExternalFunction("mj_rne", _V(_P, _P, _I, _P))
+mj_step = types.ExternalFunction("mj_step", _V(_P, _P))
+mj_step2 = types.ExternalFunction("mj_step2", _V(_P, _P))
+mj_forward = types.ExternalFunction("mj_forward", _V(_P, _P))
+mj_contactForce = types.ExternalFunction("mj_contactForce", _V(_P, _P, _I, _P))
 
 # --- icfg slots -------------------------------------------------------------------------
 I_LAW, I_VELOCITY, I_N, I_FLAGS, I_TRAJ, I_NPARTS, I_WRENCH_OFFSET, I_LAW_OFFSET = range(8)
@@ -434,36 +443,324 @@ def torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, 
     return tau
 
 
+# --- the backend's cycle (MujocoArm): the records, the measurement, the period ----------------
+# (here rather than in a module of their own: Numba's cache tracks only the file a function is
+# in, and the compiled run below calls these and the law's functions together)
+# idx slots: n, tool site, sensor site, force sensor adr, torque sensor adr, board qpos adr (-1:
+# none), then the measured (motor) qpos, link qpos, measured dof and link dof addresses (n each)
+X_N, X_SITE, X_SENSOR, X_FADR, X_TADR, X_BOARD, X_JOINTS = range(7)
+
+
+def row_width(n: int) -> int:
+    return 4 * n + 3 + 6 + 9 + 1 + 6 + 1
+
+
 @njit(cache=True)
-def law_step(icfg, fcfg, p, state, m, before, w, model, data, qpos, qvel, site_xpos, site_xmat,
-             raw, kin_out, ref, gravity):
-    """A whole sample in one call: :func:`velocity_step`, the model copy's MuJoCo calls (the C
-    functions, :mod:`._mujoco_c`, in :meth:`ArmKinematics.evaluate_raw`'s order) and
-    :func:`torque_step`.  ``model``/``data`` are the addresses of the model copy's
-    ``MjModel``/``MjData``; ``before`` receives the state as it came, and holds it again when
-    an empty array is returned (a branch left to the Python step)."""
+def record_cycle(qpos, qvel, sensordata, site_xpos, site_xmat, idx, row, limit) -> bool:
+    """Copy the state reached into ``row``; False (and nothing copied) when a joint speed is
+    beyond ``limit`` or not finite (the backend raises DivergenceError)."""
+    top = 0.0
+    for v in qvel:
+        a = abs(v)
+        if not a <= limit:                # NaN fails the comparison
+            return False
+        top = max(top, a)
+    n = idx[X_N]
+    j0 = X_JOINTS
+    for j in range(n):
+        row[j] = qpos[idx[j0 + j]]
+        row[n + j] = qpos[idx[j0 + n + j]]
+        row[2 * n + j] = qvel[idx[j0 + 2 * n + j]]
+        row[3 * n + j] = qvel[idx[j0 + 3 * n + j]]
+    c = 4 * n
+    site, sensor = idx[X_SITE], idx[X_SENSOR]
+    for i in range(3):
+        row[c + i] = site_xpos[site, i]
+        row[c + 3 + i] = sensordata[idx[X_FADR] + i]
+        row[c + 6 + i] = sensordata[idx[X_TADR] + i]
+    for i in range(9):
+        row[c + 9 + i] = site_xmat[sensor, i]
+    row[c + 18] = 0.0                     # no contact: the caller adds the pen-board contact
+    for i in range(6):
+        row[c + 19 + i] = 0.0
+    board = idx[X_BOARD]
+    row[c + 25] = qpos[board] if board >= 0 else 0.0
+    return True
+
+
+@njit(cache=True)
+def fill_measurement(row, n, allowed, m) -> None:
+    """The builder's slots of ``SignalLayout(n, wrench=True, wrench_frame="sensor")`` from a
+    record row: angles, no per-joint force, the reference NaN (the loop's), the true state
+    ``[phi1, w1, phi2, w2]`` per joint (NaN unless allowed), the raw sensor wrench."""
+    for j in range(n):
+        m[1 + j] = row[j]
+        m[1 + n + j] = 0.0
+        m[1 + 2 * n + j] = math.nan
+        b = 1 + 3 * n + 4 * j
+        if allowed:
+            m[b] = row[j]
+            m[b + 1] = row[2 * n + j]
+            m[b + 2] = row[n + j]
+            m[b + 3] = row[3 * n + j]
+        else:
+            for i in range(4):
+                m[b + i] = math.nan
+    for i in range(6):
+        m[1 + 7 * n + i] = row[4 * n + 3 + i]
+
+
+@njit(cache=True)
+def apply_torque(u, limits, U_row, ctrl, act) -> None:
+    """The motors' torques: ``u`` clipped to the limits (as ``np.clip``), recorded, written
+    to ``ctrl`` at the actuators ``act``."""
+    for j in range(u.size):
+        v = u[j]
+        lo, hi = -limits[j], limits[j]
+        v = lo if v < lo else v
+        v = hi if v > hi else v
+        U_row[j] = v
+        ctrl[act[j]] = v
+
+
+@njit(cache=True)
+def contact_wrench(forces, frames, positions, geoms, tip, plate, site, out) -> None:
+    """The pen-board contacts' normal force and the wrench the tool exerts (base frame, about
+    the tool site) into ``out`` (7,): ``forces`` (ncon, 6) from ``mj_contactForce`` (the
+    contact frame), ``frames`` (ncon, 9), ``positions`` (ncon, 3), ``geoms`` (ncon, 2)."""
+    normal = 0.0
+    w = np.zeros(6)
+    for i in range(forces.shape[0]):
+        g1, g2 = geoms[i, 0], geoms[i, 1]
+        if not ((g1 == tip and g2 == plate) or (g1 == plate and g2 == tip)):
+            continue
+        normal += forces[i, 0]
+        f = np.empty(3)
+        for r in range(3):              # frame^T @ force: on geom2, base frame
+            f[r] = frames[i, r] * forces[i, 0] + frames[i, 3 + r] * forces[i, 1] + frames[i, 6 + r] * forces[i, 2]
+        if g2 != plate:                 # on the board: the tool exerts it
+            for r in range(3):
+                f[r] = -f[r]
+        for r in range(3):
+            w[r] += f[r]
+        a0, a1, a2 = positions[i, 0] - site[0], positions[i, 1] - site[1], positions[i, 2] - site[2]
+        w[3] += a1 * f[2] - a2 * f[1]
+        w[4] += a2 * f[0] - a0 * f[2]
+        w[5] += a0 * f[1] - a1 * f[0]
+    out[0] = normal
+    out[1:7] = w
+
+
+@njit(cache=True)
+def step_period(u, limits, U_row, ctrl, act, model, data, n_sub, qpos, qvel, sensordata, site_xpos,
+                site_xmat, idx, row, limit) -> bool:
+    """One controller period with the torque held, in one call: :func:`apply_torque`, the
+    second half of the physics step whose first half the last record's forward pass did
+    (``mj_step2``), the period's other ``mj_step``, the forward pass of the state reached and
+    :func:`record_cycle` (its result).  ``model``/``data``: the ``MjModel``/``MjData``
+    addresses (MuJoCo's C functions, :mod:`._mujoco_c`)."""
+    apply_torque(u, limits, U_row, ctrl, act)
+    mj_step2(model, data)
+    for _ in range(n_sub - 1):
+        mj_step(model, data)
+    mj_forward(model, data)
+    return record_cycle(qpos, qvel, sensordata, site_xpos, site_xmat, idx, row, limit)
+
+
+# --- memory by address: the loop's arrays and MjData's fields --------------------------------
+@intrinsic
+def _f64_pointer(typingctx, address):
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+@intrinsic
+def _i32_pointer(typingctx, address):
+    sig = types.CPointer(types.int32)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+@intrinsic
+def _i64_pointer(typingctx, address):
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+@njit(cache=True)
+def _f64(address, n):
+    return carray(_f64_pointer(address), n)
+
+
+@njit(cache=True)
+def _f64_2d(address, rows, cols):
+    return carray(_f64_pointer(address), (rows, cols))
+
+
+@njit(cache=True)
+def _i64(address, n):
+    return carray(_i64_pointer(address), n)
+
+
+@njit(cache=True)
+def _i32_at(address) -> int:
+    return carray(_i32_pointer(address), 1)[0]
+
+
+@njit(cache=True)
+def _i64_at(address) -> int:
+    return carray(_i64_pointer(address), 1)[0]
+
+
+# slots of data_layout()'s vector (forcekit.multibody._mujoco_c: byte offsets into MjData)
+D_NCON, D_CONTACT, D_STRIDE, D_POS, D_FRAME, D_GEOM, D_BADQACC, D_ARENA_USE, D_STACK_USE = range(9)
+
+
+@njit(cache=True)
+def data_contact(model, data, layout, tip, plate, site_xpos, site, row, start) -> None:
+    """:func:`contact_wrench` of MuJoCo's contact list read in place: the list and its size
+    from the MjData at ``data`` (the byte offsets ``layout``), each contact's force from
+    ``mj_contactForce`` (the same numbers as the bindings' ``data.contact`` and
+    ``mj_contactForce``); about ``site_xpos[site]``, into ``row[start:start + 7]``."""
+    ncon = _i32_at(data + layout[D_NCON])
+    first = _i64_at(data + layout[D_CONTACT])
+    stride = layout[D_STRIDE]
+    forces = np.empty((ncon, 6))
+    frames = np.empty((ncon, 9))
+    positions = np.empty((ncon, 3))
+    geoms = np.empty((ncon, 2), dtype=np.int32)
+    for i in range(ncon):
+        record = first + i * stride
+        mj_contactForce(model, data, i, forces[i].ctypes.data)
+        frames[i] = _f64(record + layout[D_FRAME], 9)
+        positions[i] = _f64(record + layout[D_POS], 3)
+        geoms[i, 0] = _i32_at(record + layout[D_GEOM])
+        geoms[i, 1] = _i32_at(record + layout[D_GEOM] + 4)
+    contact_wrench(forces, frames, positions, geoms, tip, plate, site_xpos[site], row[start:start + 7])
+
+
+# --- a whole run: law, torque, physics, records, period after period --------------------------
+# the law's arrays (lp: addresses and sizes, set by _task_compiled)
+(L_BEFORE, L_W, L_MODEL, L_DATA, L_QPOS, L_NQ, L_QVEL, L_SITE_XPOS, L_SITE_XMAT, L_NSITE, L_RAW,
+ L_NRAW, L_KIN, L_NKIN, L_REF, L_GRAVITY) = range(16)
+# the backend's (pp: set by MujocoArm)
+(P_LIMITS, P_U, P_CTRL, P_NU, P_ACT, P_MODEL, P_DATA, P_NSUB, P_QPOS, P_NQ, P_QVEL, P_NV,
+ P_SENSORDATA, P_NSENSORDATA, P_SITE_XPOS, P_SITE_XMAT, P_NSITE, P_IDX, P_NIDX, P_TABLE, P_ROWS,
+ P_WIDTH, P_ALLOWED, P_TIP, P_PLATE, P_NARENA, P_LAYOUT, P_ESTIMATE, P_SENSED, P_VO,
+ P_FLOATS) = range(31)
+P_SIZE = 31
+F_PLANT_TS, F_PLANT_LIMIT = 0, 1          # the float64 pair at pp[P_FLOATS]: Ts, divergence limit
+# what run() returns
+RUN_DONE, RUN_PYTHON, RUN_DIVERGED, RUN_ARENA = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def run(icfg, fcfg, p, state, m, tau_out, lp, pp, k0, k1, progress) -> int:
+    """The law's sample, then (``pp`` not empty) the backend's period, for the cycles k0 to
+    k1 - 1: the measurement of cycle k from its record (``fill_measurement``, the time
+    ``k Ts``), the sensor reading and the law's estimate recorded, the law's sample (as
+    :meth:`CompiledStep.step`'s), then ``step_period`` and the pen-board contact (:func:`data_contact`).
+    With ``pp`` empty: the law's sample of ``m`` alone, its torques into ``tau_out``.
+
+    Returns RUN_DONE, or where the caller takes over at cycle ``progress[0]``: RUN_PYTHON (the
+    sample needs the Python step: the state is as it came, the measurement filled),
+    RUN_DIVERGED (the record of cycle ``progress[0]`` failed or MuJoCo warned of a bad
+    acceleration), RUN_ARENA (MuJoCo's arena is getting full: the rest in Python, whose
+    bindings report running out as an error).  A LAPACK error on a singular matrix propagates
+    (the caller restores the state from ``before`` and steps in Python)."""
     n = icfg[I_N]
-    before[:] = state
-    if not velocity_step(icfg, fcfg, state, m, w):
-        return np.zeros(n)
     nv = icfg[I_NV]
-    for j in range(n):
-        qpos[icfg[I_DOFS + n + j]] = m[1 + j]
-    qvel[:] = 0.0
-    base = raw.ctypes.data
-    mj_kinematics(model, data)
-    mj_comPos(model, data)
-    mj_crb(model, data)
-    mj_fullM(model, data, base + 8 * 6 * nv)
-    mj_jacSite(model, data, base, base + 8 * 3 * nv, icfg[I_SITE])
-    if gravity:
-        mj_comVel(model, data)
-        mj_rne(model, data, 0, base + 8 * (6 * nv + nv * nv))
-    for j in range(n):
-        qvel[icfg[I_DOFS + j]] = w[j]
-    mj_comVel(model, data)
-    mj_rne(model, data, 0, base + 8 * (7 * nv + nv * nv))
-    tau = torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, ref)
-    if tau.size == 0:
-        state[:] = before
-    return tau
+    before = _f64(lp[L_BEFORE], state.size)
+    w = _f64(lp[L_W], n)
+    kmodel, kdata = lp[L_MODEL], lp[L_DATA]
+    qpos, qvel = _f64(lp[L_QPOS], lp[L_NQ]), _f64(lp[L_QVEL], nv)
+    site_xpos = _f64_2d(lp[L_SITE_XPOS], lp[L_NSITE], 3)
+    site_xmat = _f64_2d(lp[L_SITE_XMAT], lp[L_NSITE], 9)
+    raw = _f64(lp[L_RAW], lp[L_NRAW])
+    kin_out = _f64(lp[L_KIN], lp[L_NKIN])
+    ref = _f64(lp[L_REF], 9)
+    gravity = lp[L_GRAVITY] != 0
+    loop = pp.size > 0
+    if loop:
+        rows, width = pp[P_ROWS], pp[P_WIDTH]
+        limits = _f64(pp[P_LIMITS], n)
+        U = _f64_2d(pp[P_U], rows - 1, n)
+        ctrl = _f64(pp[P_CTRL], pp[P_NU])
+        act = _i64(pp[P_ACT], n)
+        pmodel, pdata, n_sub = pp[P_MODEL], pp[P_DATA], pp[P_NSUB]
+        pqpos, pqvel = _f64(pp[P_QPOS], pp[P_NQ]), _f64(pp[P_QVEL], pp[P_NV])
+        sensordata = _f64(pp[P_SENSORDATA], pp[P_NSENSORDATA])
+        psite_xpos = _f64_2d(pp[P_SITE_XPOS], pp[P_NSITE], 3)
+        psite_xmat = _f64_2d(pp[P_SITE_XMAT], pp[P_NSITE], 9)
+        idx = _i64(pp[P_IDX], pp[P_NIDX])
+        table = _f64_2d(pp[P_TABLE], rows, width)
+        allowed = pp[P_ALLOWED] != 0
+        tip, plate, narena = pp[P_TIP], pp[P_PLATE], pp[P_NARENA]
+        layout = _i64(pp[P_LAYOUT], 9)
+        estimate = _f64_2d(pp[P_ESTIMATE], rows, n)
+        sensed = _f64_2d(pp[P_SENSED], rows, 6)
+        vo = pp[P_VO]
+        floats = _f64(pp[P_FLOATS], 2)
+        Ts, limit = floats[F_PLANT_TS], floats[F_PLANT_LIMIT]
+        site = idx[X_SITE]
+        c = 4 * n
+    k = k0
+    while True:
+        progress[0] = k
+        if loop:
+            if k >= k1:
+                return RUN_DONE
+            fill_measurement(table[k], n, allowed, m)
+            m[0] = k * Ts
+            for i in range(6):
+                sensed[k, i] = m[1 + 7 * n + i]
+        # the law's sample: velocity_step, the model copy's MuJoCo calls, torque_step
+        before[:] = state
+        if not velocity_step(icfg, fcfg, state, m, w):
+            tau = np.zeros(n)
+        else:
+            for j in range(n):
+                qpos[icfg[I_DOFS + n + j]] = m[1 + j]
+            qvel[:] = 0.0
+            base = lp[L_RAW]
+            mj_kinematics(kmodel, kdata)
+            mj_comPos(kmodel, kdata)
+            mj_crb(kmodel, kdata)
+            mj_fullM(kmodel, kdata, base + 8 * 6 * nv)
+            mj_jacSite(kmodel, kdata, base, base + 8 * 3 * nv, icfg[I_SITE])
+            if gravity:
+                mj_comVel(kmodel, kdata)
+                mj_rne(kmodel, kdata, 0, base + 8 * (6 * nv + nv * nv))
+            for j in range(n):
+                qvel[icfg[I_DOFS + j]] = w[j]
+            mj_comVel(kmodel, kdata)
+            mj_rne(kmodel, kdata, 0, base + 8 * (7 * nv + nv * nv))
+            tau = torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, ref)
+            if tau.size == 0:
+                state[:] = before
+                return RUN_PYTHON
+        if not loop:
+            tau_out[:] = tau
+            return RUN_DONE
+        for j in range(n):
+            estimate[k, j] = state[vo + j]
+        # the backend's period (MujocoArm.write's)
+        row = table[k + 1]
+        progress[0] = k + 1
+        ok = step_period(tau, limits, U[k], ctrl, act, pmodel, pdata, n_sub, pqpos, pqvel, sensordata,
+                         psite_xpos, psite_xmat, idx, row, limit)
+        if _i32_at(pdata + layout[D_BADQACC]) > 0 or not ok:
+            return RUN_DIVERGED
+        if plate >= 0 and _i32_at(pdata + layout[D_NCON]) > 0:
+            data_contact(pmodel, pdata, layout, tip, plate, psite_xpos, site, row, c + 18)
+        if 4 * (_i64_at(pdata + layout[D_ARENA_USE]) + _i64_at(pdata + layout[D_STACK_USE])) > narena:
+            return RUN_ARENA
+        k += 1

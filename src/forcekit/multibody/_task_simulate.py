@@ -137,6 +137,23 @@ def _overridden(law) -> bool:
     return type(law).velocity_estimate is not TaskLaw.velocity_estimate
 
 
+def _compiled_loop(law, plant, outer, velocity_offset):
+    """The law's compiled step where whole cycles can run in compiled code (the law's own
+    step on a MujocoArm, nothing between the two: no sensor effect, no subclass), else None."""
+    if (outer is not plant or type(plant) is not MujocoArm or not isinstance(law, TaskLaw)
+            or velocity_offset is None or type(law).step is not TaskLaw.step
+            or type(law).step_packed is not TaskLaw.step_packed):
+        return None
+    fast = law._compiled_step
+    return fast if fast is not None and fast._one_call else None
+
+
+def _steppable(state) -> bool:
+    """Whether the compiled loop can update ``state`` in place (as the law's compiled step)."""
+    return (isinstance(state, np.ndarray) and state.dtype == np.float64 and state.ndim == 1
+            and state.flags.c_contiguous and state.flags.writeable)
+
+
 def _check_law(arm: Arm, law) -> None:
     for name in ("Ts", "initial_state", "step"):
         if not hasattr(law, name):
@@ -215,8 +232,18 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
         # a task law's estimate is a slice of its state (velocity_estimate): read it in place
         vo = (law._velocity_offset + n) if isinstance(law, TaskLaw) and not _overridden(law) else None
         state = None
+        fast = _compiled_loop(law, plant, outer, vo)
+        plant_pointers = None
         try:
-            for k in range(N):
+            k = 0
+            while k < N:
+                if fast is not None and _steppable(state) and plant._can_run_compiled():
+                    # whole cycles in one compiled call, exactly as the body below
+                    if plant_pointers is None:
+                        plant_pointers = plant._plant_pointers(estimate, sensed, vo, fast._k)
+                    k = plant._run_compiled(fast, law._packed, state, m, plant_pointers, N)
+                    if k >= N:
+                        break
                 outer.read(m)                  # positions, forces, wrench; the reference NaN
                 put_time(m, k * Ts)
                 if W is not None:
@@ -228,6 +255,7 @@ def simulate_task(arm: Arm, law, *, duration: float, q0=None, sensor=None, limit
                     estimate[k] = state[vo:vo + n]
                 elif has_velocity:
                     estimate[k] = law.velocity(state)
+                k += 1
             outer.read(m)
             if W is not None:
                 sensed[N] = m[W]
