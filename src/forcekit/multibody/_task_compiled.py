@@ -7,7 +7,9 @@ trajectories the kernels cover (the four torque laws of a position task:
 :class:`~forcekit.control.WrenchProcessing`; the trajectories :class:`Hold`,
 :class:`Circle`, :class:`Approach` and a :class:`Sequence` of them compiled, any
 other evaluated in Python), else None: the law then steps in Python (its
-reference).  A sample costs two compiled calls and the model copy's MuJoCo calls.
+reference).  A sample is one compiled call (:func:`._task_kernels.run`), the model
+copy's MuJoCo functions called from it by name (three calls where the library is not
+at hand: the bindings between the two kernels).
 """
 
 from __future__ import annotations
@@ -76,11 +78,11 @@ class CompiledStep:
         # the gravity torques alone enter only with one of the two compensations
         self._gravity = bool(law.gravity_compensation != law.coriolis_compensation)
         # one call a sample (the model copy's MuJoCo calls from compiled code) where MuJoCo's
-        # library is at hand and the trajectory is compiled; else three
+        # library is at hand (a trajectory with no compiled form evaluated before); else three
         from ._mujoco_c import AVAILABLE
 
         kin = self._kin
-        self._one_call = AVAILABLE and not self._given and kin.fullM_takes_data
+        self._one_call = AVAILABLE and kin.fullM_takes_data
         # the kernels see the same array types whatever the caller passes (one compiled
         # specialisation): the tunables and the measurement copied into these
         self._p = np.zeros(0)
@@ -131,6 +133,15 @@ class CompiledStep:
             return k.RUN_PYTHON, int(self._progress[0])
         return status, int(self._progress[0])
 
+    def _given_reference(self, t: float) -> None:
+        """The reference of a trajectory with no compiled form, evaluated in Python."""
+        from ._trajectory import acceleration_of
+
+        ref, traj = self._ref, self._law.trajectory
+        ref[0:3] = np.asarray(traj.position(t), dtype=float)
+        ref[3:6] = np.asarray(traj.velocity(t), dtype=float)
+        ref[6:9] = acceleration_of(traj, t)
+
     def step(self, p, state, m):
         """The joint torques of one sample (``state`` updated in place), or None when the
         arrays are not the float64 vectors the kernels take (the caller steps in Python)."""
@@ -144,6 +155,8 @@ class CompiledStep:
         k, icfg, fcfg, w, kin = self._k, self._icfg, self._fcfg, self._w, self._kin
         if self._one_call:
             lp = self._law_pointers(state.size)
+            if self._given:
+                self._given_reference(float(m[0]))
             try:
                 status = k.run(icfg, fcfg, self._tunables(p), state, m, self._tau, lp,
                                self._no_plant, 0, 0, self._progress)
@@ -162,13 +175,7 @@ class CompiledStep:
         kin.evaluate_raw(m[1:1 + self._n], w, self._gravity)
         ref = self._ref
         if self._given:
-            from ._trajectory import acceleration_of
-
-            t = float(m[0])
-            traj = self._law.trajectory
-            ref[0:3] = np.asarray(traj.position(t), dtype=float)
-            ref[3:6] = np.asarray(traj.velocity(t), dtype=float)
-            ref[6:9] = acceleration_of(traj, t)
+            self._given_reference(float(m[0]))
         try:
             tau = k.torque_step(icfg, fcfg, p, state, m, w, kin.site_xpos, kin.site_xmat, kin.raw,
                                 kin.results, ref)

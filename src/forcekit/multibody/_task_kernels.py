@@ -76,27 +76,27 @@ A_GAINS, A_K1, A_K2, A_PLANE, A_DIR, A_TASK_MASS, A_LIMITS, A_DAMPING, A_POSTURE
 N_ARRAYS = 15
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arr(fcfg, which, size):
     # a view of a packed array (read only by the kernels)
     start = int(fcfg[F_ARRAYS + which])
     return fcfg[start:start + size]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mat(fcfg, which, rows, cols):
     start = int(fcfg[F_ARRAYS + which])
     return fcfg[start:start + rows * cols].reshape((rows, cols))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pow(fcfg, x, k):
     # x ** k as Python computes it (libm's pow): with a constant exponent LLVM rewrites pow
     # into multiplications, which round differently
     return x ** fcfg[F_EXPONENTS + k - 2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sum_finite(x) -> bool:
     s = 0.0
     for v in x:
@@ -144,7 +144,7 @@ def velocity_step(icfg, fcfg, state, m, w_out) -> bool:
     return math.isfinite(s + t)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _smoothstep_integral(fcfg, tau):
     return (_pow(fcfg, tau, 3) - 0.5 * _pow(fcfg, tau, 4), 3.0 * _pow(fcfg, tau, 2) - 2.0 * _pow(fcfg, tau, 3),
             6.0 * tau - 6.0 * _pow(fcfg, tau, 2))
@@ -206,7 +206,7 @@ def _reference(icfg, fcfg, state, t, ref):
     # TRAJ_GIVEN: the caller filled ref
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _force_integral(fcfg, ls, error, scale, F_n, limit):
     # the Python laws' _integrate and _force_integral (DirectForce's limit in metres)
     if fcfg[F_TI_FINITE] == 0.0:
@@ -229,7 +229,7 @@ def _inverse(A):
     return np.ascontiguousarray(np.linalg.solve(A, np.eye(A.shape[0])))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clearly_regular(G, floor):
     a, b, c = G[0, 0], G[0, 1], G[0, 2]
     e, f, i = G[1, 1], G[1, 2], G[2, 2]
@@ -433,7 +433,9 @@ def torque_step(icfg, fcfg, p, state, m, w, site_xpos, site_xmat, raw, kin_out, 
             rhs = rhs - np.dot(J.T, f)
         rhs = rhs - damping * w
         M2 = M + np.diag(fcfg[F_TS] * damping)
-        acc = np.linalg.solve(M2, rhs)      # singular: raises, and the caller steps in Python
+        # the right-hand side as one column: the solve of task_inertia (one compiled solve; LAPACK's
+        # gesv with one right-hand side either way); singular: raises, the caller steps in Python
+        acc = np.ascontiguousarray(np.linalg.solve(M2, rhs.reshape((n, 1)))[:, 0])
         o = 7 + 2 * n
         if _sum_finite(acc):
             state[o:o + n] = acc
@@ -595,27 +597,27 @@ def _i64_pointer(typingctx, address):
     return sig, codegen
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _f64(address, n):
     return carray(_f64_pointer(address), n)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _f64_2d(address, rows, cols):
     return carray(_f64_pointer(address), (rows, cols))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _i64(address, n):
     return carray(_i64_pointer(address), n)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _i32_at(address) -> int:
     return carray(_i32_pointer(address), 1)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _i64_at(address) -> int:
     return carray(_i64_pointer(address), 1)[0]
 

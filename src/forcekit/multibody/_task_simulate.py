@@ -145,7 +145,8 @@ def _compiled_loop(law, plant, outer, velocity_offset):
             or type(law).step_packed is not TaskLaw.step_packed):
         return None
     fast = law._compiled_step
-    return fast if fast is not None and fast._one_call else None
+    # a trajectory with no compiled form is evaluated in Python each sample: not in the loop
+    return fast if fast is not None and fast._one_call and not fast._given else None
 
 
 def _steppable(state) -> bool:
