@@ -194,11 +194,20 @@ class Variants:
             raise RuntimeError(f"the run stopped: {rep.fault}")
         return wall
 
-    def simulate_task(self, law=None) -> float:
-        from forcekit.multibody import simulate_task
+    def simulate_task(self, law=None, python_loop: bool = False) -> float:
+        """``simulate_task`` (whole cycles in compiled code where it can), or with
+        ``python_loop`` its loop over the cycles in Python (a backend of a MujocoArm subclass,
+        which the compiled loop leaves to it): the law's compiled step, the backend's
+        compiled period, one of each a cycle."""
+        from forcekit.multibody import MujocoArm, simulate_task
 
+        class PythonLoop(MujocoArm):
+            pass
+
+        backend = PythonLoop(self.arm, q0=self.q0) if python_loop else None
         t = time.perf_counter()
-        simulate_task(self.arm, self.law if law is None else law, duration=self.seconds, q0=self.q0)
+        simulate_task(self.arm, self.law if law is None else law, duration=self.seconds, q0=self.q0,
+                      backend=backend)
         return time.perf_counter() - t
 
     @property
@@ -306,13 +315,15 @@ def parts_table(v: Variants) -> None:
 
             wv = np.zeros(n)
             st2 = state.copy()
+            p = fast._tunables(law._packed)      # the array type the kernels are compiled for
+            mm = np.array(m)
             rows += [
                 ("  compiled step: velocity_step (observer)",
-                 lambda: K.velocity_step(fast._icfg, fast._fcfg, st2, m, wv), "laws"),
+                 lambda: K.velocity_step(fast._icfg, fast._fcfg, st2, mm, wv), "laws"),
                 ("  compiled step: the model copy's MuJoCo calls (evaluate_raw)",
                  lambda: kin.evaluate_raw(q, w, fast._gravity), "arm"),
                 ("  compiled step: torque_step (wrench, trajectory, law, inertia, observer drive)",
-                 lambda: K.torque_step(fast._icfg, fast._fcfg, law._packed, st2, m, wv, kin.site_xpos,
+                 lambda: K.torque_step(fast._icfg, fast._fcfg, p, st2, mm, wv, kin.site_xpos,
                                        kin.site_xmat, kin.raw, kin.results, fast._ref), "laws"),
             ]
     except (AttributeError, ImportError):
@@ -385,6 +396,7 @@ def run_period(label: str, law, make, arm, args) -> tuple[dict[str, np.ndarray],
         from forcekit.multibody import simulate_task  # noqa: F401
 
         fns["forcekit simulate_task(arm, law)"] = v.simulate_task
+        fns["simulate_task, its Python loop over the cycles"] = lambda: v.simulate_task(python_loop=True)
         if v.python_law is not None:
             fns["forcekit simulate_task, the law's Python step (compiled=False)"] = (
                 lambda: v.simulate_task(v.python_law))
