@@ -13,18 +13,21 @@ from ``forcekit.multibody``.
    flight log), and ``simulate_task`` where it exists.
 2. **forcekit's per-step overhead against bare ``mujoco.mj_step``** on the same model,
    the same trajectory: the torques forcekit's run applied are replayed into a bare
-   ``MjData`` of the same model (``data.ctrl``, then the period's physics steps), the
-   fair floor of any loop over this arm.  Between the two: the backend alone
+   ``MjData`` of the same model (``data.ctrl``, then the period's physics steps in one
+   ``mj_step(model, data, nstep)`` call; for information also one Python call a physics
+   step), the fair floor of any loop over this arm.  Between the two: the backend alone
    (``MujocoArm.write`` + ``read`` of the same torques, no law) and a hand-written loop
    of the same law object over bare MuJoCo (read ``qpos`` and the sensor, build the
-   measurement, ``law.step``, clip, ``mj_step``: no supervisor, no records).
+   measurement, ``law.step``, clip, ``mj_step`` with ``nstep``: no supervisor, no records).
 3. **The law's step** alone on the measurements of the run (median and p99 of single
    steps), compiled and in Python (``compiled=False``), with the share of a period.
 4. Where a cycle's time goes, part by part (floors).
 5. **Each loop's time over bare ``mj_step``'s, side by side** for the two periods
    (the study's 5 ms and 2 ms by default), with the load average, and which loops come
-   within 2x of bare ``mj_step``.  ``simulate_task`` runs twice: the compiled step (the
-   default) and the law's Python step, the reference.
+   within 2x of bare ``mj_step``.  ``simulate_task`` runs three ways: the default (whole
+   cycles in one compiled call), its Python loop over the cycles (the law's compiled step
+   and the backend's compiled period, one call each a cycle: the path of a backend it
+   cannot step in compiled code) and the law's Python step, the reference.
 
 Fair comparison: one process, the same model, everything warmed up first (a full run
 of each variant), then ``--rounds`` interleaved rounds (each round runs every variant
@@ -136,14 +139,21 @@ class Variants:
         self.mj.mj_forward(self.model, data)
         return data
 
-    def bare_mj_step(self) -> float:
+    def bare_mj_step(self, per_step: bool = False) -> float:
+        """The floor: the torques replayed, a period's physics steps in one ``mj_step`` call
+        (``nstep``); or with ``per_step`` one Python call a physics step."""
         mj, model, data, sub = self.mj, self.model, self.fresh_data(), self.sub
         ctrl, acts = data.ctrl, self._actuators
         t = time.perf_counter()
-        for tau in self.torques:
-            ctrl[acts] = tau
-            for _ in range(sub):
-                mj.mj_step(model, data)
+        if per_step:
+            for tau in self.torques:
+                ctrl[acts] = tau
+                for _ in range(sub):
+                    mj.mj_step(model, data)
+        else:
+            for tau in self.torques:
+                ctrl[acts] = tau
+                mj.mj_step(model, data, nstep=sub)
         return time.perf_counter() - t
 
     def backend_alone(self) -> float:
@@ -178,8 +188,7 @@ class Variants:
             m[W] = data.sensordata[sensor]
             tau = np.clip(law.step(state, m), -lim, lim)
             data.ctrl[acts] = tau
-            for _ in range(sub):
-                mj.mj_step(model, data)
+            mj.mj_step(model, data, nstep=sub)
         return time.perf_counter() - t
 
     def forcekit(self, log: bool = False) -> float:
@@ -316,14 +325,14 @@ def parts_table(v: Variants) -> None:
             wv = np.zeros(n)
             st2 = state.copy()
             p = fast._tunables(law._packed)      # the array type the kernels are compiled for
-            mm = np.array(m)
+            m_fast = np.array(m)   # (a name of its own: the lambdas read it when called)
             rows += [
                 ("  compiled step: velocity_step (observer)",
-                 lambda: K.velocity_step(fast._icfg, fast._fcfg, st2, mm, wv), "laws"),
+                 lambda: K.velocity_step(fast._icfg, fast._fcfg, st2, m_fast, wv), "laws"),
                 ("  compiled step: the model copy's MuJoCo calls (evaluate_raw)",
                  lambda: kin.evaluate_raw(q, w, fast._gravity), "arm"),
                 ("  compiled step: torque_step (wrench, trajectory, law, inertia, observer drive)",
-                 lambda: K.torque_step(fast._icfg, fast._fcfg, p, st2, mm, wv, kin.site_xpos,
+                 lambda: K.torque_step(fast._icfg, fast._fcfg, p, st2, m_fast, wv, kin.site_xpos,
                                        kin.site_xmat, kin.raw, kin.results, fast._ref), "laws"),
             ]
     except (AttributeError, ImportError):
@@ -378,6 +387,7 @@ def header(label: str) -> tuple[float, ...]:
 
 
 BARE = "bare mujoco.mj_step, replayed torques"
+BARE_PER_STEP = "  the same, one Python call a physics step"
 
 
 def run_period(label: str, law, make, arm, args) -> tuple[dict[str, np.ndarray], Variants]:
@@ -388,6 +398,7 @@ def run_period(label: str, law, make, arm, args) -> tuple[dict[str, np.ndarray],
                   f"steps from the cache): {time.perf_counter() - t:.2f} s; {v.n} controller periods of "
                   f"{v.Ts * 1e3:g} ms, {v.sub} physics steps of {arm.physics_dt * 1e3:g} ms each")
     fns = {BARE: v.bare_mj_step,
+           BARE_PER_STEP: lambda: v.bare_mj_step(per_step=True),
            "MujocoArm write + read, replayed torques": v.backend_alone,
            "hand-written loop: law.step + mj_step": v.hand_loop,
            "forcekit run_loop(law, MujocoArm)": v.forcekit,

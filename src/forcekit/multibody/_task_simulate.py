@@ -5,6 +5,14 @@ wrapped by a wrench-sensor effect) with a law's torques: without ``limits`` a
 tight loop that fills the measurement through the same builder as the runtime
 (time, then each joint's channels); with ``limits`` the runtime's own
 :func:`~forcekit.runtime.run_loop` with the simulated clock and its supervisor.
+
+The tight loop runs whole cycles in one compiled call where nothing else must
+happen between them (a task law with its compiled step on a plain MujocoArm with
+torque commands, no sensor effect, no push, a trajectory with a compiled form):
+the same measurement, sample, torques, physics and records as the loop in
+Python, to the last bit (``tests/multibody/test_task_loop.py``); a cycle it
+cannot do (a sample left to the law's Python step, MuJoCo's arena getting full)
+is done by the Python loop, which then hands back.
 """
 
 from __future__ import annotations
