@@ -124,6 +124,19 @@ def test_the_python_loop_is_taken_where_it_must_be(board_arm, monkeypatch):
     assert calls == []
 
 
+def test_without_mjdata_s_layout_the_python_loop_and_the_bindings_run(board_arm, monkeypatch):
+    from forcekit.multibody import _mujoco_c
+
+    arm, law, q0 = board_arm
+    fast = simulate_task(arm, law, duration=0.2, q0=q0)
+    monkeypatch.setattr(_mujoco_c, "_LAYOUT", [None])         # as where the offsets are not found
+    calls = _counting(monkeypatch)
+    slow = simulate_task(arm, law, duration=0.2, q0=q0)
+    assert calls == []
+    assert slow.normal_force[-10:].min() > 1.0          # the bindings' contact list
+    _assert_identical(fast, slow)
+
+
 def test_a_sample_left_to_python_is_handed_over_and_the_loop_goes_on(monkeypatch):
     """Near a singularity the law's compiled sample hands over to its Python step (the damped
     inverse): the loop stops there, Python does the cycle, the loop resumes; bit for bit."""

@@ -11,8 +11,9 @@ happen between them (a task law with its compiled step on a plain MujocoArm with
 torque commands, no sensor effect, no push, a trajectory with a compiled form):
 the same measurement, sample, torques, physics and records as the loop in
 Python, to the last bit (``tests/multibody/test_task_loop.py``); a cycle it
-cannot do (a sample left to the law's Python step, MuJoCo's arena getting full)
-is done by the Python loop, which then hands back.
+cannot do (a sample left to the law's Python step) is done by the Python loop,
+which then hands back; once MuJoCo's arena gets close to full the Python loop
+runs the rest (the bindings report running out as an error).
 """
 
 from __future__ import annotations
