@@ -9,11 +9,18 @@ in the kernel's own file, so that Numba's cache, which tracks only that file, is
 invalidated with the declarations) and stays cacheable.  :data:`AVAILABLE` is
 False where the library is not found (the callers then use the bindings).
 
+:func:`data_layout` gives the byte offsets of the few ``mjData`` fields compiled
+code reads in place (the contact list and its size, the bad-acceleration warning,
+the arena's use), each found on a scratch ``MjData`` by writing a value and
+reading it back through the bindings' own accessor (the contact list: after one
+contact added by ``mj_addContact``, next to the pointers the bindings expose, as
+``mjdata.h`` declares them), or None (the callers then use the bindings).
+
 References
 ----------
 MuJoCo's API reference (``mujoco.h``): ``mj_kinematics``, ``mj_comPos``,
 ``mj_crb``, ``mj_fullM``, ``mj_jacSite``, ``mj_comVel``, ``mj_rne``, ``mj_step``,
-``mj_step2``, ``mj_forward``.
+``mj_step2``, ``mj_forward``, ``mj_contactForce``, ``mj_addContact``; ``mjdata.h``.
 """
 
 from __future__ import annotations

@@ -20,7 +20,11 @@ taken (``tests/multibody/test_task_compiled.py`` checks it law by law).  Powers
 take their exponents at run time (:func:`_pow`): with a constant exponent the
 compiler turns ``pow`` into multiplications, which round otherwise than Python's
 ``x ** 2``.  Inverses and solves return C-ordered arrays, as NumPy's do, so the
-products that follow call BLAS with the same operands.
+products that follow call BLAS with the same operands.  The small helpers are
+inlined where they are called (``inline="always"``: compiled on their own, Numba
+would compile one copy per literal argument); the larger functions stay
+separate (inlined into :func:`run`, LLVM takes longer over the one large
+function than over the parts).
 
 Layout of the packed law (``icfg`` int64, ``fcfg`` float64): see the ``I_*``
 and ``F_*`` offsets below and :func:`forcekit.multibody._task_compiled.pack`.
