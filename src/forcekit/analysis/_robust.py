@@ -98,6 +98,8 @@ class RobustVerification:
     hurwitz_grid: int = 0
     notes: tuple[str, ...] = ()
     seconds: float = 0.0
+    trajectory_rise: float = math.nan
+    trajectories: int = 0
 
     @property
     def sampled_dV_max(self) -> float:
@@ -111,7 +113,13 @@ class RobustVerification:
                 "interior": [{"k": k, "c": c, **v.to_dict()} for k, c, v in self.interior],
                 "hurwitz_max_real": self.hurwitz_max_real, "hurwitz_grid": self.hurwitz_grid,
                 "sampled_dV_max": self.sampled_dV_max, "notes": list(self.notes),
-                "seconds": self.seconds}
+                "seconds": self.seconds, "trajectory_rise": _finite(self.trajectory_rise),
+                "trajectories": self.trajectories}
+
+
+def _finite(x: float):
+    """JSON-safe float (None for nan)."""
+    return None if not math.isfinite(x) else float(x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +134,7 @@ class RobustCertificate:
         The box ``[kmin, kmax] x [cmin, cmax]`` (N/rad, N s/rad).
     vertices : tuple of (float, float)
         Its distinct corners (k, c), in the order of ``systems`` and ``U``.
-    method : {'piecewise', 'quadratic'}
+    method : {'piecewise', 'quadratic', 'polynomial'}
     systems : tuple of PiecewiseAffineSystem
         ``loop.normalized(k, c)`` at each corner, refined alike.
     P, T, W, E, F
@@ -157,6 +165,9 @@ class RobustCertificate:
     planes : tuple of ndarray
         The hyperplanes ``h[:n] . xi + h[n] = 0`` of the normalised coordinates
         given with ``planes``, applied to every corner before any refinement.
+    polynomial : PolynomialLyapunov or None
+        For ``method='polynomial'``: the piecewise polynomial V (the matrices
+        above are then empty; ``U``/``W`` hold nothing).
     """
 
     status: str
@@ -182,6 +193,7 @@ class RobustCertificate:
     witness: SwitchingWitness | None = None
     pieces: tuple = ()
     planes: tuple = ()
+    polynomial: Any = None
 
     @property
     def certified(self) -> bool:
@@ -221,12 +233,15 @@ class RobustCertificate:
                 "refinements": self.refinements, "margin": self.margin, "solver": self.solver,
                 "witness": None if self.witness is None else self.witness.to_dict(),
                 "pieces": [p.to_dict() for p in self.pieces],
-                "planes": [np.asarray(h).tolist() for h in self.planes]}
+                "planes": [np.asarray(h).tolist() for h in self.planes],
+                "polynomial": None if self.polynomial is None else self.polynomial.to_dict()}
 
 
 # --- checks -------------------------------------------------------------------------
 
 def _check(loop, method, solver, refine, verify_samples, seed) -> str:
+    if method == "polynomial":
+        method = "piecewise"   # the shared options are checked alike
     if not isinstance(loop, ContactLoop):
         raise ParameterError(f"loop = {loop!r}: expected a ContactLoop (analysis.impedance_contact_loop, "
                              "analysis.observer_contact_loop)")
@@ -449,8 +464,8 @@ def _verify_robust(loop, vertices, systems, planes, mats, struct, d, k_range, c_
 
 def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, method: str = "piecewise",
                    solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                   seed: int = 0, max_pieces: int = 1, planes=()) -> RobustCertificate:
-    """One (piecewise) quadratic Lyapunov function of the loop for every contact in a box.
+                   seed: int = 0, max_pieces: int = 1, planes=(), degree: int = 4) -> RobustCertificate:
+    """One (piecewise) quadratic or polynomial Lyapunov function of the loop for every contact in a box.
 
     Parameters
     ----------
@@ -461,8 +476,11 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         Contact stiffness interval ``0 < kmin <= kmax`` (N/rad).
     damping_range : (float, float)
         Contact damping interval ``0 <= cmin <= cmax`` (N s/rad); default no damping.
-    method : {'piecewise', 'quadratic'}
-        As :func:`~._lyapunov.certify`.
+    method : {'piecewise', 'quadratic', 'polynomial'}
+        As :func:`~._lyapunov.certify`, or 'polynomial': a continuous piecewise
+        polynomial V of even ``degree`` on the two cells, found by sum of
+        squares (:mod:`._sos`; Prajna and Papachristodoulou 2003), for boxes
+        without contact damping and without ``planes``; ``refine`` is unused.
     solver : str
         CVXPY solver; SCS is the fallback.
     refine : int
@@ -485,6 +503,8 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
         coordinates, they keep the partition independent of (k, c), so the
         corners argument holds as for the two-cell partition (Johansson 1999,
         ch. 4: a finer partition, less conservatism).
+    degree : int
+        Degree of V for ``method='polynomial'`` (2, 4 or 6; ignored otherwise).
 
     Returns
     -------
@@ -511,13 +531,24 @@ def certify_robust(loop: ContactLoop, k_range, damping_range=(0.0, 0.0), *, meth
     c_range = _interval("damping_range", damping_range, positive=False)
     kw = dict(method=method, solver=name, refine=refine, verify_samples=verify_samples, seed=seed,
               planes=_check_planes(loop, planes))
+    if method == "polynomial":
+        from ._sos import check_degree
+
+        kw["degree"] = check_degree(degree)
+        if kw["planes"]:
+            raise ParameterError(f"planes = {planes!r}: method 'polynomial' takes the two cells of the "
+                                 "loop (no extra planes)")
+        if c_range[1] > 0:
+            raise ParameterError(f"damping_range = ({c_range[0]:g}, {c_range[1]:g}): method 'polynomial' "
+                                 "certifies undamped contacts only (expected (0, 0)): with damping the "
+                                 "field jumps at the surface and sliding is not posed")
     if max_pieces == 1:
         return _one_function(loop, k_range, c_range, **kw)
     return _cover(loop, k_range, c_range, int(max_pieces), kw)
 
 
 def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samples,
-                  seed, planes=()) -> RobustCertificate:
+                  seed, planes=(), degree: int = 4) -> RobustCertificate:
     name = solver
     vertices = tuple(loop.vertices(k_range, c_range))
     t0 = time.perf_counter()
@@ -543,6 +574,11 @@ def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samp
         return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved",
                                  notes=(why,), witness=witness, solve_seconds=time.perf_counter() - t0,
                                  solver={"name": name, "status": "not solved", "attempts": []}, **box)
+    if method == "polynomial":
+        from ._robust_polynomial import one_polynomial
+
+        return one_polynomial(loop, k_range, c_range, vertices, degree=degree, solver=name,
+                              verify_samples=verify_samples, seed=seed, started=t0)
     # the given planes first: fixed in the normalised coordinates, the same for every corner
     systems = [_split_all(loop.normalized(k, c), planes) for k, c in vertices]
     for s in systems:
@@ -734,7 +770,7 @@ def contact_hurwitz_limit(loop: ContactLoop, k_min: float, damping_range=(0.0, 0
 def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0),
                     k_upper: float | None = None, rel_tol: float = 0.01, method: str = "piecewise",
                     solver: str = "CLARABEL", refine: int = 2, verify_samples: int = 2000,
-                    seed: int = 0, max_pieces: int = 1, planes=()) -> KSearch:
+                    seed: int = 0, max_pieces: int = 1, planes=(), degree: int = 4) -> KSearch:
     """Bisect for the largest kmax such that ``[k_min, kmax] x damping_range`` is certified.
 
     The search starts from the contact cell's Hurwitz limit (or ``k_upper`` if
@@ -745,7 +781,7 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
 
     Parameters
     ----------
-    loop, damping_range, method, solver, refine, verify_samples, seed, max_pieces, planes
+    loop, damping_range, method, solver, refine, verify_samples, seed, max_pieces, planes, degree
         As :func:`certify_robust`.
     k_min : float
         Lower end of the stiffness interval (N/rad), > 0.
@@ -778,7 +814,7 @@ def max_certified_k(loop: ContactLoop, k_min: float, *, damping_range=(0.0, 0.0)
         raise ParameterError(f"k_upper = None: the contact cell is Hurwitz up to {1e6 * k_min:g} N/rad, "
                              "so give k_upper (the largest kmax to try)")
     kw = dict(method=method, solver=solver, refine=refine, verify_samples=verify_samples, seed=seed,
-              max_pieces=max_pieces, planes=planes)
+              max_pieces=max_pieces, planes=planes, degree=degree)
     solves = 0
 
     def attempt(k: float) -> RobustCertificate:
