@@ -645,7 +645,7 @@ def _cover(loop, k_range, c_range, max_pieces: int, kw: dict) -> RobustCertifica
             mid = math.sqrt(lo * hi)
             todo[:0] = [(lo, mid), (mid, hi)]
             continue
-        if hurwitz and kw["refine"] > 0 and cert.witness is None:
+        if hurwitz and kw["refine"] > 0 and cert.witness is None and kw["method"] != "polynomial":
             cert = _one_function(loop, (lo, hi), c_range, **kw)
             if cert.certified:
                 done.append(cert)
@@ -669,7 +669,9 @@ def _cover(loop, k_range, c_range, max_pieces: int, kw: dict) -> RobustCertifica
                                  hurwitz_max_real=max(v.hurwitz_max_real for v in vers),
                                  hurwitz_grid=sum(v.hurwitz_grid for v in vers),
                                  notes=tuple(n for v in vers for n in v.notes),
-                                 seconds=sum(v.seconds for v in vers))
+                                 seconds=sum(v.seconds for v in vers),
+                                 trajectory_rise=max((v.trajectory_rise for v in vers), default=math.nan),
+                                 trajectories=sum(v.trajectories for v in vers))
         return RobustCertificate(status="certified" if ver.passed else "numerical trouble",
                                  pieces=pieces, reason=why, notes=(why,),
                                  solve_seconds=time.perf_counter() - t0, verification=ver,

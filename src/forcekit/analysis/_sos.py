@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +78,8 @@ COEF_BOUND = 1e3
 #: A Gram matrix, once the coefficient residual is absorbed, must have its smallest eigenvalue
 #: above this times its norm (about 1e6 times the rounding error of forming it).
 GRAM_TOLERANCE = 1e-10
+#: Iteration cap of the first-order fallback (SCS): past it, its solutions do not pass the check anyway.
+SCS_MAX_ITERS = 2500
 #: Degrees offered (even; 2 is a piecewise quadratic function).
 DEGREES = (2, 4, 6)
 
@@ -248,8 +251,11 @@ def solve_sos(systems, degree: int, solver: str):
             identity(-(mon.lie_map(A, a) @ coefs[i]) - SOS_EPS * eps_poly, i, "dV/dt < 0", j)
     prob = cp.Problem(cp.Minimize(0), cons)
     report = {"name": solver, "status": "", "iterations": None, "objective": None}
+    options = {"max_iters": SCS_MAX_ITERS} if solver == "SCS" else {}
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)    # 'inaccurate' is judged by the verification
+            prob.solve(solver=solver, **options)
     except cp.error.SolverError as exc:
         report["status"] = f"solver error: {str(exc).splitlines()[0]}"
         return "trouble", dict(report=report, seconds=time.perf_counter() - t0, D=D)
@@ -415,18 +421,34 @@ def sampled_decrease(V: PolynomialLyapunov, system: PiecewiseAffineSystem, Y: np
 
 
 def trajectory_decrease(V: PolynomialLyapunov, system: PiecewiseAffineSystem, starts: np.ndarray,
-                        t_end: float = 3.0, points: int = 400) -> tuple[float, int]:
-    """Largest relative rise of V between consecutive samples along simulated trajectories,
-    and how many crossings of the surface they made (scipy's RK45, tight tolerances)."""
-    from scipy.integrate import solve_ivp
+                        t_end: float = 3.0, step: float = 5e-4, every: int = 4) -> tuple[float, int]:
+    """Largest relative change of V between samples (every ``every`` steps) along simulated
+    trajectories, and the number of surface crossings they made.
 
-    worst, crossings = -math.inf, 0
+    Each step is the exact flow of the affine field of the cell holding the state at its start
+    (``expm`` of the augmented matrix): the field is continuous across the surface (no contact
+    damping), so a step that crosses it errs by O(step^2) only.
+    """
+    n = system.n
+    steps = []
+    for cell in system.cells:
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n] = cell.A * step, cell.a * step
+        E = linalg.expm(M)
+        steps.append((E[:n, :n], E[:n, n]))
     H = V.surface
-    ts = np.linspace(0.0, t_end, points)
-    for x0 in starts:
-        sol = solve_ivp(lambda t, x: system.flow(x), (0.0, t_end), x0, t_eval=ts, rtol=1e-10,
-                        atol=1e-12 * max(1.0, float(np.max(np.abs(x0)))), method="RK45")
-        X = sol.y.T
+    G0, g0 = system.cells[0].G[0], float(system.cells[0].g[0])   # two cells: the first, or the other
+    worst, crossings = -math.inf, 0
+    count = int(round(t_end / step))
+    for x0 in np.atleast_2d(starts):
+        x = np.asarray(x0, float).copy()
+        X = [x.copy()]
+        for j in range(count):
+            Phi, gam = steps[0] if float(G0 @ x) + g0 >= 0 else steps[1]
+            x = Phi @ x + gam
+            if (j + 1) % every == 0:
+                X.append(x.copy())
+        X = np.array(X)
         vals = V.values(system, X)
         rise = np.diff(vals) / np.maximum(np.abs(vals[:-1]), 1e-300)
         worst = max(worst, float(np.max(rise)) if rise.size else -math.inf)

@@ -111,9 +111,10 @@ def certify_pwq_command(
         "--system", metavar="SYSTEM.toml",
         help="Your own piecewise affine system (format in the README) instead of the impedance loop.")] = None,
     method: Annotated[str, typer.Option(
-        "--method", metavar="{quadratic,piecewise}",
+        "--method", metavar="{quadratic,piecewise,polynomial}",
         help="One common quadratic Lyapunov function, or a piecewise quadratic one "
-             "(Johansson 1999, Thm 4.1).")] = "piecewise",
+             "(Johansson 1999, Thm 4.1); with --k-range also 'polynomial': a piecewise polynomial one "
+             "found by sum of squares (Prajna and Papachristodoulou 2003).")] = "piecewise",
     solver: _SolverOption = "CLARABEL",
     refine: Annotated[int, typer.Option("--refine", help="Cell refinements tried when the LMIs fail.")] = 2,
     decay_rate: Annotated[float, typer.Option(
@@ -135,18 +136,28 @@ def certify_pwq_command(
         "--max-pieces", metavar="N",
         help="With --k-range: cover the range by up to N pieces, one Lyapunov function each "
              "(proves every constant stiffness in it; default 1: one function).")] = 1,
+    degree: Annotated[Optional[int], typer.Option(
+        "--degree", metavar="D",
+        help="With --method polynomial: the even degree of V (2, 4 or 6; default 4).")] = None,
     model: _ModelOption = None,
     as_json: _JsonOption = False,
 ) -> None:
     """A Lyapunov certificate of the impedance loop (5.8)/(5.9) or of SYSTEM.toml."""
     from ..analysis import check_solver
 
+    with _errors_exit_2(), flags_named(_LOOP_FLAGS):
+        if method == "polynomial" and k_range is None:
+            raise ParameterError("--method = 'polynomial' without --k-range: the polynomial search "
+                                 "certifies a range of contacts (give --k-range K K for one stiffness)")
+        if degree is not None and method != "polynomial":
+            raise ParameterError(f"--degree = {degree} with --method = {method!r}: the degree is that "
+                                 "of a polynomial V (give --method polynomial)")
     if k_range is not None or damping_range is not None or max_k or max_pieces != 1:
         _certify_pwq_robust(controller=controller, Kc=Kc, Ti=Ti, K=K, D=D, k=k, xc=xc, xr=xr,
                             system=system, method=method, solver=solver, refine=refine,
                             decay_rate=decay_rate, max_rate=max_rate, k_range=k_range,
                             damping_range=damping_range, max_k=max_k, max_pieces=max_pieces,
-                            model=model, as_json=as_json)
+                            model=model, as_json=as_json, degree=4 if degree is None else degree)
     with _errors_exit_2(), flags_named(_LOOP_FLAGS):
         if method not in ("quadratic", "piecewise"):
             raise ParameterError(f"--method = {method!r}: expected quadratic or piecewise")
@@ -198,7 +209,7 @@ def certify_pwq_command(
 
 
 _ROBUST_FLAGS = {**_LOOP_FLAGS, "k_range": "--k-range", "k_min": "--k-range", "k_upper": "--k-range",
-                 "damping_range": "--damping-range", "max_pieces": "--max-pieces"}
+                 "damping_range": "--damping-range", "max_pieces": "--max-pieces", "degree": "--degree"}
 
 
 def robust_document(cert, loop, search=None) -> dict[str, Any]:
@@ -224,6 +235,9 @@ def robust_document(cert, loop, search=None) -> dict[str, Any]:
         "pieces": [{"k_range": list(p.k_range), "status": p.status, "reason": p.reason,
                     "refinements": p.refinements, "margin": _finite(p.margin)} for p in cert.pieces],
     })
+    if cert.method == "polynomial":
+        doc["polynomial"] = [_plain(p.polynomial.to_dict()) for p in (cert.pieces or (cert,))
+                             if p.polynomial is not None]
     if search is not None:
         doc["k_search"] = {key: _finite(val) if isinstance(val, float) else _plain(val)
                            for key, val in search.to_dict().items()}
@@ -232,7 +246,7 @@ def robust_document(cert, loop, search=None) -> dict[str, Any]:
 
 def _certify_pwq_robust(*, controller, Kc, Ti, K, D, k, xc, xr, system, method, solver, refine,
                         decay_rate, max_rate, k_range, damping_range, max_k, max_pieces, model,
-                        as_json) -> None:
+                        as_json, degree=4) -> None:
     """``certify pwq --k-range``: one Lyapunov function for a range of contacts (exits)."""
     from ..analysis import check_solver
 
@@ -250,8 +264,8 @@ def _certify_pwq_robust(*, controller, Kc, Ti, K, D, k, xc, xr, system, method, 
         if decay_rate != 0 or max_rate:
             raise ParameterError("--decay-rate/--max-decay-rate and --k-range: a robust certificate "
                                  "proves plain decrease (give one of them)")
-        if method not in ("quadratic", "piecewise"):
-            raise ParameterError(f"--method = {method!r}: expected quadratic or piecewise")
+        if method not in ("quadratic", "piecewise", "polynomial"):
+            raise ParameterError(f"--method = {method!r}: expected quadratic, piecewise or polynomial")
         solver = check_solver(solver)
         if refine < 0:
             raise ParameterError(f"--refine = {refine}: expected an integer >= 0")
@@ -273,6 +287,8 @@ def _certify_pwq_robust(*, controller, Kc, Ti, K, D, k, xc, xr, system, method, 
                                                xc=xc, xr=xr, Ti=Ti)
         c_range = (0.0, 0.0) if damping_range is None else tuple(damping_range)
         kw = dict(method=method, solver=solver, refine=refine, max_pieces=max_pieces)
+        if method == "polynomial":
+            kw["degree"] = degree
         search = None
         if max_k:
             search = analysis.max_certified_k(loop, k_range[0], damping_range=c_range,
