@@ -69,7 +69,7 @@ def test_the_check_can_fail(pi_loop, quartic_500):
     import dataclasses
 
     bad = dataclasses.replace(V, coefficients=tuple(coefs))
-    Y = sample_points(pi_loop.n, 2000, np.random.default_rng(1), 0)
+    Y = sample_points(pi_loop.n, 2000, np.random.default_rng(1))
     vmin, _, cont = sampled_decrease(bad, pi_loop.normalized(500.0), Y)
     assert vmin < 0 and cont > 1e-6
 

@@ -7,6 +7,7 @@ from ._decay_rate import DecayRate, max_decay_rate
 from ._lyapunov import Certificate, certify
 from ._robust import (KSearch, RobustCertificate, RobustVerification, SwitchingWitness, certify_robust,
                       contact_hurwitz_limit, max_certified_k, switching_witness)
+from ._sos import PolynomialLyapunov
 from ._recession import recession_feasible, recession_limit, recession_system
 from ._bouncing import BouncingOrbit, BouncingSearch, bouncing_orbits
 from ._observer_pwa import observer_impedance_pwa
@@ -25,7 +26,7 @@ __all__ = ["LoopEquilibrium", "observer_loop_equilibrium", "SeparationCertificat
 __all__ += ["contact_loop"]
 __all__ += ["IntegralContactLoop", "integral_impedance_loop", "observer_integral_impedance_pwa"]
 __all__ += ["RobustCertificate", "RobustVerification", "certify_robust", "KSearch", "max_certified_k",
-            "contact_hurwitz_limit", "SwitchingWitness", "switching_witness"]
+            "contact_hurwitz_limit", "SwitchingWitness", "switching_witness", "PolynomialLyapunov"]
 __all__ += ["recession_system", "recession_feasible", "recession_limit"]
 __all__ += ["BouncingOrbit", "BouncingSearch", "bouncing_orbits"]
 

@@ -110,8 +110,12 @@ class Monomials:
 
 
 def _powers(Y: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """(N, M) with entry y^alpha_j, products of integer powers (no logarithms: signs kept)."""
+    """(N, M) with entry y^alpha_j: products of integer powers by repeated multiplication (exact signs)."""
+    top = int(table.max()) if table.size else 0
+    pw = np.ones((Y.shape[0], Y.shape[1], top + 1))
+    for k in range(1, top + 1):
+        pw[:, :, k] = pw[:, :, k - 1] * Y
     out = np.ones((Y.shape[0], table.shape[0]))
     for i in range(table.shape[1]):
-        out *= Y[:, i:i + 1] ** table[None, :, i]
+        out *= pw[:, i, table[:, i]]
     return out

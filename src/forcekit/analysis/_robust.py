@@ -26,6 +26,11 @@ points (k, c) inside the box the LMIs with the interpolated multipliers and
 and the contact cell's matrix Hurwitz on a grid of the box.  ``certified``
 only if all of it passes.
 
+``method='polynomial'`` replaces the quadratic forms by a continuous piecewise
+polynomial V of even degree found by sum of squares (:mod:`._sos`,
+:mod:`._robust_polynomial`); the same corners argument holds for its
+identities, which are affine in the cells' fields.
+
 :func:`max_certified_k` bisects for the largest kmax with ``[kmin, kmax]``
 certified; the contact cell's Hurwitz limit bounds it (a cell containing the
 rest point in its interior must be Hurwitz for any such V to exist).
@@ -38,6 +43,8 @@ Lyapunov functions for hybrid systems", IEEE TAC 43(4):555-559, 1998.
 S. Boyd, L. El Ghaoui, E. Feron and V. Balakrishnan, *Linear Matrix Inequalities
 in System and Control Theory*, SIAM 1994, sec. 5.1 (polytopic systems).
 Henriksson 2000, eqs. (5.1), (5.9) and Appendix A.
+S. Prajna and A. Papachristodoulou, "Analysis of switched and hybrid systems -
+beyond piecewise quadratic methods", Proc. ACC 2003 (``method='polynomial'``).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 :func:`one_polynomial` is :func:`~._robust.certify_robust`'s search for one box
 (the Hurwitz scan and the switching witness have already been done by the
 caller): the SOS program of :mod:`._sos` at the box's corners, solved with the
-chosen solver (SCS as the fallback), and the verification, from the returned
+chosen solver (no fallback), and the verification, from the returned
 V and Gram matrices alone:
 
 1. every SOS identity recomputed in NumPy, its coefficient residual absorbed
@@ -33,8 +33,7 @@ import time
 
 import numpy as np
 
-from ._lmi_problem import installed_solvers
-from ._lyapunov import FALLBACK_SOLVER, _margin
+from ._lyapunov import _margin
 from ._robust import INTERIOR_POINTS, RobustCertificate, RobustVerification, _hurwitz_scan
 from ._sos import check_identities, sample_points, sampled_decrease, solve_sos, trajectory_decrease
 from ._verify import DEFAULT_TOLERANCE, Verification
@@ -47,7 +46,7 @@ TRAJECTORIES = 2
 
 def _sampled_verification(V, system, records: dict, samples: int, rng) -> Verification:
     t0 = time.perf_counter()
-    Y = sample_points(system.n, samples, rng, 0)
+    Y = sample_points(system.n, samples, rng)
     vmin, dmax, cont = sampled_decrease(V, system, Y)
     notes = [f"{name}: smallest eigenvalue {rec['eigenvalues'][0]:.3g} (threshold {rec['threshold']:.3g})"
              if rec["sense"] == "> 0" else
@@ -121,14 +120,10 @@ def one_polynomial(loop, k_range, c_range, vertices, *, degree: int, solver: str
                    seed: int, started: float) -> RobustCertificate:
     """Search and verify one piecewise polynomial V for the box (see the module's docstring)."""
     systems = [loop.normalized(k, c) for k, c in vertices]
-    solvers = [solver] + ([FALLBACK_SOLVER] if solver != FALLBACK_SOLVER
-                          and FALLBACK_SOLVER in installed_solvers() else [])
-    attempts, outcome, data = [], "trouble", {}
-    for name in solvers:
-        outcome, data = solve_sos(systems, degree, name)
-        attempts.append(dict(data["report"], seconds=data["seconds"]))
-        if outcome in ("feasible", "infeasible"):
-            break
+    # no first-order fallback: at its accuracy the Gram matrices do not absorb the residuals of
+    # these identities (their eigenvalues are ~1e-5), so SCS serves as a cross-check (solver='SCS')
+    outcome, data = solve_sos(systems, degree, solver)
+    attempts = [dict(data["report"], seconds=data["seconds"])]
     box = dict(k_range=k_range, damping_range=c_range, vertices=tuple(vertices), method="polynomial")
     report = dict(data["report"], attempts=attempts)
     corners = f"{len(vertices)} corner{'s' if len(vertices) != 1 else ''}"

@@ -383,9 +383,9 @@ def check_identities(V: PolynomialLyapunov, program: _Program, Q, S) -> dict:
     return out
 
 
-def sample_points(n: int, count: int, rng: np.random.Generator, position: int) -> np.ndarray:
-    """Scaled states y: random directions at radii log-uniform in [1e-2, 1e2], half of them on the
-    surface's side away from the rest point's and near it, so both cells are well covered."""
+def sample_points(n: int, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Scaled states y: random directions at radii log-uniform in [1e-2, 1e2] (the surface lies at
+    distance 1 from the rest point in these coordinates, so both cells are well covered)."""
     Y = rng.standard_normal((count, n))
     Y /= np.linalg.norm(Y, axis=1, keepdims=True)
     Y *= np.exp(rng.uniform(math.log(1e-2), math.log(1e2), (count, 1)))

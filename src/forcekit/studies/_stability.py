@@ -254,9 +254,38 @@ class PiecewiseQuadraticStudy:
                        f"[{kmin:g}, {search.k_failed:.6g}] is not certified")) ))
         bouncing = self._bouncing_checks(loop, checks)
         cover = self._cover_check(loop, kmin, kmax, bouncing, checks)
+        quartic = self._polynomial_cover_check(loop, kmin, kmax, checks)
         return (f"Robust: k in [{kmin:g}, {kmax:g}] {cert.status} ({cert.reason}); the largest interval "
                 f"[{kmin:g}, kmax] with one Lyapunov function has kmax = {search.k_max:.4g} N/rad "
-                f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).") + cover + bouncing
+                f"(Hurwitz limit of the contact cell {search.hurwitz_limit:.4g} N/rad).") + cover + bouncing \
+            + quartic
+
+    #: Degree of the piecewise polynomial Lyapunov functions of the robust check by sum of squares.
+    polynomial_degree: int = 4
+
+    def _polynomial_cover_check(self, loop, kmin: float, kmax: float, checks: list) -> str:
+        """Every constant k in [kmin, kmax] by pieces, one verified quartic Lyapunov function each."""
+        from ..analysis import certify_robust
+
+        d = self.polynomial_degree
+        cover = certify_robust(loop, (kmin, kmax), method="polynomial", degree=d, solver=self.solver,
+                               max_pieces=self.cover_pieces)
+        done = [p for p in cover.pieces if p.certified] or ([cover] if cover.certified else [])
+        top = kmax if cover.certified else max((p.k_range[1] for p in done), default=math.nan)
+        checks.append(CheckResult(
+            id=f"a robust certificate over k in [{kmin:g}, {kmax:g}] by a quartic Lyapunov function",
+            scenario=self.name,
+            quantity=(f"upper end (N/rad) of the interval from k = {kmin:g} covered by up to "
+                      f"{self.cover_pieces} pieces, each with one verified continuous piecewise "
+                      f"polynomial Lyapunov function of degree {d} (sum of squares)"),
+            value=float(top), thesis=None, tolerance={"min": float(kmax)}, passed=bool(cover.certified),
+            source=("sum of squares (Parrilo 2000; Papachristodoulou and Prajna 2002), piecewise "
+                    "polynomial functions of the two cells (Prajna and Papachristodoulou 2003) at the "
+                    "ends of every piece; a cover proves every constant stiffness in it"),
+            unit="N/rad", other=f"{len(done)} pieces certified",
+            status="consistency" if cover.certified else "not-reproduced", reason=cover.reason))
+        return (f" Cover by quartic Lyapunov functions (sum of squares): {cover.status} ({len(done)} "
+                f"pieces, up to k = {top:.4g} N/rad).")
 
     #: Pieces of the cover of the robust interval (one Lyapunov function each).
     cover_pieces: int = 16
