@@ -156,3 +156,13 @@ def test_cover_of_1_500_by_quartics(pi_loop):
     for a, b in zip(cert.pieces, cert.pieces[1:]):
         assert a.k_range[1] == b.k_range[0] and a.polynomial is not None
     assert cert.verification.passed and cert.verification.trajectories > 0
+
+
+def test_the_report_check_by_quartics(study_outcome):
+    """stability-5.4's check: [1, 500] covered by quartic functions, the earlier checks as they were."""
+    by_id = {c.id: c for c in study_outcome("stability-5.4").checks}
+    check = by_id["robust over k in [1, 500] by quartic Lyapunov functions"]
+    assert check.passed and check.status == "consistency" and check.value == 500.0
+    assert "pieces cover the box" in check.reason
+    assert not by_id["one Lyapunov function for k in [1, 500]"].passed      # no single function exists
+    assert by_id["every constant k in [1, 500] by pieces"].status == "not-reproduced"   # PWQ: unchanged

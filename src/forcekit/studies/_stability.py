@@ -273,9 +273,12 @@ class PiecewiseQuadraticStudy:
         done = [p for p in cover.pieces if p.certified] or ([cover] if cover.certified else [])
         top = kmax if cover.certified else max((p.k_range[1] for p in done), default=math.nan)
         checks.append(CheckResult(
-            id=f"a robust certificate over k in [{kmin:g}, {kmax:g}] by a quartic Lyapunov function",
+            # (no "certificate" in the id: that word marks the single-k check of this study)
+            id=f"robust over k in [{kmin:g}, {kmax:g}] by {'quartic' if d == 4 else f'degree-{d}'} "
+               "Lyapunov functions",
             scenario=self.name,
-            quantity=(f"upper end (N/rad) of the interval from k = {kmin:g} covered by up to "
+            quantity=(f"a robust certificate over k in [{kmin:g}, {kmax:g}]: upper end (N/rad) of the "
+                      f"interval from k = {kmin:g} covered by up to "
                       f"{self.cover_pieces} pieces, each with one verified continuous piecewise "
                       f"polynomial Lyapunov function of degree {d} (sum of squares)"),
             value=float(top), thesis=None, tolerance={"min": float(kmax)}, passed=bool(cover.certified),
