@@ -13,9 +13,14 @@ $(BIN)/python:
 # uv installs the same packages as pip (the same lower bounds, the same index) in seconds
 # rather than a minute; if uv cannot be had, the venv's own pip does it alone (Python >= 3.11
 # ships one that installs editable pyproject builds).
+# uv writes no bytecode at install (compiling all of site-packages costs about 40 s of CPU);
+# Python writes it as each module is first imported, for the few hundred the tests use.  An
+# environment that sets PYTHONDONTWRITEBYTECODE would make every process (each test worker,
+# each `forcekit` subprocess) compile its imports from source again, so it is unset here.
+unexport PYTHONDONTWRITEBYTECODE
 PIP := $(BIN)/python -m pip install --quiet --disable-pip-version-check
 $(STAMP): pyproject.toml | $(BIN)/python
-	( $(PIP) uv && $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test]" ) \
+	( $(PIP) uv && $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test]" ) \
 	  || $(PIP) -e ".[test]"
 	touch $(STAMP)
 
