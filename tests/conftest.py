@@ -8,6 +8,7 @@ examples on every run (and more of them), to look for counterexamples.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -33,12 +34,20 @@ def pytest_configure(config):
     compile the same kernels (about a minute of CPU each).  Two processes compile
     the one-run and the batch loop side by side; the workers then load the cache.
     """
-    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+    if hasattr(config, "workerinput"):
+        if config.workerinput.get("forcekit_jit_locks"):
+            _one_compilation(config.workerinput["forcekit_jit_locks"])
         return
+    if not getattr(config.option, "numprocesses", None):
+        return
+    import tempfile
+
+    config._forcekit_jit_locks = tempfile.mkdtemp(prefix="forcekit-jit-locks-")
+    config.add_cleanup(lambda: shutil.rmtree(config._forcekit_jit_locks, ignore_errors=True))
     from forcekit._core import jit   # drops cache files made stale by an edit of a kernel
 
     cache = Path(jit.__file__).resolve().parent.parent / "simulation" / "__pycache__"
-    if all(list(cache.glob(f"_kernel.{fn}-*.nbi")) for fn in ("run_core", "run_batch")):
+    if all(list(cache.glob(f"{fn}-*.nbi")) for fn in ("_kernel.run_core", "_blocks.run_blocks")):
         return
     src = str(Path(jit.__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p))
@@ -46,6 +55,51 @@ def pytest_configure(config):
     procs = [subprocess.Popen([sys.executable, script, which], env=env) for which in ("single", "batch")]
     for proc in procs:
         proc.wait()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """Give every xdist worker the directory of the compilation locks (:func:`_one_compilation`)."""
+    node.workerinput["forcekit_jit_locks"] = getattr(node.config, "_forcekit_jit_locks", None)
+
+
+def _one_compilation(lock_dir: str) -> None:
+    """Compile each cached Numba kernel in one worker at a time; the other then loads it.
+
+    Numba writes a compiled kernel to its on-disk cache only when its compilation ends, so
+    two workers that need the same kernel at the same time (the arm's task kernels, say:
+    a minute of CPU) would both compile it.  Here a worker compiling a cached function
+    holds a file lock named after the function and its signature; a worker that wants
+    the same one waits, then finds it in the cache.  A process holds at most one such
+    lock (the functions compiled inside a compilation take none), so none can deadlock;
+    a lock dies with its process.
+    """
+    import fcntl
+    import hashlib
+    import threading
+
+    try:
+        from numba.core.caching import NullCache
+        from numba.core.dispatcher import Dispatcher
+    except ImportError:   # pragma: no cover - a Numba without these: compile as it does
+        return
+    compile_unlocked = Dispatcher.compile
+    depth = threading.local()
+
+    def compile_locked(self, sig):
+        if getattr(depth, "n", 0) or isinstance(getattr(self, "_cache", None), (NullCache, type(None))):
+            return compile_unlocked(self, sig)
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
+        path = Path(lock_dir) / (hashlib.sha1(name.encode()).hexdigest() + ".lock")
+        with open(path, "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            depth.n = 1
+            try:
+                return compile_unlocked(self, sig)
+            finally:
+                depth.n = 0
+
+    Dispatcher.compile = compile_locked
 
 
 def _module_fixture_group(item) -> str | None:
