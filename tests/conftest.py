@@ -70,34 +70,34 @@ def _one_compilation(lock_dir: str) -> None:
     two workers that need the same kernel at the same time (the arm's task kernels, say:
     a minute of CPU) would both compile it.  Here a worker compiling a cached function
     holds a file lock named after the function and its signature; a worker that wants
-    the same one waits, then finds it in the cache.  A process holds at most one such
-    lock (the functions compiled inside a compilation take none), so none can deadlock;
-    a lock dies with its process.
+    the same one (itself, or as a callee of its own kernel) waits, then finds it in the
+    cache.  The locks are taken inside Numba's own compiler lock (one compiling thread per
+    process) and in the order of the calls (a kernel before its callees; no kernel calls
+    itself), so none can deadlock; a lock dies with its process.
     """
     import fcntl
     import hashlib
-    import threading
 
     try:
+        from numba.core import sigutils
         from numba.core.caching import NullCache
+        from numba.core.compiler_lock import global_compiler_lock
         from numba.core.dispatcher import Dispatcher
     except ImportError:   # pragma: no cover - a Numba without these: compile as it does
         return
     compile_unlocked = Dispatcher.compile
-    depth = threading.local()
 
     def compile_locked(self, sig):
-        if getattr(depth, "n", 0) or isinstance(getattr(self, "_cache", None), (NullCache, type(None))):
+        if isinstance(getattr(self, "_cache", None), (NullCache, type(None))):
             return compile_unlocked(self, sig)
-        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
-        path = Path(lock_dir) / (hashlib.sha1(name.encode()).hexdigest() + ".lock")
-        with open(path, "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            depth.n = 1
-            try:
+        with global_compiler_lock:
+            if self.overloads.get(tuple(sigutils.normalize_signature(sig)[0])) is not None:
+                return compile_unlocked(self, sig)       # compiled here already
+            name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
+            path = Path(lock_dir) / (hashlib.sha1(name.encode()).hexdigest() + ".lock")
+            with open(path, "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
                 return compile_unlocked(self, sig)
-            finally:
-                depth.n = 0
 
     Dispatcher.compile = compile_locked
 
