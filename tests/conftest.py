@@ -26,80 +26,67 @@ from forcekit.models import ContactSpring, irb2000_joint1
 STUDIES_GROUP = "studies"
 
 
+def _warm_jit():
+    """tests/_warm_jit.py as a module (its compilation locks); it imports nothing heavy at the top."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_forcekit_warm_jit", Path(__file__).with_name("_warm_jit.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def pytest_configure(config):
-    """Compile the simulator's two loops once, before the xdist workers start.
+    """Compile the simulator's loops once, before (or while) the xdist workers start.
 
     On a fresh clone Numba's cache is empty: every worker, and every ``forcekit``
     subprocess started before a worker has written the cache, would otherwise
     compile the same kernels (about a minute of CPU each).  Two processes compile
-    the one-run and the batch loop side by side; the workers then load the cache.
+    the one-run and the blocked batch loop side by side; the workers then load the
+    cache.  A third compiles the general batch loop while the workers start: a
+    worker that needs it meanwhile waits for it (the compilation locks of
+    ``tests/_warm_jit.py``, which every worker takes too), and the processes a study
+    starts (a map's process pool) find it in the cache rather than each compiling it.
     """
     if hasattr(config, "workerinput"):
         if config.workerinput.get("forcekit_jit_locks"):
-            _one_compilation(config.workerinput["forcekit_jit_locks"])
+            _warm_jit().lock_compilations(config.workerinput["forcekit_jit_locks"])
         return
     if not getattr(config.option, "numprocesses", None):
         return
     import tempfile
 
-    config._forcekit_jit_locks = tempfile.mkdtemp(prefix="forcekit-jit-locks-")
-    config.add_cleanup(lambda: shutil.rmtree(config._forcekit_jit_locks, ignore_errors=True))
+    locks = config._forcekit_jit_locks = tempfile.mkdtemp(prefix="forcekit-jit-locks-")
+    config.add_cleanup(lambda: shutil.rmtree(locks, ignore_errors=True))
     from forcekit._core import jit   # drops cache files made stale by an edit of a kernel
 
     cache = Path(jit.__file__).resolve().parent.parent / "simulation" / "__pycache__"
-    if all(list(cache.glob(f"{fn}-*.nbi")) for fn in ("_kernel.run_core", "_blocks.run_blocks")):
+    loops = {"single": "_kernel.run_core", "batch": "_blocks.run_blocks", "general": "_kernel.run_batch"}
+    cold = [which for which, fn in loops.items() if not list(cache.glob(f"{fn}-*.nbi"))]
+    if not cold:
         return
     src = str(Path(jit.__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p))
     script = str(Path(__file__).with_name("_warm_jit.py"))
-    procs = [subprocess.Popen([sys.executable, script, which], env=env) for which in ("single", "batch")]
-    for proc in procs:
-        proc.wait()
+    procs = {which: subprocess.Popen([sys.executable, script, which, locks], env=env) for which in cold}
+    for which, proc in procs.items():
+        if which != "general":
+            proc.wait()
+    if "general" in procs:
+        general = procs["general"]
+
+        def stop_general():
+            if general.poll() is None:
+                general.kill()
+            general.wait()
+
+        config.add_cleanup(stop_general)
 
 
 @pytest.hookimpl(optionalhook=True)
 def pytest_configure_node(node):
-    """Give every xdist worker the directory of the compilation locks (:func:`_one_compilation`)."""
+    """Give every xdist worker the directory of the compilation locks (``tests/_warm_jit.py``)."""
     node.workerinput["forcekit_jit_locks"] = getattr(node.config, "_forcekit_jit_locks", None)
-
-
-def _one_compilation(lock_dir: str) -> None:
-    """Compile each cached Numba kernel in one worker at a time; the other then loads it.
-
-    Numba writes a compiled kernel to its on-disk cache only when its compilation ends, so
-    two workers that need the same kernel at the same time (the arm's task kernels, say:
-    a minute of CPU) would both compile it.  Here a worker compiling a cached function
-    holds a file lock named after the function and its signature; a worker that wants
-    the same one (itself, or as a callee of its own kernel) waits, then finds it in the
-    cache.  The locks are taken inside Numba's own compiler lock (one compiling thread per
-    process) and in the order of the calls (a kernel before its callees; no kernel calls
-    itself), so none can deadlock; a lock dies with its process.
-    """
-    import fcntl
-    import hashlib
-
-    try:
-        from numba.core import sigutils
-        from numba.core.caching import NullCache
-        from numba.core.compiler_lock import global_compiler_lock
-        from numba.core.dispatcher import Dispatcher
-    except ImportError:   # pragma: no cover - a Numba without these: compile as it does
-        return
-    compile_unlocked = Dispatcher.compile
-
-    def compile_locked(self, sig):
-        if isinstance(getattr(self, "_cache", None), (NullCache, type(None))):
-            return compile_unlocked(self, sig)
-        with global_compiler_lock:
-            if self.overloads.get(tuple(sigutils.normalize_signature(sig)[0])) is not None:
-                return compile_unlocked(self, sig)       # compiled here already
-            name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
-            path = Path(lock_dir) / (hashlib.sha1(name.encode()).hexdigest() + ".lock")
-            with open(path, "w") as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX)
-                return compile_unlocked(self, sig)
-
-    Dispatcher.compile = compile_locked
 
 
 def _module_fixture_group(item) -> str | None:
