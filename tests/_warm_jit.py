@@ -2,7 +2,7 @@
 
 ``python tests/_warm_jit.py single LOCKS`` compiles the one-run loop (``run_core``),
 ``... batch LOCKS`` the blocked batch loop (``run_blocks``) and ``... general LOCKS``
-the general batch loop (``run_batch``); Numba writes them to its on-disk cache,
+the general batch loop (``run_batch``) and the runtime's compiled plant step; Numba writes them to its on-disk cache,
 which every worker and every ``forcekit`` subprocess then loads instead of
 compiling the same kernels again.  LOCKS is the directory of the compilation locks
 (:func:`lock_compilations`), which the workers take too.
@@ -67,8 +67,13 @@ def main(which: str) -> None:
         simulate(world, law, duration=0.01, reference=0.1)
     elif which == "batch":
         simulate_batch(world, law, params={"k": [5.0]}, duration=0.01, reference=0.1)
-    else:   # recording takes a sweep off the blocked engine
+    else:   # recording takes a sweep off the blocked engine; the runtime's joint steps its plant
         simulate_batch(world, law, params={"k": [5.0]}, duration=0.01, reference=0.1, record=True)
+        from forcekit.runtime import SimulatedJoint
+
+        joint = SimulatedJoint(world)
+        joint.start(0.005, 10)
+        joint.warm_up()
 
 
 if __name__ == "__main__":
