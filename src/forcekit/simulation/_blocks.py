@@ -211,6 +211,9 @@ def _block(b0, cnt, Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, 
     xe, xm, xb, xt = np.empty(_N), np.empty(_N), np.empty(_N), np.empty(_N)
     fpar, hold_row, fstate = np.zeros(3), np.zeros(_N), np.zeros(3)
     events = np.empty((0, 2))
+    # no friction, and no friction event: values rather than constants, so that the event
+    # code's compiled form is the general loop's (run_core, run_batch), compiled once for all
+    friction, no_fev = fpar[0] != 0.0, events.shape[0]
     live = cnt
     for kk in range(n_samples + 1):
         if _sample(L, kk == 0, fext, ref, umax, div_limit):
@@ -236,9 +239,10 @@ def _block(b0, cnt, Phi, Gam, Maug, which, x0, h, n_sub, n_samples, cpar, xc_a, 
                         x[a] = L[_f(_X + a, r)]
                     done, ne, _ = _resolve_step(
                         Phi[u_idx], Gam[u_idx], Maug[u_idx], Phi[u_idx], Gam[u_idx], Maug[u_idx],
-                        x, L[_f(_U, r)], j, h, cpar[i, 0], cpar[i, 1], L[_f(_COK, r)], True, False,
+                        x, L[_f(_U, r)], j, h, cpar[i, 0], cpar[i, 1], L[_f(_COK, r)],
+                        L[_f(_LOC, r)] != 0.0, friction,
                         xc_a[i], xcd_a[i], fext_a, fpar, hold_row, fstate, events, n_ev[r],
-                        events, 0, w, xe, xm, xb, xt)
+                        events, no_fev, w, xe, xm, xb, xt)
                     n_ev[r] = ne
                     for a in range(_N):
                         L[_f(_X + a, r)] = x[a]
