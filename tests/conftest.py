@@ -37,16 +37,18 @@ def _warm_jit():
 
 
 def pytest_configure(config):
-    """Compile the simulator's loops once, before (or while) the xdist workers start.
+    """Compile the simulator's loops once, while the xdist workers start.
 
     On a fresh clone Numba's cache is empty: every worker, and every ``forcekit``
     subprocess started before a worker has written the cache, would otherwise
-    compile the same kernels (about a minute of CPU each).  Two processes compile
-    the one-run and the blocked batch loop side by side; the workers then load the
-    cache.  A third compiles the general batch loop while the workers start: a
-    worker that needs it meanwhile waits for it (the compilation locks of
-    ``tests/_warm_jit.py``, which every worker takes too), and the processes a study
-    starts (a map's process pool) find it in the cache rather than each compiling it.
+    compile the same kernels (about a minute of CPU each).  Three processes compile
+    the one-run loop, the blocked and the general batch loop side by side, under the
+    compilation locks of ``tests/_warm_jit.py`` (which every worker takes too: who
+    needs a kernel being compiled waits for it, then loads it from the cache).  The
+    workers collect meanwhile, and run no test before the first two are done (each
+    holds a lock on a file of its own while it lives), so no subprocess a test
+    starts compiles them again; the processes a study starts (a map's process pool)
+    find the general loop in the cache rather than each compiling it.
     """
     if hasattr(config, "workerinput"):
         if config.workerinput.get("forcekit_jit_locks"):
@@ -54,6 +56,7 @@ def pytest_configure(config):
         return
     if not getattr(config.option, "numprocesses", None):
         return
+    import fcntl
     import tempfile
 
     locks = config._forcekit_jit_locks = tempfile.mkdtemp(prefix="forcekit-jit-locks-")
@@ -63,24 +66,36 @@ def pytest_configure(config):
     cache = Path(jit.__file__).resolve().parent.parent / "simulation" / "__pycache__"
     loops = {"single": "_kernel.run_core", "batch": "_blocks.run_blocks", "general": "_kernel.run_batch"}
     cold = [which for which, fn in loops.items() if not list(cache.glob(f"{fn}-*.nbi"))]
-    if not cold:
-        return
     src = str(Path(jit.__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p))
     script = str(Path(__file__).with_name("_warm_jit.py"))
-    procs = {which: subprocess.Popen([sys.executable, script, which, locks], env=env) for which in cold}
-    for which, proc in procs.items():
-        if which != "general":
+    procs = []
+    for which in cold:
+        with open(Path(locks) / f"warm-{which}", "w") as running:
+            if which != "general":      # the workers wait for this lock (its process holds it)
+                fcntl.flock(running, fcntl.LOCK_EX)
+            procs.append(subprocess.Popen([sys.executable, script, which, locks], env=env,
+                                          pass_fds=(running.fileno(),)))
+
+    def stop_warm_up():
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
             proc.wait()
-    if "general" in procs:
-        general = procs["general"]
 
-        def stop_general():
-            if general.poll() is None:
-                general.kill()
-            general.wait()
+    config.add_cleanup(stop_warm_up)
 
-        config.add_cleanup(stop_general)
+
+def pytest_collection_finish(session):
+    """A worker runs its first test once the warm-up's one-run and blocked batch loop are compiled."""
+    locks = getattr(session.config, "workerinput", {}).get("forcekit_jit_locks")
+    if not locks:
+        return
+    import fcntl
+
+    for path in sorted(Path(locks).glob("warm-*")):
+        with open(path) as running:
+            fcntl.flock(running, fcntl.LOCK_SH)     # held by a warm-up process until it ends
 
 
 @pytest.hookimpl(optionalhook=True)
