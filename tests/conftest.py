@@ -86,9 +86,29 @@ def pytest_configure(config):
     config.add_cleanup(stop_warm_up)
 
 
-def pytest_collection_finish(session):
+def _worker_locks(session) -> str | None:
+    return getattr(session.config, "workerinput", {}).get("forcekit_jit_locks")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_collection(session):
+    """The workers collect one after the other: the first writes the bytecode of every module
+    the tests import, the next reads it (collecting side by side, each would compile it)."""
+    locks = _worker_locks(session)
+    if not locks:
+        yield
+        return
+    import fcntl
+
+    with open(Path(locks) / "collecting", "w") as collecting:
+        fcntl.flock(collecting, fcntl.LOCK_EX)
+        yield
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtestloop(session):
     """A worker runs its first test once the warm-up's one-run and blocked batch loop are compiled."""
-    locks = getattr(session.config, "workerinput", {}).get("forcekit_jit_locks")
+    locks = _worker_locks(session)
     if not locks:
         return
     import fcntl
