@@ -8,6 +8,7 @@ examples on every run (and more of them), to look for counterexamples.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -25,27 +26,102 @@ from forcekit.models import ContactSpring, irb2000_joint1
 STUDIES_GROUP = "studies"
 
 
+def _warm_jit():
+    """tests/_warm_jit.py as a module (its compilation locks); it imports nothing heavy at the top."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_forcekit_warm_jit", Path(__file__).with_name("_warm_jit.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def pytest_configure(config):
-    """Compile the simulator's two loops once, before the xdist workers start.
+    """Compile the simulator's loops once, while the xdist workers start.
 
     On a fresh clone Numba's cache is empty: every worker, and every ``forcekit``
     subprocess started before a worker has written the cache, would otherwise
-    compile the same kernels (about a minute of CPU each).  Two processes compile
-    the one-run and the batch loop side by side; the workers then load the cache.
+    compile the same kernels (about a minute of CPU each).  Three processes compile
+    the one-run loop, the blocked and the general batch loop side by side, under the
+    compilation locks of ``tests/_warm_jit.py`` (which every worker takes too: who
+    needs a kernel being compiled waits for it, then loads it from the cache).  The
+    workers collect meanwhile, and run no test before the first two are done (each
+    holds a lock on a file of its own while it lives), so no subprocess a test
+    starts compiles them again; the processes a study starts (a map's process pool)
+    find the general loop in the cache rather than each compiling it.
     """
-    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+    if hasattr(config, "workerinput"):
+        if config.workerinput.get("forcekit_jit_locks"):
+            _warm_jit().lock_compilations(config.workerinput["forcekit_jit_locks"])
         return
+    if not getattr(config.option, "numprocesses", None):
+        return
+    import fcntl
+    import tempfile
+
+    locks = config._forcekit_jit_locks = tempfile.mkdtemp(prefix="forcekit-jit-locks-")
+    config.add_cleanup(lambda: shutil.rmtree(locks, ignore_errors=True))
     from forcekit._core import jit   # drops cache files made stale by an edit of a kernel
 
     cache = Path(jit.__file__).resolve().parent.parent / "simulation" / "__pycache__"
-    if all(list(cache.glob(f"_kernel.{fn}-*.nbi")) for fn in ("run_core", "run_batch")):
-        return
+    loops = {"single": "_kernel.run_core", "batch": "_blocks.run_blocks", "general": "_kernel.run_batch"}
+    cold = [which for which, fn in loops.items() if not list(cache.glob(f"{fn}-*.nbi"))]
     src = str(Path(jit.__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p))
     script = str(Path(__file__).with_name("_warm_jit.py"))
-    procs = [subprocess.Popen([sys.executable, script, which], env=env) for which in ("single", "batch")]
-    for proc in procs:
-        proc.wait()
+    procs = []
+    for which in cold:
+        with open(Path(locks) / f"warm-{which}", "w") as running:
+            if which != "general":      # the workers wait for this lock (its process holds it)
+                fcntl.flock(running, fcntl.LOCK_EX)
+            procs.append(subprocess.Popen([sys.executable, script, which, locks], env=env,
+                                          pass_fds=(running.fileno(),)))
+
+    def stop_warm_up():
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+
+    config.add_cleanup(stop_warm_up)
+
+
+def _worker_locks(session) -> str | None:
+    return getattr(session.config, "workerinput", {}).get("forcekit_jit_locks")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_collection(session):
+    """The workers collect one after the other: the first writes the bytecode of every module
+    the tests import, the next reads it (collecting side by side, each would compile it)."""
+    locks = _worker_locks(session)
+    if not locks:
+        yield
+        return
+    import fcntl
+
+    with open(Path(locks) / "collecting", "w") as collecting:
+        fcntl.flock(collecting, fcntl.LOCK_EX)
+        yield
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtestloop(session):
+    """A worker runs its first test once the warm-up's one-run and blocked batch loop are compiled."""
+    locks = _worker_locks(session)
+    if not locks:
+        return
+    import fcntl
+
+    for path in sorted(Path(locks).glob("warm-*")):
+        with open(path) as running:
+            fcntl.flock(running, fcntl.LOCK_SH)     # held by a warm-up process until it ends
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """Give every xdist worker the directory of the compilation locks (``tests/_warm_jit.py``)."""
+    node.workerinput["forcekit_jit_locks"] = getattr(node.config, "_forcekit_jit_locks", None)
 
 
 def _module_fixture_group(item) -> str | None:
