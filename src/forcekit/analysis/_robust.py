@@ -578,7 +578,10 @@ def _one_function(loop, k_range, c_range, *, method, solver, refine, verify_samp
     if witness is not None:
         why = (f"no single Lyapunov function exists for the box: {witness.describe()} (near the rest "
                "point the normalised loop is linear in the contact cell)")
-        return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved",
+        # the witness switches k in time: a stiffness that stays constant can still be covered
+        hint = ("; every constant stiffness of the box may still be certified by pieces "
+                "(max_pieces; --max-pieces on the command line)")
+        return RobustCertificate(status="not certified", reason=why + "; the LMIs were not solved" + hint,
                                  notes=(why,), witness=witness, solve_seconds=time.perf_counter() - t0,
                                  solver={"name": name, "status": "not solved", "attempts": []}, **box)
     if method == "polynomial":
