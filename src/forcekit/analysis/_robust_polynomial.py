@@ -108,8 +108,8 @@ def verify_polynomial(loop, V, data, vertices, k_range, c_range, samples: int, s
         notes.append(f"the contact cell is not Hurwitz at (k, c) = ({where[0]:.6g}, {where[1]:.6g})")
     ok = (all(v.passed for v in corners) and all(v.passed for _, _, v in interior)
           and traj_rise < 0 and worst < 0)
-    notes.append(f"{traj_count} simulated trajectories ({crossings} surface crossings): V decreases "
-                 f"between samples (largest relative change {traj_rise:.3g})")
+    notes.append(f"{traj_count} simulated trajectories ({crossings} surface crossings): largest "
+                 f"relative change of V between samples {traj_rise:.3g}")
     return RobustVerification(passed=bool(ok), corners=tuple(corners), interior=tuple(interior),
                               hurwitz_max_real=float(worst), hurwitz_grid=count, notes=tuple(notes),
                               seconds=time.perf_counter() - t0, trajectory_rise=float(traj_rise),

@@ -574,31 +574,22 @@ def step_period(u, limits, U_row, ctrl, act, model, data, n_sub, qpos, qvel, sen
 
 
 # --- memory by address: the loop's arrays and MjData's fields --------------------------------
-@intrinsic
-def _f64_pointer(typingctx, address):
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_cast(dtype):
+    """An intrinsic casting an int64 address to a pointer to ``dtype`` (the loop's arrays and
+    MjData's fields, by address)."""
+    @intrinsic
+    def cast(typingctx, address):
+        sig = types.CPointer(dtype)(types.int64)
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
-
-
-@intrinsic
-def _i32_pointer(typingctx, address):
-    sig = types.CPointer(types.int32)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+        return sig, codegen
+    return cast
 
 
-@intrinsic
-def _i64_pointer(typingctx, address):
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
+_f64_pointer = _pointer_cast(types.float64)
+_i32_pointer = _pointer_cast(types.int32)
+_i64_pointer = _pointer_cast(types.int64)
 
 
 @njit(cache=True, inline="always")
